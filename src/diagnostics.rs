@@ -1,0 +1,29 @@
+//! The quantities recorded in timeseries.csv: the discrete free energy, mass and interface length.
+
+use crate::analysis::interface::contour_length;
+use crate::scene::Scene;
+use rayon::prelude::*;
+
+/// The discrete free energy whose variational derivative is μ:
+/// `E = Σ_i V_i f0(c_i) − (κ/2) Σ_i V_i c_i (L c)_i`; `lc` is scratch.
+pub fn energy(scene: &Scene, c: &[f64], lc: &mut [f64]) -> f64 {
+    scene.laplacian.apply(c, lc);
+    let fe = &*scene.free_energy;
+    let half_kappa = 0.5 * scene.kappa;
+    c.par_iter()
+        .zip(lc.par_iter())
+        .zip(scene.volume.par_iter())
+        .map(|((&c, &lc), &v)| v * (fe.f(c) - half_kappa * c * lc))
+        .sum()
+}
+
+/// `Σ_i V_i c_i`, summed in a fixed order so repeated runs agree bitwise.
+pub fn mass(scene: &Scene, c: &[f64]) -> f64 {
+    c.iter().zip(&scene.volume).map(|(c, v)| c * v).sum()
+}
+
+/// Length of the `level` iso-line of c (2D scenes).
+pub fn interface_length(scene: &Scene, c: &[f64], level: f64) -> f64 {
+    let l = &scene.lattice;
+    contour_length(c, l.counts[0], l.counts[1], l.spacing, [l.is_periodic(0), l.is_periodic(1)], level)
+}

@@ -1,0 +1,121 @@
+//! Adaptive step control for the semi-implicit schemes.
+//!
+//! The error that matters is the error of the pattern, not of c itself: the initial noise is
+//! 5e-4, so an absolute test would step straight over the linear instability. The local error
+//! estimate ‖c₂ − c₁‖ (second- minus first-order solution) is therefore divided by the size of
+//! the pattern, ‖c − ⟨c⟩‖, both as RMS over particles.
+//!
+//! Steps are kept on a ladder of values 2^(k/8) so that a direct solver can reuse cached
+//! factorisations; the step ratio is limited to 2 (variable-step BDF2 is zero-stable below 1+√2).
+
+pub struct Controller {
+    tol: f64,
+    dt_min: f64,
+    dt_max: f64,
+    /// The step the controller wants next (before landing on an output time).
+    dt_next: f64,
+    last_reason: String,
+}
+
+const SAFETY: f64 = 0.9;
+const MAX_GROWTH: f64 = 2.0;
+const MAX_SHRINK: f64 = 0.2;
+/// Steps per factor of two on the ladder.
+const LADDER: f64 = 8.0;
+
+impl Controller {
+    pub fn new(tol: f64, dt_min: f64, dt_max: f64, dt_initial: f64) -> Self {
+        Controller { tol, dt_min, dt_max, dt_next: dt_initial.clamp(dt_min, dt_max), last_reason: String::new() }
+    }
+
+    pub fn tol(&self) -> f64 {
+        self.tol
+    }
+
+    pub fn dt_min(&self) -> f64 {
+        self.dt_min
+    }
+
+    pub fn last_reason(&self) -> &str {
+        &self.last_reason
+    }
+
+    fn ladder(dt: f64) -> f64 {
+        2f64.powf((dt.log2() * LADDER).floor() / LADDER)
+    }
+
+    /// The step to try, given the time left to the next output: land on it exactly, and avoid
+    /// a sliver of a step just before it.
+    /// `prev_dt` is the last accepted step: the ratio to it stays below `MAX_GROWTH`, also after
+    /// a short step that landed on an output time.
+    pub fn propose(&mut self, remaining: f64, prev_dt: Option<f64>) -> f64 {
+        let dt = prev_dt.map_or(self.dt_next, |p| self.dt_next.min(MAX_GROWTH * p));
+        if remaining <= dt {
+            remaining
+        } else if remaining < 1.5 * dt {
+            0.5 * remaining
+        } else {
+            dt
+        }
+    }
+
+    /// Error `scale·‖c1 − c2‖` relative to the pattern of `c2`, for an estimate that scales as
+    /// Δt^`power`; accepts or rejects the step and sets the next proposal either way.
+    pub fn accept(&mut self, c1: &[f64], c2: &[f64], scale: f64, power: f64, dt: f64) -> bool {
+        let n = c2.len() as f64;
+        let mean = c2.iter().sum::<f64>() / n;
+        let (mut e2, mut p2) = (0.0, 0.0);
+        for (a, b) in c1.iter().zip(c2) {
+            e2 += (a - b) * (a - b);
+            p2 += (b - mean) * (b - mean);
+        }
+        let err = scale * (e2 / p2.max(f64::MIN_POSITIVE)).sqrt() / self.tol;
+        let factor = if err > 0.0 { SAFETY * err.powf(-1.0 / power) } else { MAX_GROWTH };
+        let ok = err <= 1.0;
+        let grow = if ok { factor.min(MAX_GROWTH) } else { factor.clamp(MAX_SHRINK, 0.9) };
+        // Only a full step says how large the next one may be; a landing step may not shrink it.
+        let base = if ok && dt < self.dt_next { self.dt_next.max(dt * grow) } else { dt * grow };
+        self.dt_next = Self::ladder(base).clamp(self.dt_min, self.dt_max);
+        if !ok {
+            self.last_reason = format!("relative local error {:.3e} above time.tol = {:.1e}", err * self.tol, self.tol);
+        }
+        ok
+    }
+
+    /// The first step has no error estimate; it is taken as given.
+    pub fn accept_unchecked(&mut self, dt: f64) {
+        self.dt_next = dt.max(self.dt_next);
+    }
+
+    /// A step that failed outright (NaN, c outside (0,1), solver failure): retry at a quarter.
+    pub fn reject_failure(&mut self, reason: String) {
+        self.dt_next = Self::ladder(self.dt_next * 0.25);
+        self.last_reason = reason;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lands_on_output_times_and_limits_growth() {
+        let mut c = Controller::new(1e-3, 1e-8, 100.0, 0.1);
+        assert_eq!(c.propose(0.05, None), 0.05);
+        assert_eq!(c.propose(0.12, None), 0.06);
+        assert_eq!(c.propose(1.0, Some(0.01)), 0.02, "ratio to the last step limited");
+        let a = vec![0.0, 1.0, 2.0];
+        assert!(c.accept(&a, &a, 1.0, 2.0, 0.1));
+        assert!(c.propose(1e9, None) <= 0.2 + 1e-12, "growth limited to 2");
+        let b = vec![0.1, 1.0, 2.0];
+        assert!(!c.accept(&b, &a, 1.0, 2.0, 0.2), "error far above tol is rejected");
+        assert!(c.propose(1e9, None) < 0.2);
+    }
+
+    #[test]
+    fn ladder_values_are_reused() {
+        let x = Controller::ladder(0.37);
+        assert_eq!(Controller::ladder(x), x);
+        assert!(x <= 0.37 && x > 0.37 / 2f64.powf(1.0 / 8.0));
+    }
+}

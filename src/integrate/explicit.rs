@@ -1,0 +1,57 @@
+//! The paper's scheme: forward Euler on `dc/dt = M L μ` with a fixed step.
+
+use super::{chemical_potential, check_field, StepReport, TimeStepper};
+use crate::error::Result;
+use crate::scene::Scene;
+use rayon::prelude::*;
+
+pub struct Explicit<'a> {
+    scene: &'a Scene,
+    dt: f64,
+    steps: u64,
+    lc: Vec<f64>,
+    mu: Vec<f64>,
+    lmu: Vec<f64>,
+}
+
+impl<'a> Explicit<'a> {
+    pub fn new(scene: &'a Scene, dt: f64) -> Self {
+        let n = scene.len();
+        Explicit { scene, dt, steps: 0, lc: vec![0.0; n], mu: vec![0.0; n], lmu: vec![0.0; n] }
+    }
+
+    /// Resume from a known step count (time is always steps · dt, never a running sum).
+    pub fn with_steps(mut self, steps: u64) -> Self {
+        self.steps = steps;
+        self
+    }
+}
+
+impl TimeStepper for Explicit<'_> {
+    fn time(&self) -> f64 {
+        self.steps as f64 * self.dt
+    }
+
+    fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    fn step(&mut self, c: &mut [f64], _t_stop: f64) -> Result<StepReport> {
+        let s = self.scene;
+        chemical_potential(s, c, &mut self.lc, &mut self.mu);
+        s.laplacian.apply(&self.mu, &mut self.lmu);
+        let a = self.dt * s.mobility;
+        c.par_chunks_mut(4096).zip(self.lmu.par_chunks(4096)).for_each(|(c, l)| {
+            for (c, &l) in c.iter_mut().zip(l) {
+                *c += a * l;
+            }
+        });
+        self.steps += 1;
+        check_field(c, s.free_energy.is_logarithmic(), self.steps, self.time())?;
+        Ok(StepReport { dt: self.dt, rejected: 0, solver_iterations: 0 })
+    }
+
+    fn describe(&self) -> String {
+        format!("explicit Euler, dt = {}", self.dt)
+    }
+}

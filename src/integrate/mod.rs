@@ -1,0 +1,65 @@
+//! Time integration: the paper's explicit Euler and the linearly-stabilised semi-implicit schemes.
+//! A `TimeStepper` owns the time and step count; the driver asks it to advance up to output times.
+
+pub mod controller;
+pub mod explicit;
+pub mod semi_implicit;
+
+use crate::error::{Error, Result};
+use crate::scene::Scene;
+use rayon::prelude::*;
+
+/// What one accepted step did.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct StepReport {
+    pub dt: f64,
+    /// Steps rejected (and retried smaller) before this one was accepted.
+    pub rejected: u64,
+    pub solver_iterations: u64,
+}
+
+pub trait TimeStepper {
+    fn time(&self) -> f64;
+    fn steps(&self) -> u64;
+    /// Advance `c` by one step that does not pass `t_stop`.
+    fn step(&mut self, c: &mut [f64], t_stop: f64) -> Result<StepReport>;
+    /// A short description for logs ("explicit dt = 0.001").
+    fn describe(&self) -> String;
+}
+
+/// `μ = f0'(c) − κ L c` (the paper's μ after Eq. 17); `lc` is scratch for `L c`.
+pub fn chemical_potential(scene: &Scene, c: &[f64], lc: &mut [f64], mu: &mut [f64]) {
+    scene.laplacian.apply(c, lc);
+    let fe = &*scene.free_energy;
+    let kappa = scene.kappa;
+    mu.par_chunks_mut(4096)
+        .zip(c.par_chunks(4096).zip(lc.par_chunks(4096)))
+        .for_each(|(m, (c, lc))| {
+            for ((m, &c), &lc) in m.iter_mut().zip(c).zip(lc) {
+                *m = fe.df(c) - kappa * lc;
+            }
+        });
+}
+
+/// Smallest and largest value, or an error naming the cause if the field is not admissible.
+pub fn check_field(c: &[f64], logarithmic: bool, step: u64, t: f64) -> Result<(f64, f64)> {
+    let (lo, hi, nan) = c
+        .par_chunks(4096)
+        .map(|ch| {
+            ch.iter().fold((f64::INFINITY, f64::NEG_INFINITY, false), |(lo, hi, nan), &v| {
+                (lo.min(v), hi.max(v), nan || !v.is_finite())
+            })
+        })
+        .reduce(|| (f64::INFINITY, f64::NEG_INFINITY, false), |a, b| (a.0.min(b.0), a.1.max(b.1), a.2 || b.2));
+    if nan {
+        return Err(Error::Numerical { step, t, cause: "the concentration became NaN or infinite".into() });
+    }
+    if logarithmic && (lo <= 0.0 || hi >= 1.0) {
+        return Err(Error::Numerical {
+            step,
+            t,
+            cause: format!("c left (0, 1) (range [{lo:.6e}, {hi:.6e}]), where the logarithmic free energy is defined"),
+        });
+    }
+    Ok((lo, hi))
+}

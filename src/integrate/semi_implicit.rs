@@ -1,0 +1,319 @@
+//! Linearly-stabilised semi-implicit schemes for `dc/dt = M L (f0'(c) − κ L c)`:
+//! the stiff linear part `M S L c − M κ L² c` implicit, `M L (f0'(c) − S c)` explicit.
+//!
+//! - order 1: `(I − Δt M S L + Δt M κ L²) c¹ = cⁿ + Δt M L g(cⁿ)`, `g = f0' − S c`;
+//! - order 2: variable-step SBDF2 with `ω = Δtₙ/Δtₙ₋₁`, `γ₀ = (1+2ω)/(1+ω)`:
+//!   `γ₀ c² − (1+ω) cⁿ + ω²/(1+ω) cⁿ⁻¹ = Δt [M S L − M κ L²] c² + Δt M L [(1+ω) gⁿ − ω gⁿ⁻¹]`.
+//!
+//! Adaptive steps use step doubling: one step of Δt against two of Δt/2. An embedded estimate
+//! (first- against second-order, or extrapolation of the history) cannot see the stabilisation's
+//! own error — with S Δt |λ| ≫ 1 the scheme follows a smooth but slowed-down path that every
+//! same-step comparison finds accurate — whereas that error depends on Δt, so doubling sees it.
+
+use super::controller::Controller;
+use super::{check_field, StepReport, TimeStepper};
+use crate::config::SolverKind;
+use crate::error::{Error, Result};
+use crate::linsolve::{fft::FftSolver, sparse, LinearSolver};
+use crate::model::PhaseDiagram;
+use crate::scene::Scene;
+use rayon::prelude::*;
+
+/// A state a step starts from: c and L g(c).
+struct Level {
+    c: Vec<f64>,
+    lg: Vec<f64>,
+}
+
+impl Level {
+    fn new(n: usize) -> Level {
+        Level { c: vec![0.0; n], lg: vec![0.0; n] }
+    }
+}
+
+pub struct SemiImplicit<'a> {
+    scene: &'a Scene,
+    solver: Box<dyn LinearSolver + 'a>,
+    order: u8,
+    /// Linear stabilisation S, and the range of c it covers.
+    stabilization: f64,
+    s_range: (f64, f64),
+    s_fixed: bool,
+    controller: Option<Controller>,
+    fixed_dt: f64,
+    t: f64,
+    steps: u64,
+    /// The current state's L g and the step that reached it (its c is the caller's).
+    now_lg: Vec<f64>,
+    now_dt: Option<f64>,
+    /// The last accepted step (two half steps when adaptive): the controller limits the ratio to it.
+    last_dt: Option<f64>,
+    /// The state before, for SBDF2.
+    prev: Level,
+    // Scratch, allocated once: the full step, the half step, the two half steps.
+    full: Vec<f64>,
+    half: Level,
+    double: Vec<f64>,
+    g: Vec<f64>,
+    rhs: Vec<f64>,
+}
+
+impl<'a> SemiImplicit<'a> {
+    pub fn new(scene: &'a Scene, c0: &[f64]) -> Result<Self> {
+        let t = &scene.config.time;
+        let solver = make_solver(scene)?;
+        let range = c0.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+        let (stabilization, s_range) = match t.stabilization {
+            Some(s) => (s, range),
+            None => default_stabilization(scene, range),
+        };
+        let controller = t.adaptive.then(|| Controller::new(t.tol, t.dt_min, t.dt_max, t.dt_initial.or(t.dt).unwrap_or(1e-3)));
+        let n = scene.len();
+        Ok(SemiImplicit {
+            scene,
+            solver,
+            order: t.order,
+            stabilization,
+            s_range,
+            s_fixed: t.stabilization.is_some(),
+            controller,
+            fixed_dt: t.dt.unwrap_or(f64::NAN),
+            t: 0.0,
+            steps: 0,
+            now_lg: vec![0.0; n],
+            now_dt: None,
+            last_dt: None,
+            prev: Level::new(n),
+            full: vec![0.0; n],
+            half: Level::new(n),
+            double: vec![0.0; n],
+            g: vec![0.0; n],
+            rhs: vec![0.0; n],
+        })
+    }
+
+    pub fn stabilization(&self) -> f64 {
+        self.stabilization
+    }
+
+    /// One step of length `dt` from `c` (with `L g(c)` = `lg`, reached by a step `dt_c`) into `out`,
+    /// SBDF2 when order 2 and a previous state exist, first order otherwise.
+    #[allow(clippy::too_many_arguments)]
+    fn single_step(
+        solver: &mut dyn LinearSolver,
+        scene: &Scene,
+        order: u8,
+        s: f64,
+        rhs: &mut [f64],
+        (c, lg, dt_c): (&[f64], &[f64], Option<f64>),
+        prev: (&[f64], &[f64]),
+        dt: f64,
+        out: &mut [f64],
+    ) -> std::result::Result<u64, String> {
+        let m = scene.mobility;
+        match dt_c.filter(|_| order == 2) {
+            None => {
+                let a = dt * m;
+                for i in 0..c.len() {
+                    rhs[i] = c[i] + a * lg[i];
+                }
+                solver.prepare(a * s, a * scene.kappa)?;
+                out.copy_from_slice(c);
+            }
+            Some(dt_prev) => {
+                let w = dt / dt_prev;
+                let g0 = (1.0 + 2.0 * w) / (1.0 + w);
+                // cn − cp = 1 exactly in floating point (cn ∈ [1, 2]): no mass drifts in through the weights.
+                let cn = (1.0 + w) / g0;
+                let cp = cn - 1.0;
+                let a = dt * m / g0;
+                let (pc, plg) = prev;
+                for i in 0..c.len() {
+                    rhs[i] = cn * c[i] - cp * pc[i] + a * ((1.0 + w) * lg[i] - w * plg[i]);
+                    out[i] = c[i] + w * (c[i] - pc[i]);
+                }
+                solver.prepare(a * s, a * scene.kappa)?;
+            }
+        }
+        Ok(solver.solve(rhs, out)?.iterations)
+    }
+
+    /// `L g(c)` with `g = f0'(c) − S c`, into `lg`.
+    fn explicit_part(scene: &Scene, s: f64, g: &mut [f64], c: &[f64], lg: &mut [f64]) {
+        let fe = &*scene.free_energy;
+        g.par_chunks_mut(4096).zip(c.par_chunks(4096)).for_each(|(g, c)| {
+            for (g, &c) in g.iter_mut().zip(c) {
+                *g = fe.df(c) - s * c;
+            }
+        });
+        // L annihilates constants; removing the mean first keeps round-off from adding mass.
+        let mean = g.iter().sum::<f64>() / g.len() as f64;
+        g.iter_mut().for_each(|g| *g -= mean);
+        scene.laplacian.apply(g, lg);
+    }
+
+    /// Raise S when c reaches compositions where f0'' exceeds 2S (the energy-stability condition).
+    fn update_stabilization(&mut self, c: &[f64], range: (f64, f64)) {
+        if self.s_fixed || (range.0 >= self.s_range.0 && range.1 <= self.s_range.1) {
+            return;
+        }
+        let (s, r) = default_stabilization(self.scene, (range.0.min(self.s_range.0), range.1.max(self.s_range.1)));
+        self.s_range = r;
+        if s > self.stabilization {
+            self.stabilization = s;
+            // Keep the history's explicit parts consistent with the new S.
+            Self::explicit_part(self.scene, s, &mut self.g, c, &mut self.now_lg);
+            if self.now_dt.is_some() {
+                Self::explicit_part(self.scene, s, &mut self.g, &self.prev.c, &mut self.prev.lg);
+            }
+        }
+    }
+
+    fn fail(&self, cause: String) -> Error {
+        Error::Numerical { step: self.steps, t: self.t, cause }
+    }
+
+    /// Compute the step's result into `self.double` (adaptive: two half steps, with `self.full`
+    /// the single step) or `self.full` (fixed step).
+    fn attempt(&mut self, c: &[f64], dt: f64) -> std::result::Result<u64, String> {
+        let (sc, order, s) = (self.scene, self.order, self.stabilization);
+        let solver = &mut *self.solver;
+        let now = (c, &self.now_lg[..], self.now_dt);
+        let prev = (&self.prev.c[..], &self.prev.lg[..]);
+        let mut iters = Self::single_step(solver, sc, order, s, &mut self.rhs, now, prev, dt, &mut self.full)?;
+        if self.controller.is_some() {
+            iters += Self::single_step(solver, sc, order, s, &mut self.rhs, now, prev, 0.5 * dt, &mut self.half.c)?;
+            Self::explicit_part(sc, s, &mut self.g, &self.half.c, &mut self.half.lg);
+            let mid = (&self.half.c[..], &self.half.lg[..], Some(0.5 * dt));
+            iters += Self::single_step(solver, sc, order, s, &mut self.rhs, mid, (c, &self.now_lg[..]), 0.5 * dt, &mut self.double)?;
+        }
+        Ok(iters)
+    }
+}
+
+/// The solver the scene asks for: FFT on a fully periodic 2D lattice, sparse Cholesky otherwise.
+fn make_solver<'a>(scene: &'a Scene) -> Result<Box<dyn LinearSolver + 'a>> {
+    let l = &scene.lattice;
+    let periodic_2d = l.fully_periodic() && l.dim() == 2;
+    let s = &scene.config.solver;
+    let bad = |e: String| crate::bad_input!("key `solver.kind`: {e}");
+    Ok(match s.kind {
+        SolverKind::Fft | SolverKind::Auto if periodic_2d => {
+            Box::new(FftSolver::new(&scene.laplacian, &scene.stencil, [l.counts[0], l.counts[1]], l.spacing))
+        }
+        SolverKind::Fft => return Err(bad("\"fft\" needs a fully periodic 2D domain".into())),
+        SolverKind::Direct | SolverKind::Auto => Box::new(sparse::Direct::new(&scene.laplacian.matrix).map_err(bad)?),
+        SolverKind::Cg => Box::new(sparse::Cg::new(&scene.laplacian.matrix, s.tol, s.max_iterations).map_err(bad)?),
+    })
+}
+
+/// `S = ½ max f0''` over the range c takes, widened to the binodal compositions the phases reach.
+/// Returns S and the range it covers.
+pub fn default_stabilization(scene: &Scene, range: (f64, f64)) -> (f64, (f64, f64)) {
+    let fe = &*scene.free_energy;
+    let (mut lo, mut hi) = range;
+    if let Some(pd) = PhaseDiagram::of(fe) {
+        lo = lo.min(pd.binodal.0);
+        hi = hi.max(pd.binodal.1);
+    }
+    if fe.is_logarithmic() {
+        // Cover a little beyond: interfaces overshoot the binodal slightly.
+        lo = (lo * 0.9).max(1e-300);
+        hi = 1.0 - ((1.0 - hi) * 0.9).max(1e-300);
+    }
+    let n = 200;
+    let max = (0..=n)
+        .map(|i| fe.d2f(lo + (hi - lo) * i as f64 / n as f64))
+        .chain([fe.d2f(lo), fe.d2f(hi)])
+        .fold(0.0f64, f64::max);
+    (0.5 * max, (lo, hi))
+}
+
+impl TimeStepper for SemiImplicit<'_> {
+    fn time(&self) -> f64 {
+        self.t
+    }
+
+    fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    fn step(&mut self, c: &mut [f64], t_stop: f64) -> Result<StepReport> {
+        let log = self.scene.free_energy.is_logarithmic();
+        if self.steps == 0 {
+            Self::explicit_part(self.scene, self.stabilization, &mut self.g, c, &mut self.now_lg);
+        }
+        let mut report = StepReport::default();
+        loop {
+            let remaining = t_stop - self.t;
+            let dt = match &mut self.controller {
+                Some(ctl) => ctl.propose(remaining, self.last_dt),
+                None => self.fixed_dt.min(remaining),
+            };
+            if let Some(ctl) = &self.controller {
+                if dt < ctl.dt_min() {
+                    return Err(self.fail(format!(
+                        "the adaptive step fell to {dt:.3e}, below time.dt_min = {:.3e}, after {} rejections; last cause: {}",
+                        ctl.dt_min(),
+                        report.rejected,
+                        ctl.last_reason()
+                    )));
+                }
+            }
+            let attempt = self.attempt(c, dt);
+            let adaptive = self.controller.is_some();
+            let result = if adaptive { &self.double } else { &self.full };
+            let outcome = attempt
+                .map_err(|e| format!("linear solve failed: {e}"))
+                .and_then(|iters| check_field(result, log, self.steps + 1, self.t + dt).map(|r| (iters, r)).map_err(|e| e.to_string()));
+            let (iters, range) = match (outcome, &mut self.controller) {
+                (Ok(v), _) => v,
+                (Err(e), Some(ctl)) => {
+                    ctl.reject_failure(e);
+                    report.rejected += 1;
+                    continue;
+                }
+                (Err(e), None) => return Err(self.fail(format!("with fixed dt = {dt}: {e}"))),
+            };
+            report.solver_iterations += iters;
+            if let Some(ctl) = &mut self.controller {
+                // Richardson: the two half steps are off by (full − double)/(2^p − 1).
+                let p = if self.order == 2 && self.now_dt.is_some() { 2 } else { 1 };
+                if !ctl.accept(&self.full, &self.double, 1.0 / ((1 << p) - 1) as f64, (p + 1) as f64, dt) {
+                    report.rejected += 1;
+                    continue;
+                }
+            }
+            // Accept: shift the history. Adaptive steps end on the second half step.
+            if adaptive {
+                std::mem::swap(&mut self.prev, &mut self.half);
+                c.copy_from_slice(&self.double);
+            } else {
+                self.prev.c.copy_from_slice(c);
+                std::mem::swap(&mut self.prev.lg, &mut self.now_lg);
+                c.copy_from_slice(&self.full);
+            }
+            self.now_dt = Some(if adaptive { 0.5 * dt } else { dt });
+            self.last_dt = Some(dt);
+            self.t = if (t_stop - (self.t + dt)).abs() <= 1e-12 * t_stop.abs().max(1.0) { t_stop } else { self.t + dt };
+            self.steps += 1;
+            Self::explicit_part(self.scene, self.stabilization, &mut self.g, c, &mut self.now_lg);
+            self.update_stabilization(c, range);
+            report.dt = dt;
+            return Ok(report);
+        }
+    }
+
+    fn describe(&self) -> String {
+        let mode = match &self.controller {
+            Some(c) => format!("adaptive, tol = {}", c.tol()),
+            None => format!("dt = {}", self.fixed_dt),
+        };
+        format!(
+            "semi-implicit order {} ({mode}), stabilisation S = {:.4}, {} solver",
+            self.order,
+            self.stabilization,
+            self.solver.name()
+        )
+    }
+}

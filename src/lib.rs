@@ -1,0 +1,24 @@
+//! sphch: the Cahn–Hilliard equation on SPH particles (Hirschler et al.), with the paper's
+//! explicit scheme and a linearly-stabilised semi-implicit scheme with adaptive steps.
+//!
+//! Data flows one way:
+//! `config` (scene file) → `scene` (lattice, `neighbors`, `operators`, `model`) →
+//! `integrate` (explicit, semi-implicit + `linsolve`) → `run` (diagnostics, `output`).
+//! `stability` answers `sphch check`; `analysis` measures patterns; `bench` times the kernels.
+
+pub mod analysis;
+pub mod bench;
+pub mod config;
+pub mod diagnostics;
+pub mod error;
+pub mod geometry;
+pub mod integrate;
+pub mod kernel;
+pub mod linsolve;
+pub mod model;
+pub mod neighbors;
+pub mod operators;
+pub mod output;
+pub mod run;
+pub mod scene;
+pub mod stability;

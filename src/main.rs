@@ -1,0 +1,71 @@
+//! The `sphch` command line: parses arguments, calls the library, maps errors to exit codes.
+
+use clap::{Parser, Subcommand};
+use sphch::{config, run, scene::Scene, stability};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "sphch", version, about = "Cahn–Hilliard phase decomposition on SPH particles")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scene (default: the paper's validation scene, embedded).
+    Run {
+        /// Scene file (TOML).
+        config: Option<PathBuf>,
+        /// Output directory (default runs/<name>/, a fresh name if that holds a run).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a key, e.g. --set domain.particles=[50,50] (VALUE is TOML; a bare word is a string).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Overwrite a directory that holds a run; allow an explicit dt above the stability limit.
+        #[arg(long)]
+        force: bool,
+        /// No progress output.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Report what a scene needs and whether it is well posed, without running it.
+    Check {
+        config: Option<PathBuf>,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Time the kernels side by side and print a Markdown report.
+    Bench {
+        /// Fewer repetitions and no 10⁶-particle case.
+        #[arg(long)]
+        quick: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run { config, out, set, force, quiet } => config::load(config.as_deref(), &set)
+            .and_then(|cfg| run::run(cfg, &run::RunOptions { out, force, quiet }))
+            .map(|s| {
+                if quiet {
+                    println!("{}", s.dir.display());
+                }
+            }),
+        Command::Check { config, set } => config::load(config.as_deref(), &set)
+            .and_then(Scene::build)
+            .and_then(|s| stability::check_report(&s))
+            .map(|r| print!("{r}")),
+        Command::Bench { quick } => sphch::bench::run(quick).map(|r| print!("{r}")),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("sphch: error: {e}");
+            ExitCode::from(e.exit_code() as u8)
+        }
+    }
+}

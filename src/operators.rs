@@ -1,0 +1,386 @@
+//! The SPH operators of the paper: Shepard-renormalised density (Eqs. 9–10) and the Brookshaw
+//! Laplacian (Eq. 11), assembled once as a sparse matrix; the biharmonic (Eq. 13) is that matrix
+//! applied twice (or squared, for the implicit scheme).
+
+use crate::kernel::Kernel;
+use crate::neighbors::NeighborList;
+use nalgebra_sparse::CsrMatrix;
+use rayon::prelude::*;
+
+/// Summation density (Eq. 8), `ρ_i = Σ_j m_j W_ij` with the self term; falls off near a free surface.
+pub fn summation_density(nl: &NeighborList, kernel: &dyn Kernel, mass: &[f64]) -> Vec<f64> {
+    (0..nl.len())
+        .map(|i| {
+            let mut rho = mass[i] * kernel.w(0.0);
+            for p in nl.neighbors(i) {
+                rho += mass[nl.index[p] as usize] * kernel.w(norm(&nl.displacement[p]));
+            }
+            rho
+        })
+        .collect()
+}
+
+/// Shepard-renormalised density (Eqs. 9–10): `ρ_i = Σ_j m_j W_ij / Σ_j V_j W_ij`, self term included,
+/// with `V_j` the particles' current volumes. Exact (ρ = m/V) for uniform particles, even at an edge.
+pub fn shepard_density(nl: &NeighborList, kernel: &dyn Kernel, mass: &[f64], volume: &[f64]) -> Vec<f64> {
+    (0..nl.len())
+        .map(|i| {
+            let w0 = kernel.w(0.0);
+            let (mut num, mut den) = (mass[i] * w0, volume[i] * w0);
+            for p in nl.neighbors(i) {
+                let j = nl.index[p] as usize;
+                let w = kernel.w(norm(&nl.displacement[p]));
+                num += mass[j] * w;
+                den += volume[j] * w;
+            }
+            num / den
+        })
+        .collect()
+}
+
+#[inline]
+pub fn norm(d: &[f64; 3]) -> f64 {
+    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+}
+
+/// Brookshaw pair weight without the property factor: `V_j W'(r)/r` (negative).
+#[inline]
+fn pair_weight(kernel: &dyn Kernel, volume_j: f64, r: f64) -> f64 {
+    volume_j * kernel.dw_dr(r) / r
+}
+
+/// Assemble Eq. 11, `(∇·α∇A)_i = Σ_j V_j (α_i+α_j) W'_ij/r_ij (A_i − A_j)`, as a CSR matrix.
+/// `alpha = None` means the unit property (α_i + α_j = 2).
+pub fn assemble_laplacian(
+    nl: &NeighborList,
+    kernel: &dyn Kernel,
+    volume: &[f64],
+    alpha: Option<&[f64]>,
+) -> CsrMatrix<f64> {
+    let n = nl.len();
+    let rows: Vec<(Vec<usize>, Vec<f64>)> = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let range = nl.neighbors(i);
+            let mut cols = Vec::with_capacity(range.len() + 1);
+            let mut vals = Vec::with_capacity(range.len() + 1);
+            let mut diag = 0.0;
+            let mut diag_pos = None;
+            for p in range {
+                let j = nl.index[p] as usize;
+                if diag_pos.is_none() && j > i {
+                    diag_pos = Some(cols.len());
+                    cols.push(i);
+                    vals.push(0.0);
+                }
+                let a = alpha.map_or(2.0, |a| a[i] + a[j]);
+                let w = a * pair_weight(kernel, volume[j], norm(&nl.displacement[p]));
+                cols.push(j);
+                vals.push(-w);
+                diag += w;
+            }
+            let k = diag_pos.unwrap_or_else(|| {
+                cols.push(i);
+                vals.push(0.0);
+                cols.len() - 1
+            });
+            vals[k] = diag;
+            (cols, vals)
+        })
+        .collect();
+    let mut offsets = Vec::with_capacity(n + 1);
+    offsets.push(0);
+    let nnz: usize = rows.iter().map(|r| r.0.len()).sum();
+    let mut cols = Vec::with_capacity(nnz);
+    let mut vals = Vec::with_capacity(nnz);
+    for (c, v) in rows {
+        cols.extend(c);
+        vals.extend(v);
+        offsets.push(cols.len());
+    }
+    CsrMatrix::try_from_csr_data(n, n, offsets, cols, vals).expect("rows are sorted and in range")
+}
+
+/// The interior stencil of the unit-property Laplacian on an infinite lattice: displacement
+/// `x_i − x_j` and weight `w_j = 2 V W'(r)/r` of every neighbour. Its symbol is
+/// `λ(k) = Σ_j w_j (1 − cos k·x_j)`, the exact eigenvalue of the periodic operator for mode k.
+#[derive(Clone, Debug)]
+pub struct Stencil {
+    pub offsets: Vec<[i64; 3]>,
+    pub displacement: Vec<[f64; 3]>,
+    pub weight: Vec<f64>,
+}
+
+impl Stencil {
+    pub fn lattice(kernel: &dyn Kernel, spacing: f64, dim: usize) -> Stencil {
+        let reach = (kernel.support_radius() / spacing).ceil() as i64;
+        let volume = spacing.powi(dim as i32);
+        let span = |a: usize| if a < dim { -reach..=reach } else { 0..=0 };
+        let mut s = Stencil {
+            offsets: vec![],
+            displacement: vec![],
+            weight: vec![],
+        };
+        for z in span(2) {
+            for y in span(1) {
+                for x in span(0) {
+                    let d = [x as f64 * spacing, y as f64 * spacing, z as f64 * spacing];
+                    let r = norm(&d);
+                    if r == 0.0 || r >= kernel.support_radius() {
+                        continue;
+                    }
+                    s.offsets.push([x, y, z]);
+                    s.displacement.push(d);
+                    s.weight.push(2.0 * pair_weight(kernel, volume, r));
+                }
+            }
+        }
+        s
+    }
+
+    /// `λ(k) = Σ_j w_j (1 − cos k·x_j)` (non-positive).
+    pub fn symbol(&self, k: [f64; 3]) -> f64 {
+        self.displacement
+            .iter()
+            .zip(&self.weight)
+            .map(|(d, w)| w * (1.0 - (k[0] * d[0] + k[1] * d[1] + k[2] * d[2]).cos()))
+            .sum()
+    }
+
+    pub fn len(&self) -> usize {
+        self.weight.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.weight.is_empty()
+    }
+}
+
+/// The unit-property Laplacian with a fast product. On a fully periodic 2D lattice the operator is
+/// translation invariant, so the product runs over the stencil row by row (contiguous, vectorisable)
+/// instead of through the CSR indices; `apply_csr` is the general path it is tested against.
+pub struct Laplacian {
+    pub matrix: CsrMatrix<f64>,
+    periodic_2d: Option<PeriodicStencil2d>,
+}
+
+struct PeriodicStencil2d {
+    nx: usize,
+    ny: usize,
+    center: f64,
+    /// (dx, dy, weight) with dx, dy already reduced modulo nx, ny.
+    terms: Vec<(usize, usize, f64)>,
+}
+
+impl Laplacian {
+    /// `stencil` is given for a fully periodic uniform 2D lattice of `counts`, enabling the fast path.
+    pub fn new(matrix: CsrMatrix<f64>, stencil: Option<(&Stencil, [usize; 2])>) -> Self {
+        let periodic_2d = stencil.map(|(s, [nx, ny])| PeriodicStencil2d {
+            nx,
+            ny,
+            center: s.weight.iter().sum(),
+            // (L A)_i = Σ w (A_i − A_j), x_j = x_i − d: neighbour index offset is −offset.
+            terms: s
+                .offsets
+                .iter()
+                .zip(&s.weight)
+                .map(|(o, &w)| {
+                    let dx = (-o[0]).rem_euclid(nx as i64) as usize;
+                    let dy = (-o[1]).rem_euclid(ny as i64) as usize;
+                    (dx, dy, -w)
+                })
+                .collect(),
+        });
+        Laplacian { matrix, periodic_2d }
+    }
+
+    pub fn len(&self) -> usize {
+        self.matrix.nrows()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// `y = L x`, by the fastest path available.
+    pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        match &self.periodic_2d {
+            Some(s) => s.apply(x, y),
+            None => self.apply_csr(x, y),
+        }
+    }
+
+    /// `y = L x` through the CSR matrix, rows in parallel.
+    pub fn apply_csr(&self, x: &[f64], y: &mut [f64]) {
+        let (offsets, cols, vals) = (
+            self.matrix.row_offsets(),
+            self.matrix.col_indices(),
+            self.matrix.values(),
+        );
+        const ROWS: usize = 512;
+        y.par_chunks_mut(ROWS).enumerate().for_each(|(b, chunk)| {
+            for (k, yi) in chunk.iter_mut().enumerate() {
+                let i = b * ROWS + k;
+                let mut s = 0.0;
+                for p in offsets[i]..offsets[i + 1] {
+                    s += vals[p] * x[cols[p]];
+                }
+                *yi = s;
+            }
+        });
+    }
+
+    /// The plain serial CSR loop: the baseline the benchmarks compare against.
+    pub fn apply_csr_serial(&self, x: &[f64], y: &mut [f64]) {
+        let (offsets, cols, vals) = (
+            self.matrix.row_offsets(),
+            self.matrix.col_indices(),
+            self.matrix.values(),
+        );
+        for (i, yi) in y.iter_mut().enumerate() {
+            let mut s = 0.0;
+            for p in offsets[i]..offsets[i + 1] {
+                s += vals[p] * x[cols[p]];
+            }
+            *yi = s;
+        }
+    }
+}
+
+impl PeriodicStencil2d {
+    fn apply(&self, x: &[f64], y: &mut [f64]) {
+        let nx = self.nx;
+        y.par_chunks_mut(nx).enumerate().for_each(|(iy, row)| {
+            let xrow = &x[iy * nx..(iy + 1) * nx];
+            for (r, &v) in row.iter_mut().zip(xrow) {
+                *r = self.center * v;
+            }
+            for &(dx, dy, w) in &self.terms {
+                let src = &x[((iy + dy) % self.ny) * nx..][..nx];
+                // Neighbour of column ix is column (ix + dx) mod nx: two contiguous pieces.
+                let (head, tail) = row.split_at_mut(nx - dx);
+                for (r, &v) in head.iter_mut().zip(&src[dx..]) {
+                    *r += w * v;
+                }
+                for (r, &v) in tail.iter_mut().zip(&src[..dx]) {
+                    *r += w * v;
+                }
+            }
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{Boundary, Lattice};
+    use crate::kernel::QuinticSpline;
+    use crate::neighbors::search;
+
+    fn periodic(n: usize, support: f64) -> (Lattice, Laplacian, Stencil) {
+        let lat = Lattice::new(vec![n, n], 1.0, vec![Boundary::Periodic; 2]);
+        let k = QuinticSpline::with_support(support, 2);
+        let pos = lat.positions();
+        let nl = search(&lat, &pos, k.support_radius());
+        let vol = vec![1.0; lat.len()];
+        let m = assemble_laplacian(&nl, &k, &vol, None);
+        let st = Stencil::lattice(&k, 1.0, 2);
+        let lap = Laplacian::new(m, Some((&st, [n, n])));
+        (lat, lap, st)
+    }
+
+    #[test]
+    fn zero_on_constants() {
+        for support in [3.1, 9.3] {
+            let (lat, lap, _) = periodic(40, support);
+            let x = vec![0.37; lat.len()];
+            let mut y = vec![1.0; lat.len()];
+            lap.apply_csr(&x, &mut y);
+            let diag = lap.matrix.get_entry(0, 0).unwrap().into_value().abs();
+            assert!(y.iter().all(|v| v.abs() < 1e-14 * diag), "support {support}");
+        }
+    }
+
+    #[test]
+    fn cosine_modes_are_eigenvectors_with_the_stencil_symbol() {
+        let n = 40;
+        let (lat, lap, _) = periodic(n, 3.1);
+        let kern = QuinticSpline::with_support(3.1, 2);
+        for (mx, my) in [(1, 0), (3, 2), (20, 20), (7, 13)] {
+            let k = [2.0 * std::f64::consts::PI * mx as f64 / n as f64, 2.0 * std::f64::consts::PI * my as f64 / n as f64];
+            // λ(k) summed directly over the stencil, independently of the assembly.
+            let mut lambda = 0.0;
+            for dy in -4i32..=4 {
+                for dx in -4i32..=4 {
+                    let r = ((dx * dx + dy * dy) as f64).sqrt();
+                    if r > 0.0 && r < 3.1 {
+                        let w = 2.0 * kern.dw_dr(r) / r;
+                        lambda += w * (1.0 - (k[0] * dx as f64 + k[1] * dy as f64).cos());
+                    }
+                }
+            }
+            let x: Vec<f64> = (0..lat.len()).map(|i| { let p = lat.position(i); (k[0] * p[0] + k[1] * p[1]).cos() }).collect();
+            let mut y = vec![0.0; x.len()];
+            lap.apply_csr(&x, &mut y);
+            for i in 0..x.len() {
+                assert!((y[i] - lambda * x[i]).abs() < 1e-12, "mode ({mx},{my}) particle {i}");
+            }
+        }
+    }
+
+    #[test]
+    fn reference_symbol_values() {
+        let st = Stencil::lattice(&QuinticSpline::with_support(3.1, 2), 1.0, 2);
+        assert_eq!(st.len(), 28);
+        let pi = std::f64::consts::PI;
+        assert!((st.symbol([pi, pi, 0.0]) + 3.610319).abs() < 1e-6, "{}", st.symbol([pi, pi, 0.0]));
+        let k = 0.05;
+        assert!((st.symbol([k, 0.0, 0.0]) / (-k * k) - 1.0).abs() < 1e-3);
+        assert!((st.symbol([k / 2f64.sqrt(), k / 2f64.sqrt(), 0.0]) / (-k * k) - 1.0).abs() < 1e-3);
+
+        let wide = Stencil::lattice(&QuinticSpline::new(3.1, 2), 1.0, 2);
+        assert_eq!(wide.len(), 276);
+        let mut min = 0.0f64;
+        let m = 200;
+        for a in 0..=m {
+            for b in 0..=a {
+                min = min.min(wide.symbol([pi * a as f64 / m as f64, pi * b as f64 / m as f64, 0.0]));
+            }
+        }
+        assert!((min + 0.402293).abs() < 2e-5, "wide minimum {min}");
+        assert!((wide.symbol([k, 0.0, 0.0]) / (-k * k) - 1.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn fast_periodic_product_equals_csr() {
+        for support in [3.1, 9.3] {
+            let (lat, lap, _) = periodic(30, support);
+            let x: Vec<f64> = (0..lat.len()).map(|i| ((i * 7919) % 1013) as f64 / 1013.0).collect();
+            let (mut a, mut b, mut c) = (vec![0.0; x.len()], vec![0.0; x.len()], vec![0.0; x.len()]);
+            lap.apply(&x, &mut a);
+            lap.apply_csr(&x, &mut b);
+            lap.apply_csr_serial(&x, &mut c);
+            for i in 0..x.len() {
+                assert!((a[i] - b[i]).abs() < 1e-13 && b[i] == c[i], "support {support}, i {i}");
+            }
+        }
+    }
+
+    #[test]
+    fn shepard_density_is_exact_at_edges_where_summation_is_not() {
+        let lat = Lattice::new(vec![20, 20], 1.0, vec![Boundary::FreeSurface; 2]);
+        let k = QuinticSpline::with_support(3.1, 2);
+        let pos = lat.positions();
+        let nl = search(&lat, &pos, k.support_radius());
+        let (m, v) = (vec![1.0; lat.len()], vec![1.0; lat.len()]);
+        let rho_s = shepard_density(&nl, &k, &m, &v);
+        let rho = summation_density(&nl, &k, &m);
+        assert!(rho_s.iter().all(|r| (r - 1.0).abs() < 1e-14));
+        let centre = 10 + 20 * 10;
+        let edge = 10;
+        let corner = 0;
+        assert!((rho[centre] - 1.0).abs() < 2e-4);
+        assert!(rho[edge] < 0.7 && rho[edge] > 0.4, "edge {}", rho[edge]);
+        assert!(rho[corner] < rho[edge]);
+    }
+}

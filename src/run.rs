@@ -1,0 +1,254 @@
+//! The driver: builds the scene, picks the time stepper, advances to every output time and writes
+//! the run directory (config.toml, timeseries.csv, VTK snapshots and their .pvd collection).
+
+use crate::bad_input;
+use crate::config::{SceneConfig, SchemeKind};
+use crate::diagnostics;
+use crate::error::{Error, Result};
+use crate::integrate::{self, explicit::Explicit, semi_implicit::SemiImplicit, TimeStepper};
+use crate::output::{write_atomic, write_vtu, CsvWriter, PvdCollection};
+use crate::scene::Scene;
+use crate::stability;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+pub const COLUMNS: [&str; 11] = [
+    "step", "t", "dt", "energy", "mass", "interface", "c_min", "c_max", "wall_s", "rejected", "solver_iterations",
+];
+
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// Output directory; `None` = `runs/<name>/` (a fresh name if that holds a run).
+    pub out: Option<PathBuf>,
+    /// Overwrite a directory that holds a run; run an explicit step above the stability limit.
+    pub force: bool,
+    pub quiet: bool,
+}
+
+#[derive(Clone, Debug)]
+pub struct RunSummary {
+    pub dir: PathBuf,
+    pub steps: u64,
+    pub rejected: u64,
+    pub t: f64,
+    pub wall_s: f64,
+    pub energy: f64,
+    pub c_min: f64,
+    pub c_max: f64,
+}
+
+/// A directory holds a run if it has a config.toml or timeseries.csv.
+fn holds_run(dir: &Path) -> bool {
+    dir.join("config.toml").exists() || dir.join("timeseries.csv").exists()
+}
+
+fn choose_dir(cfg: &SceneConfig, opts: &RunOptions) -> Result<PathBuf> {
+    match &opts.out {
+        Some(d) => {
+            if holds_run(d) && !opts.force {
+                return Err(bad_input!(
+                    "{} already holds a run; choose another --out, or pass --force to overwrite it",
+                    d.display()
+                ));
+            }
+            Ok(d.clone())
+        }
+        None => {
+            let base = PathBuf::from("runs").join(&cfg.name);
+            if !holds_run(&base) {
+                return Ok(base);
+            }
+            (2..)
+                .map(|k| PathBuf::from("runs").join(format!("{}-{k}", cfg.name)))
+                .find(|d| !holds_run(d))
+                .ok_or_else(|| bad_input!("no free run directory"))
+        }
+    }
+}
+
+/// Sorted output times: rows every `output.every`, snapshots at `vtk_every` multiples and `vtk_times`,
+/// both always at 0 and t_end. Each entry: (t, write a row, write a snapshot).
+pub fn output_schedule(cfg: &SceneConfig) -> Vec<(f64, bool, bool)> {
+    let t_end = cfg.time.t_end;
+    let mut events: Vec<(f64, bool, bool)> = vec![(0.0, true, true), (t_end, true, true)];
+    let grid = |every: f64| -> Vec<f64> {
+        let n = (t_end / every).floor() as u64;
+        (1..=n).map(|k| k as f64 * every).filter(|&t| t < t_end * (1.0 - 1e-12)).collect()
+    };
+    events.extend(grid(cfg.output.every.expect("filled")).into_iter().map(|t| (t, true, false)));
+    if let Some(v) = cfg.output.vtk_every {
+        events.extend(grid(v).into_iter().map(|t| (t, false, true)));
+    }
+    events.extend(cfg.output.vtk_times.iter().map(|&t| (t, false, true)));
+    events.sort_by(|a, b| a.0.partial_cmp(&b.0).expect("finite times"));
+    let mut merged: Vec<(f64, bool, bool)> = Vec::with_capacity(events.len());
+    for e in events {
+        match merged.last_mut() {
+            Some(last) if (e.0 - last.0).abs() <= 1e-9 * t_end.max(1.0) => {
+                last.1 |= e.1;
+                last.2 |= e.2;
+            }
+            _ => merged.push(e),
+        }
+    }
+    merged
+}
+
+/// The stepper the scene asks for.
+pub fn stepper<'a>(scene: &'a Scene, c: &[f64]) -> Result<Box<dyn TimeStepper + 'a>> {
+    let t = &scene.config.time;
+    Ok(match t.scheme {
+        SchemeKind::Explicit => Box::new(Explicit::new(scene, t.dt.expect("validated"))),
+        SchemeKind::SemiImplicit => Box::new(SemiImplicit::new(scene, c)?),
+    })
+}
+
+/// Run a scene to its end. Bad input is refused before anything is written.
+pub fn run(cfg: SceneConfig, opts: &RunOptions) -> Result<RunSummary> {
+    let wall = Instant::now();
+    let scene = Scene::build(cfg)?;
+    let mut c = scene.initial_field()?;
+    let cfg = &scene.config;
+    if cfg.time.scheme == SchemeKind::Explicit && !opts.force {
+        let limit = stability::explicit_limit(&scene);
+        let dt = cfg.time.dt.expect("validated");
+        if dt > limit {
+            return Err(bad_input!(
+                "key `time.dt` = {dt}: above the explicit stability limit {limit:.4} (from the operator's extreme eigenvalue and the largest f0''); lower it, use scheme = \"semi_implicit\", or pass --force"
+            ));
+        }
+    }
+    let mut stepper = stepper(&scene, &c)?;
+    let dir = choose_dir(cfg, opts)?;
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    for stale in ["error.txt"] {
+        let _ = std::fs::remove_file(dir.join(stale));
+    }
+    write_atomic(&dir.join("config.toml"), cfg.to_toml().as_bytes())?;
+    let result = advance(&scene, &mut *stepper, &mut c, &dir, opts, wall);
+    if let Err(e @ Error::Numerical { .. }) = &result {
+        let text = format!(
+            "{e}\n\nThe time series holds every row up to the last good output time and the last snapshot is good.\n\
+             Suggestion: a smaller time.dt (explicit), a tighter time.tol or larger time.stabilization (semi-implicit),\n\
+             or check the scene with `sphch check`.\n"
+        );
+        write_atomic(&dir.join("error.txt"), text.as_bytes())?;
+    }
+    result
+}
+
+fn advance(
+    scene: &Scene,
+    stepper: &mut dyn TimeStepper,
+    c: &mut [f64],
+    dir: &Path,
+    opts: &RunOptions,
+    wall: Instant,
+) -> Result<RunSummary> {
+    let cfg = &scene.config;
+    let n = scene.len();
+    let (mut lc, mut mu) = (vec![0.0; n], vec![0.0; n]);
+    let mut csv = CsvWriter::create(&dir.join("timeseries.csv"), &COLUMNS)?;
+    let mut pvd = PvdCollection::new(dir.join(format!("{}.pvd", cfg.name)));
+    let schedule = output_schedule(cfg);
+    let t_end = cfg.time.t_end;
+    let progress = Progress::new(opts.quiet, t_end, &stepper.describe());
+    let (mut rejected, mut iterations, mut last_dt) = (0u64, 0u64, 0.0);
+    let mut summary = RunSummary { dir: dir.to_path_buf(), steps: 0, rejected: 0, t: 0.0, wall_s: 0.0, energy: f64::NAN, c_min: 0.0, c_max: 0.0 };
+    for &(t_out, row, snapshot) in &schedule {
+        let eps = 1e-9 * t_out.max(1.0);
+        while stepper.time() < t_out - eps {
+            let r = stepper.step(c, t_out)?;
+            rejected += r.rejected;
+            iterations += r.solver_iterations;
+            last_dt = r.dt;
+            progress.tick(stepper.time(), r.dt, stepper.steps(), rejected);
+        }
+        let t = if t_out == t_end || (stepper.time() - t_out).abs() <= eps { t_out } else { stepper.time() };
+        let (c_min, c_max) = integrate::check_field(c, scene.free_energy.is_logarithmic(), stepper.steps(), t)?;
+        let energy = diagnostics::energy(scene, c, &mut lc);
+        if !energy.is_finite() {
+            return Err(Error::Numerical { step: stepper.steps(), t, cause: format!("the free energy is {energy}") });
+        }
+        summary = RunSummary { dir: dir.to_path_buf(), steps: stepper.steps(), rejected, t, wall_s: wall.elapsed().as_secs_f64(), energy, c_min, c_max };
+        if row {
+            csv.row(&[
+                stepper.steps() as f64,
+                t,
+                last_dt,
+                energy,
+                diagnostics::mass(scene, c),
+                diagnostics::interface_length(scene, c, cfg.output.interface_level),
+                c_min,
+                c_max,
+                summary.wall_s,
+                rejected as f64,
+                iterations as f64,
+            ])?;
+        }
+        if snapshot {
+            integrate::chemical_potential(scene, c, &mut lc, &mut mu);
+            let file = format!("{}_{:06}.vtu", cfg.name, pvd.entries().len());
+            write_vtu(&dir.join(&file), &scene.positions, &[("c", c), ("mu", &mu)])?;
+            pvd.add(t, &file)?;
+        }
+    }
+    progress.finish(&summary);
+    Ok(summary)
+}
+
+/// A progress bar on a terminal, plain log lines every ten seconds otherwise, nothing with --quiet.
+struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+    plain: bool,
+    start: Instant,
+    last_log: std::cell::Cell<f64>,
+    t_end: f64,
+}
+
+impl Progress {
+    fn new(quiet: bool, t_end: f64, what: &str) -> Progress {
+        let terminal = std::io::stderr().is_terminal();
+        let bar = (!quiet && terminal).then(|| {
+            let b = indicatif::ProgressBar::new(1000);
+            b.set_style(
+                indicatif::ProgressStyle::with_template("{bar:30} {percent:>3}% {msg} [{elapsed_precise}, ~{eta} left]")
+                    .expect("valid template"),
+            );
+            b
+        });
+        if !quiet {
+            eprintln!("sphch: {what}, to t = {t_end}");
+        }
+        Progress { bar, plain: !quiet && !terminal, start: Instant::now(), last_log: 0.0.into(), t_end }
+    }
+
+    fn tick(&self, t: f64, dt: f64, steps: u64, rejected: u64) {
+        if let Some(b) = &self.bar {
+            if steps % 64 == 0 || t >= self.t_end {
+                b.set_position((1000.0 * t / self.t_end) as u64);
+                b.set_message(format!("t = {t:.4e}  dt = {dt:.3e}  steps {steps}  rejected {rejected}"));
+            }
+        } else if self.plain && steps % 256 == 0 {
+            let w = self.start.elapsed().as_secs_f64();
+            if w - self.last_log.get() >= 10.0 {
+                self.last_log.set(w);
+                let left = if t > 0.0 { w * (self.t_end - t) / t } else { f64::NAN };
+                eprintln!("sphch: t = {t:.4e} of {}, dt = {dt:.3e}, steps {steps}, rejected {rejected}, ~{left:.0} s left", self.t_end);
+            }
+        }
+    }
+
+    fn finish(&self, s: &RunSummary) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+        if self.bar.is_some() || self.plain {
+            eprintln!(
+                "sphch: done, t = {} in {} steps ({} rejected), {:.2} s; E = {:.6}, c in [{:.5}, {:.5}]; output in {}",
+                s.t, s.steps, s.rejected, s.wall_s, s.energy, s.c_min, s.c_max, s.dir.display()
+            );
+        }
+    }
+}
