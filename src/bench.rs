@@ -36,7 +36,11 @@ fn scene(overrides: &[&str]) -> Result<Scene> {
 fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
         .unwrap_or_else(|| "unknown CPU".into());
     format!("{cpu}, {} threads (rayon)", rayon::current_num_threads())
 }
@@ -44,7 +48,11 @@ fn machine() -> String {
 pub fn run(quick: bool) -> Result<String> {
     let budget = if quick { 0.2 } else { 1.0 };
     let mut r = String::new();
-    let _ = writeln!(r, "# sphch bench\n\nMachine: {}. Build: release. Each figure is the median of 5 batches.\n", machine());
+    let _ = writeln!(
+        r,
+        "# sphch bench\n\nMachine: {}. Build: release. Each figure is the median of 5 batches.\n",
+        machine()
+    );
 
     let _ = writeln!(r, "## Neighbour search + assembly (default kernel, support 3.1)\n\n| particles | time (s) | neighbour pairs | memory of lists + CSR (MB) |\n|---|---|---|---|");
     let sizes: &[usize] = if quick { &[100, 300] } else { &[100, 1000] };
@@ -58,21 +66,39 @@ pub fn run(quick: bool) -> Result<String> {
     }
 
     let _ = writeln!(r, "\n## Laplacian product, 100×100 periodic\n\n| kernel | path | time (µs) | nonzeros/s | vs serial CSR |\n|---|---|---|---|---|");
-    for (label, key) in [("support 3.1", "kernel.support_radius=3.1"), ("wide, support 9.3", "kernel.smoothing_length=3.1")] {
+    for (label, key) in [
+        ("support 3.1", "kernel.support_radius=3.1"),
+        ("wide, support 9.3", "kernel.smoothing_length=3.1"),
+    ] {
         let s = scene(&[key])?;
-        let x: Vec<f64> = (0..s.len()).map(|i| ((i * 7919) % 1013) as f64 / 1013.0).collect();
+        let x: Vec<f64> = (0..s.len())
+            .map(|i| ((i * 7919) % 1013) as f64 / 1013.0)
+            .collect();
         let mut y = vec![0.0; s.len()];
         let nnz = s.laplacian.matrix.nnz() as f64;
         let serial = time_it(budget, || s.laplacian.apply_csr_serial(&x, &mut y));
         let csr = time_it(budget, || s.laplacian.apply_csr(&x, &mut y));
         let fast = time_it(budget, || s.laplacian.apply(&x, &mut y));
-        for (path, t) in [("serial CSR loop", serial), ("parallel CSR", csr), ("periodic stencil", fast)] {
-            let _ = writeln!(r, "| {label} | {path} | {:.1} | {:.2e} | {:.2}× |", t * 1e6, nnz / t, serial / t);
+        for (path, t) in [
+            ("serial CSR loop", serial),
+            ("parallel CSR", csr),
+            ("periodic stencil", fast),
+        ] {
+            let _ = writeln!(
+                r,
+                "| {label} | {path} | {:.1} | {:.2e} | {:.2}× |",
+                t * 1e6,
+                nnz / t,
+                serial / t
+            );
         }
     }
 
     let _ = writeln!(r, "\n## One step of the validation scene (100×100)\n\n| kernel | scheme | time per step (ms) |\n|---|---|---|");
-    for (label, key) in [("support 3.1", "kernel.support_radius=3.1"), ("wide, support 9.3", "kernel.smoothing_length=3.1")] {
+    for (label, key) in [
+        ("support 3.1", "kernel.support_radius=3.1"),
+        ("wide, support 9.3", "kernel.smoothing_length=3.1"),
+    ] {
         let s = scene(&[key])?;
         let c0 = s.initial_field()?;
         let mut c = c0.clone();
@@ -81,13 +107,23 @@ pub fn run(quick: bool) -> Result<String> {
             ex.step(&mut c, f64::INFINITY).expect("explicit step");
         });
         let _ = writeln!(r, "| {label} | explicit Euler | {:.3} |", t_ex * 1e3);
-        let imp = scene(&[key, "time.scheme=semi_implicit", "time.adaptive=false", "time.dt=1.0", "time.order=2"])?;
+        let imp = scene(&[
+            key,
+            "time.scheme=semi_implicit",
+            "time.adaptive=false",
+            "time.dt=1.0",
+            "time.order=2",
+        ])?;
         let mut c = c0.clone();
         let mut si = SemiImplicit::new(&imp, &c)?;
         let t_si = time_it(budget, || {
             si.step(&mut c, f64::INFINITY).expect("semi-implicit step");
         });
-        let _ = writeln!(r, "| {label} | semi-implicit SBDF2, FFT solve, fixed dt | {:.3} |", t_si * 1e3);
+        let _ = writeln!(
+            r,
+            "| {label} | semi-implicit SBDF2, FFT solve, fixed dt | {:.3} |",
+            t_si * 1e3
+        );
     }
     Ok(r)
 }

@@ -63,7 +63,8 @@ pub struct KernelConfig {
 impl KernelConfig {
     /// Support radius in units of spacing, whichever key was given.
     pub fn support_in_spacings(&self) -> f64 {
-        self.support_radius.unwrap_or_else(|| 3.0 * self.smoothing_length.unwrap_or(f64::NAN))
+        self.support_radius
+            .unwrap_or_else(|| 3.0 * self.smoothing_length.unwrap_or(f64::NAN))
     }
 }
 
@@ -237,10 +238,14 @@ fn default_max_iterations() -> usize {
 pub fn load(path: Option<&Path>, overrides: &[String]) -> Result<SceneConfig> {
     let (text, origin) = match path {
         Some(p) => (
-            std::fs::read_to_string(p).map_err(|e| bad_input!("cannot read scene file {}: {e}", p.display()))?,
+            std::fs::read_to_string(p)
+                .map_err(|e| bad_input!("cannot read scene file {}: {e}", p.display()))?,
             p.display().to_string(),
         ),
-        None => (VALIDATION_SCENE.to_string(), "embedded configs/validation.toml".to_string()),
+        None => (
+            VALIDATION_SCENE.to_string(),
+            "embedded configs/validation.toml".to_string(),
+        ),
     };
     let mut scene = parse(&text, &origin, overrides)?;
     // Relative initial-file paths are relative to the scene file.
@@ -260,9 +265,17 @@ pub fn parse(text: &str, origin: &str, overrides: &[String]) -> Result<SceneConf
     for o in overrides {
         apply_override(&mut doc, o)?;
     }
-    let origin = if overrides.is_empty() { origin.to_string() } else { format!("{origin} with --set overrides") };
+    let origin = if overrides.is_empty() {
+        origin.to_string()
+    } else {
+        format!("{origin} with --set overrides")
+    };
     // Deserialize from the original text when possible so errors carry line numbers.
-    let source = if overrides.is_empty() { text.to_string() } else { toml::to_string(&doc).expect("a table serialises") };
+    let source = if overrides.is_empty() {
+        text.to_string()
+    } else {
+        toml::to_string(&doc).expect("a table serialises")
+    };
     let de = toml::Deserializer::new(&source);
     let mut scene: SceneConfig = serde_path_to_error::deserialize(de).map_err(|e| {
         let key = e.path().to_string();
@@ -280,9 +293,9 @@ pub fn parse(text: &str, origin: &str, overrides: &[String]) -> Result<SceneConf
 
 /// `KEY=VALUE` with a dotted key; VALUE is a TOML value, a bare word is taken as a string.
 fn apply_override(doc: &mut toml::Table, assignment: &str) -> Result<()> {
-    let (key, raw) = assignment
-        .split_once('=')
-        .ok_or_else(|| bad_input!("--set {assignment}: expected KEY=VALUE, for example domain.particles=[50,50]"))?;
+    let (key, raw) = assignment.split_once('=').ok_or_else(|| {
+        bad_input!("--set {assignment}: expected KEY=VALUE, for example domain.particles=[50,50]")
+    })?;
     let key = key.trim();
     let raw = raw.trim();
     let value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
@@ -291,11 +304,15 @@ fn apply_override(doc: &mut toml::Table, assignment: &str) -> Result<()> {
     };
     let parts: Vec<&str> = key.split('.').collect();
     if parts.iter().any(|p| p.is_empty()) {
-        return Err(bad_input!("--set {assignment}: `{key}` is not a dotted key like time.dt"));
+        return Err(bad_input!(
+            "--set {assignment}: `{key}` is not a dotted key like time.dt"
+        ));
     }
     let mut table = doc;
     for p in &parts[..parts.len() - 1] {
-        let entry = table.entry(p.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        let entry = table
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
         table = entry
             .as_table_mut()
             .ok_or_else(|| bad_input!("--set {assignment}: `{p}` is a value, not a table"))?;
@@ -335,7 +352,9 @@ fn positive(value: f64, key: &str) -> Result<f64> {
 
 fn forbid(value: Option<impl std::fmt::Debug>, key: &str, context: &str) -> Result<()> {
     match value {
-        Some(v) => Err(bad_input!("key `{key}` = {v:?} is not used {context}; remove it")),
+        Some(v) => Err(bad_input!(
+            "key `{key}` = {v:?} is not used {context}; remove it"
+        )),
         None => Ok(()),
     }
 }
@@ -358,16 +377,31 @@ impl SceneConfig {
     /// Every check that can be made without building the scene.
     pub fn validate(&self) -> Result<()> {
         if self.name.is_empty() || self.name.contains(['/', '\\']) {
-            return Err(bad_input!("key `name` = {:?}: must be a non-empty file name (no slashes)", self.name));
+            return Err(bad_input!(
+                "key `name` = {:?}: must be a non-empty file name (no slashes)",
+                self.name
+            ));
         }
         let d = &self.domain;
         match d.particles.len() {
             2 => {}
-            3 => return Err(bad_input!("key `domain.particles` = {:?}: 3D scenes are not supported yet; give [nx, ny]", d.particles)),
-            n => return Err(bad_input!("key `domain.particles` has {n} entries; give [nx, ny]")),
+            3 => {
+                return Err(bad_input!(
+                    "key `domain.particles` = {:?}: 3D scenes are not supported yet; give [nx, ny]",
+                    d.particles
+                ))
+            }
+            n => {
+                return Err(bad_input!(
+                    "key `domain.particles` has {n} entries; give [nx, ny]"
+                ))
+            }
         }
         if d.particles.iter().any(|&n| n < 2) {
-            return Err(bad_input!("key `domain.particles` = {:?}: every entry must be at least 2", d.particles));
+            return Err(bad_input!(
+                "key `domain.particles` = {:?}: every entry must be at least 2",
+                d.particles
+            ));
         }
         if d.boundary.len() != d.particles.len() {
             return Err(bad_input!(
@@ -405,7 +439,11 @@ impl SceneConfig {
         }
         // Refuse sizes that cannot fit before anything is allocated.
         let n: f64 = d.particles.iter().map(|&n| n as f64).product();
-        let bytes = crate::scene::memory_estimate(n, self.neighbours_estimate(), self.time.scheme != SchemeKind::Explicit);
+        let bytes = crate::scene::memory_estimate(
+            n,
+            self.neighbours_estimate(),
+            self.time.scheme != SchemeKind::Explicit,
+        );
         if bytes > 16e9 {
             return Err(bad_input!(
                 "key `domain.particles` = {:?}: needs about {:.1} GB, more than the 16 GB this build allows",
@@ -424,7 +462,11 @@ impl SceneConfig {
                 finite(require(m.omega, "model.omega", &c)?, "model.omega")?;
                 positive(require(m.kbt, "model.kbt", &c)?, "model.kbt")?;
                 forbid(m.n1.or(m.n2).or(m.chi), "model.n1/n2/chi", &c)?;
-                forbid(m.rho_s.or(m.c_alpha).or(m.c_beta), "model.rho_s/c_alpha/c_beta", &c)?;
+                forbid(
+                    m.rho_s.or(m.c_alpha).or(m.c_beta),
+                    "model.rho_s/c_alpha/c_beta",
+                    &c,
+                )?;
             }
             FreeEnergyKind::FloryHuggins => {
                 let c = ctx("flory_huggins");
@@ -433,7 +475,11 @@ impl SceneConfig {
                 positive(require(m.n2, "model.n2", &c)?, "model.n2")?;
                 finite(require(m.chi, "model.chi", &c)?, "model.chi")?;
                 forbid(m.omega, "model.omega", &c)?;
-                forbid(m.rho_s.or(m.c_alpha).or(m.c_beta), "model.rho_s/c_alpha/c_beta", &c)?;
+                forbid(
+                    m.rho_s.or(m.c_alpha).or(m.c_beta),
+                    "model.rho_s/c_alpha/c_beta",
+                    &c,
+                )?;
             }
             FreeEnergyKind::DoubleWell => {
                 let c = ctx("double_well");
@@ -441,9 +487,15 @@ impl SceneConfig {
                 let a = finite(require(m.c_alpha, "model.c_alpha", &c)?, "model.c_alpha")?;
                 let b = finite(require(m.c_beta, "model.c_beta", &c)?, "model.c_beta")?;
                 if a >= b {
-                    return Err(bad_input!("keys `model.c_alpha` = {a}, `model.c_beta` = {b}: need c_alpha < c_beta"));
+                    return Err(bad_input!(
+                        "keys `model.c_alpha` = {a}, `model.c_beta` = {b}: need c_alpha < c_beta"
+                    ));
                 }
-                forbid(m.omega.or(m.kbt).or(m.n1).or(m.n2).or(m.chi), "model.omega/kbt/n1/n2/chi", &c)?;
+                forbid(
+                    m.omega.or(m.kbt).or(m.n1).or(m.n2).or(m.chi),
+                    "model.omega/kbt/n1/n2/chi",
+                    &c,
+                )?;
             }
         }
         let log = m.free_energy != FreeEnergyKind::DoubleWell;
@@ -453,12 +505,17 @@ impl SceneConfig {
             InitialKind::UniformNoise => {
                 let ctx = "for initial.kind = \"uniform_noise\"";
                 let c0 = finite(require(i.c0, "initial.c0", ctx)?, "initial.c0")?;
-                let amp = finite(require(i.amplitude, "initial.amplitude", ctx)?, "initial.amplitude")?;
+                let amp = finite(
+                    require(i.amplitude, "initial.amplitude", ctx)?,
+                    "initial.amplitude",
+                )?;
                 if amp < 0.0 {
                     return Err(bad_input!("key `initial.amplitude` = {amp}: must be >= 0"));
                 }
                 if log && !(c0 > 0.0 && c0 < 1.0) {
-                    return Err(bad_input!("key `initial.c0` = {c0}: must lie in (0, 1) for a logarithmic free energy"));
+                    return Err(bad_input!(
+                        "key `initial.c0` = {c0}: must lie in (0, 1) for a logarithmic free energy"
+                    ));
                 }
                 if log && !(c0 - amp > 0.0 && c0 + amp < 1.0) {
                     return Err(bad_input!(
@@ -472,7 +529,9 @@ impl SceneConfig {
             InitialKind::File => {
                 let ctx = "for initial.kind = \"file\"";
                 if i.path.is_none() {
-                    return Err(bad_input!("key `initial.path` is required {ctx} (a CSV with header x,y,c)"));
+                    return Err(bad_input!(
+                        "key `initial.path` is required {ctx} (a CSV with header x,y,c)"
+                    ));
                 }
                 forbid(i.c0.or(i.amplitude), "initial.c0/amplitude", ctx)?;
                 forbid(i.seed, "initial.seed", ctx)?;
@@ -491,7 +550,10 @@ impl SceneConfig {
                     return Err(bad_input!("key `time.adaptive` = true: the explicit scheme runs with a fixed time.dt; use scheme = \"semi_implicit\" for adaptive steps"));
                 }
                 if t.t_end / dt > 1e12 {
-                    return Err(bad_input!("keys `time.t_end` / `time.dt` = {:.3e} steps: too many", t.t_end / dt));
+                    return Err(bad_input!(
+                        "keys `time.t_end` / `time.dt` = {:.3e} steps: too many",
+                        t.t_end / dt
+                    ));
                 }
             }
             SchemeKind::SemiImplicit => {
@@ -499,13 +561,19 @@ impl SceneConfig {
                     return Err(bad_input!("key `time.order` = {}: must be 1 or 2", t.order));
                 }
                 if !t.adaptive && t.dt.is_none() {
-                    return Err(bad_input!("key `time.dt` is required for a semi-implicit run with adaptive = false"));
+                    return Err(bad_input!(
+                        "key `time.dt` is required for a semi-implicit run with adaptive = false"
+                    ));
                 }
                 if t.adaptive {
                     positive(t.tol, "time.tol")?;
                     positive(t.dt_min, "time.dt_min")?;
                     if !(t.dt_max > t.dt_min) || t.dt_max.is_nan() {
-                        return Err(bad_input!("key `time.dt_max` = {}: must exceed time.dt_min = {}", t.dt_max, t.dt_min));
+                        return Err(bad_input!(
+                            "key `time.dt_max` = {}: must exceed time.dt_min = {}",
+                            t.dt_max,
+                            t.dt_min
+                        ));
                     }
                     if let Some(d) = t.dt_initial {
                         positive(d, "time.dt_initial")?;
@@ -524,7 +592,11 @@ impl SceneConfig {
         if s.max_iterations == 0 {
             return Err(bad_input!("key `solver.max_iterations` must be >= 1"));
         }
-        let periodic = self.domain.boundary.iter().all(|b| *b == BoundaryKind::Periodic);
+        let periodic = self
+            .domain
+            .boundary
+            .iter()
+            .all(|b| *b == BoundaryKind::Periodic);
         if s.kind == SolverKind::Fft && !periodic {
             return Err(bad_input!("key `solver.kind` = \"fft\" needs a fully periodic domain; use \"direct\" or \"cg\""));
         }
@@ -549,7 +621,9 @@ impl SceneConfig {
             for (key, v) in keys {
                 let steps = v / dt;
                 if (steps - steps.round()).abs() > 1e-6 * steps.max(1.0) {
-                    return Err(bad_input!("key `{key}` = {v}: the explicit scheme needs a multiple of time.dt = {dt}"));
+                    return Err(bad_input!(
+                        "key `{key}` = {v}: the explicit scheme needs a multiple of time.dt = {dt}"
+                    ));
                 }
             }
         }
@@ -594,7 +668,11 @@ mod tests {
         let s = parse(
             VALIDATION_SCENE,
             "v",
-            &["domain.particles=[50,50]".into(), "kernel.smoothing_length=2.0".into(), "name=small".into()],
+            &[
+                "domain.particles=[50,50]".into(),
+                "kernel.smoothing_length=2.0".into(),
+                "name=small".into(),
+            ],
         )
         .unwrap();
         assert_eq!(s.domain.particles, vec![50, 50]);

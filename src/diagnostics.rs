@@ -25,5 +25,12 @@ pub fn mass(scene: &Scene, c: &[f64]) -> f64 {
 /// Length of the `level` iso-line of c (2D scenes).
 pub fn interface_length(scene: &Scene, c: &[f64], level: f64) -> f64 {
     let l = &scene.lattice;
-    contour_length(c, l.counts[0], l.counts[1], l.spacing, [l.is_periodic(0), l.is_periodic(1)], level)
+    contour_length(
+        c,
+        l.counts[0],
+        l.counts[1],
+        l.spacing,
+        [l.is_periodic(0), l.is_periodic(1)],
+        level,
+    )
 }

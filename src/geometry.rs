@@ -20,7 +20,11 @@ impl Lattice {
     pub fn new(counts: Vec<usize>, spacing: f64, boundary: Vec<Boundary>) -> Self {
         assert_eq!(counts.len(), boundary.len());
         assert!((1..=3).contains(&counts.len()));
-        Lattice { counts, spacing, boundary }
+        Lattice {
+            counts,
+            spacing,
+            boundary,
+        }
     }
 
     pub fn dim(&self) -> usize {
@@ -97,7 +101,11 @@ mod tests {
 
     #[test]
     fn positions_and_minimum_image() {
-        let lat = Lattice::new(vec![4, 3], 2.0, vec![Boundary::Periodic, Boundary::FreeSurface]);
+        let lat = Lattice::new(
+            vec![4, 3],
+            2.0,
+            vec![Boundary::Periodic, Boundary::FreeSurface],
+        );
         assert_eq!(lat.len(), 12);
         assert_eq!(lat.position(0), [1.0, 1.0, 0.0]);
         assert_eq!(lat.position(5), [3.0, 3.0, 0.0]);

@@ -108,7 +108,11 @@ mod tests {
             let r = i as f64 * 0.0103;
             let fd = (k.w(r + eps) - k.w(r - eps)) / (2.0 * eps);
             let scale = k.dw_dr(1.0).abs();
-            assert!((fd - k.dw_dr(r)).abs() < 1e-7 * scale, "r={r}: {fd} vs {}", k.dw_dr(r));
+            assert!(
+                (fd - k.dw_dr(r)).abs() < 1e-7 * scale,
+                "r={r}: {fd} vs {}",
+                k.dw_dr(r)
+            );
         }
     }
 

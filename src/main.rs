@@ -6,7 +6,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "sphch", version, about = "Cahn–Hilliard phase decomposition on SPH particles")]
+#[command(
+    name = "sphch",
+    version,
+    about = "Cahn–Hilliard phase decomposition on SPH particles"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -48,7 +52,13 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Run { config, out, set, force, quiet } => config::load(config.as_deref(), &set)
+        Command::Run {
+            config,
+            out,
+            set,
+            force,
+            quiet,
+        } => config::load(config.as_deref(), &set)
             .and_then(|cfg| run::run(cfg, &run::RunOptions { out, force, quiet }))
             .map(|s| {
                 if quiet {

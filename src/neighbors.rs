@@ -40,11 +40,14 @@ pub fn search(lattice: &Lattice, positions: &[[f64; 3]], radius: f64) -> Neighbo
     for a in 0..dim {
         ncell[a] = ((lattice.box_length(a) / radius).floor() as usize).max(1);
     }
-    let cell_size: Vec<f64> = (0..dim).map(|a| lattice.box_length(a) / ncell[a] as f64).collect();
+    let cell_size: Vec<f64> = (0..dim)
+        .map(|a| lattice.box_length(a) / ncell[a] as f64)
+        .collect();
     let cell_of = |x: &[f64; 3]| -> [usize; 3] {
         let mut c = [0usize; 3];
         for a in 0..dim {
-            c[a] = ((x[a] / cell_size[a]).floor() as isize).clamp(0, ncell[a] as isize - 1) as usize;
+            c[a] =
+                ((x[a] / cell_size[a]).floor() as isize).clamp(0, ncell[a] as isize - 1) as usize;
         }
         c
     };
@@ -164,9 +167,22 @@ mod tests {
     fn matches_brute_force_periodic_and_free() {
         for (counts, bnd) in [
             (vec![17, 13], vec![Boundary::Periodic, Boundary::Periodic]),
-            (vec![17, 13], vec![Boundary::Periodic, Boundary::FreeSurface]),
-            (vec![9, 8], vec![Boundary::FreeSurface, Boundary::FreeSurface]),
-            (vec![7, 8, 9], vec![Boundary::Periodic, Boundary::FreeSurface, Boundary::Periodic]),
+            (
+                vec![17, 13],
+                vec![Boundary::Periodic, Boundary::FreeSurface],
+            ),
+            (
+                vec![9, 8],
+                vec![Boundary::FreeSurface, Boundary::FreeSurface],
+            ),
+            (
+                vec![7, 8, 9],
+                vec![
+                    Boundary::Periodic,
+                    Boundary::FreeSurface,
+                    Boundary::Periodic,
+                ],
+            ),
         ] {
             let lat = Lattice::new(counts, 1.0, bnd);
             let pos = lat.positions();

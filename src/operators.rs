@@ -22,7 +22,12 @@ pub fn summation_density(nl: &NeighborList, kernel: &dyn Kernel, mass: &[f64]) -
 
 /// Shepard-renormalised density (Eqs. 9–10): `ρ_i = Σ_j m_j W_ij / Σ_j V_j W_ij`, self term included,
 /// with `V_j` the particles' current volumes. Exact (ρ = m/V) for uniform particles, even at an edge.
-pub fn shepard_density(nl: &NeighborList, kernel: &dyn Kernel, mass: &[f64], volume: &[f64]) -> Vec<f64> {
+pub fn shepard_density(
+    nl: &NeighborList,
+    kernel: &dyn Kernel,
+    mass: &[f64],
+    volume: &[f64],
+) -> Vec<f64> {
     (0..nl.len())
         .map(|i| {
             let w0 = kernel.w(0.0);
@@ -191,7 +196,10 @@ impl Laplacian {
                 })
                 .collect(),
         });
-        Laplacian { matrix, periodic_2d }
+        Laplacian {
+            matrix,
+            periodic_2d,
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -297,7 +305,10 @@ mod tests {
             let mut y = vec![1.0; lat.len()];
             lap.apply_csr(&x, &mut y);
             let diag = lap.matrix.get_entry(0, 0).unwrap().into_value().abs();
-            assert!(y.iter().all(|v| v.abs() < 1e-14 * diag), "support {support}");
+            assert!(
+                y.iter().all(|v| v.abs() < 1e-14 * diag),
+                "support {support}"
+            );
         }
     }
 
@@ -307,7 +318,10 @@ mod tests {
         let (lat, lap, _) = periodic(n, 3.1);
         let kern = QuinticSpline::with_support(3.1, 2);
         for (mx, my) in [(1, 0), (3, 2), (20, 20), (7, 13)] {
-            let k = [2.0 * std::f64::consts::PI * mx as f64 / n as f64, 2.0 * std::f64::consts::PI * my as f64 / n as f64];
+            let k = [
+                2.0 * std::f64::consts::PI * mx as f64 / n as f64,
+                2.0 * std::f64::consts::PI * my as f64 / n as f64,
+            ];
             // λ(k) summed directly over the stencil, independently of the assembly.
             let mut lambda = 0.0;
             for dy in -4i32..=4 {
@@ -319,11 +333,19 @@ mod tests {
                     }
                 }
             }
-            let x: Vec<f64> = (0..lat.len()).map(|i| { let p = lat.position(i); (k[0] * p[0] + k[1] * p[1]).cos() }).collect();
+            let x: Vec<f64> = (0..lat.len())
+                .map(|i| {
+                    let p = lat.position(i);
+                    (k[0] * p[0] + k[1] * p[1]).cos()
+                })
+                .collect();
             let mut y = vec![0.0; x.len()];
             lap.apply_csr(&x, &mut y);
             for i in 0..x.len() {
-                assert!((y[i] - lambda * x[i]).abs() < 1e-12, "mode ({mx},{my}) particle {i}");
+                assert!(
+                    (y[i] - lambda * x[i]).abs() < 1e-12,
+                    "mode ({mx},{my}) particle {i}"
+                );
             }
         }
     }
@@ -333,7 +355,11 @@ mod tests {
         let st = Stencil::lattice(&QuinticSpline::with_support(3.1, 2), 1.0, 2);
         assert_eq!(st.len(), 28);
         let pi = std::f64::consts::PI;
-        assert!((st.symbol([pi, pi, 0.0]) + 3.610319).abs() < 1e-6, "{}", st.symbol([pi, pi, 0.0]));
+        assert!(
+            (st.symbol([pi, pi, 0.0]) + 3.610319).abs() < 1e-6,
+            "{}",
+            st.symbol([pi, pi, 0.0])
+        );
         let k = 0.05;
         assert!((st.symbol([k, 0.0, 0.0]) / (-k * k) - 1.0).abs() < 1e-3);
         assert!((st.symbol([k / 2f64.sqrt(), k / 2f64.sqrt(), 0.0]) / (-k * k) - 1.0).abs() < 1e-3);
@@ -344,25 +370,49 @@ mod tests {
         let m = 200;
         for a in 0..=m {
             for b in 0..=a {
-                min = min.min(wide.symbol([pi * a as f64 / m as f64, pi * b as f64 / m as f64, 0.0]));
+                min =
+                    min.min(wide.symbol([pi * a as f64 / m as f64, pi * b as f64 / m as f64, 0.0]));
             }
         }
         assert!((min + 0.402293).abs() < 2e-5, "wide minimum {min}");
-        assert!((wide.symbol([k, 0.0, 0.0]) / (-k * k) - 1.0).abs() < 1e-3);
+        // The wide kernel's O((k h)²) correction is larger: h = 3.1 gives about 1 % at k = 0.05.
+        let ratio = wide.symbol([k, 0.0, 0.0]) / (-k * k);
+        assert!((ratio - 1.0).abs() < 2e-2, "wide ratio {ratio}");
     }
 
     #[test]
     fn fast_periodic_product_equals_csr() {
         for support in [3.1, 9.3] {
             let (lat, lap, _) = periodic(30, support);
-            let x: Vec<f64> = (0..lat.len()).map(|i| ((i * 7919) % 1013) as f64 / 1013.0).collect();
-            let (mut a, mut b, mut c) = (vec![0.0; x.len()], vec![0.0; x.len()], vec![0.0; x.len()]);
+            let x: Vec<f64> = (0..lat.len())
+                .map(|i| ((i * 7919) % 1013) as f64 / 1013.0)
+                .collect();
+            let (mut a, mut b, mut c) =
+                (vec![0.0; x.len()], vec![0.0; x.len()], vec![0.0; x.len()]);
             lap.apply(&x, &mut a);
             lap.apply_csr(&x, &mut b);
             lap.apply_csr_serial(&x, &mut c);
             for i in 0..x.len() {
-                assert!((a[i] - b[i]).abs() < 1e-13 && b[i] == c[i], "support {support}, i {i}");
+                assert!(
+                    (a[i] - b[i]).abs() < 1e-13 && b[i] == c[i],
+                    "support {support}, i {i}"
+                );
             }
+        }
+    }
+
+    #[test]
+    fn lattice_partition_of_unity() {
+        for (support, expected) in [(3.1, 1.0000997), (9.3, 0.9999998)] {
+            let k = QuinticSpline::with_support(support, 2);
+            let lat = Lattice::new(vec![30, 30], 1.0, vec![Boundary::Periodic; 2]);
+            let pos = lat.positions();
+            let nl = search(&lat, &pos, k.support_radius());
+            let sum = summation_density(&nl, &k, &vec![1.0; lat.len()])[0];
+            assert!(
+                (sum - expected).abs() < 1e-7,
+                "support {support}: Σ V W = {sum}"
+            );
         }
     }
 
@@ -380,7 +430,8 @@ mod tests {
         let edge = 10;
         let corner = 0;
         assert!((rho[centre] - 1.0).abs() < 2e-4);
-        assert!(rho[edge] < 0.7 && rho[edge] > 0.4, "edge {}", rho[edge]);
+        // The edge particle keeps its own row and half the plane; the corner a quarter.
+        assert!(rho[edge] < 0.8 && rho[edge] > 0.5, "edge {}", rho[edge]);
         assert!(rho[corner] < rho[edge]);
     }
 }

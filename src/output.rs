@@ -113,7 +113,10 @@ pub fn write_vtu(
             return Err(invalid(path, "point data array with empty name"));
         }
         if point_data[..i].iter().any(|(other, _)| other == name) {
-            return Err(invalid(path, format!("duplicate point data array '{name}'")));
+            return Err(invalid(
+                path,
+                format!("duplicate point data array '{name}'"),
+            ));
         }
     }
 
@@ -229,7 +232,9 @@ pub fn read_vtu(path: &Path) -> Result<(Vec<[f64; 3]>, Vec<(String, Vec<f64>)>),
             idx += 1;
         }
         if k > 0 && idx != arrays.len() {
-            return Err(vtk_err(format!("piece {k} has a different set of point arrays")));
+            return Err(vtk_err(format!(
+                "piece {k} has a different set of point arrays"
+            )));
         }
     }
     Ok((points, arrays))
@@ -338,7 +343,10 @@ impl PvdCollection {
     /// On error the entry is not kept.
     pub fn add(&mut self, time: f64, relative_file: &str) -> Result<(), OutputError> {
         if !time.is_finite() {
-            return Err(invalid(&self.path, format!("non-finite snapshot time {time}")));
+            return Err(invalid(
+                &self.path,
+                format!("non-finite snapshot time {time}"),
+            ));
         }
         if relative_file.is_empty() {
             return Err(invalid(&self.path, "empty snapshot file name"));
@@ -389,9 +397,8 @@ impl PvdCollection {
                 .find('>')
                 .ok_or_else(|| invalid(path, "unterminated <DataSet> element"))?;
             let body = after[..end].trim_end().trim_end_matches('/');
-            let attrs = parse_attributes(body).ok_or_else(|| {
-                invalid(path, format!("cannot parse <DataSet{}>", &after[..end]))
-            })?;
+            let attrs = parse_attributes(body)
+                .ok_or_else(|| invalid(path, format!("cannot parse <DataSet{}>", &after[..end])))?;
             let get = |key: &str| {
                 attrs
                     .iter()
@@ -485,7 +492,8 @@ impl CsvWriter {
             .open(path)
             .map_err(|e| io_err(path, e))?;
         let mut text = String::new();
-        file.read_to_string(&mut text).map_err(|e| io_err(path, e))?;
+        file.read_to_string(&mut text)
+            .map_err(|e| io_err(path, e))?;
         if text.is_empty() {
             file.write_all(format!("{header}\n").as_bytes())
                 .map_err(|e| io_err(path, e))?;
@@ -524,7 +532,11 @@ impl CsvWriter {
         if values.len() != self.ncols {
             return Err(invalid(
                 &self.path,
-                format!("CSV row has {} values, expected {}", values.len(), self.ncols),
+                format!(
+                    "CSV row has {} values, expected {}",
+                    values.len(),
+                    self.ncols
+                ),
             ));
         }
         let mut line = values
@@ -652,7 +664,10 @@ mod tests {
         let (p, a) = read_vtu(&path).unwrap();
         assert_eq!(p.len(), 3);
         assert_eq!(a, vec![("phi".to_string(), vec![2.0; 3])]);
-        let names: Vec<_> = fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+        let names: Vec<_> = fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
         assert_eq!(names, vec![std::ffi::OsString::from("a.vtu")]);
     }
 
@@ -675,7 +690,10 @@ mod tests {
         let path = dir.path().join("e.vtu");
         write_vtu(&path, &[], &[("c", &[])]).unwrap();
         let text = fs::read_to_string(&path).unwrap();
-        assert!(text.contains("<Piece NumberOfPoints=\"0\" NumberOfCells=\"0\">"), "{text}");
+        assert!(
+            text.contains("<Piece NumberOfPoints=\"0\" NumberOfCells=\"0\">"),
+            "{text}"
+        );
         let (p, a) = read_vtu(&path).unwrap();
         assert!(p.is_empty());
         assert_eq!(a.len(), 1);
@@ -738,9 +756,15 @@ mod tests {
             &[(1e-3, "a.vtu".to_string()), (2.0, "b.vtu".to_string())]
         );
         fs::write(&path, "<Collection><DataSet file=\"a.vtu\"/></Collection>").unwrap();
-        assert!(matches!(PvdCollection::load(&path), Err(OutputError::Invalid { .. })));
-        fs::write(&path, "<Collection><DataSet timestep=\"x\" file=\"a.vtu\"/></Collection>")
-            .unwrap();
+        assert!(matches!(
+            PvdCollection::load(&path),
+            Err(OutputError::Invalid { .. })
+        ));
+        fs::write(
+            &path,
+            "<Collection><DataSet timestep=\"x\" file=\"a.vtu\"/></Collection>",
+        )
+        .unwrap();
         assert!(PvdCollection::load(&path).is_err());
         assert!(matches!(
             PvdCollection::load(&dir.path().join("missing.pvd")),
@@ -756,7 +780,10 @@ mod tests {
         write_atomic(&path, b"world!").unwrap();
         assert_eq!(fs::read(&path).unwrap(), b"world!");
         assert!(!dir.path().join("f.txt.tmp").exists());
-        let names: Vec<_> = fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+        let names: Vec<_> = fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
         assert_eq!(names.len(), 1);
         // Failure (missing directory) reports the path and leaves nothing.
         let bad = dir.path().join("nope").join("g.txt");
@@ -792,7 +819,10 @@ mod tests {
             w.row(r).unwrap();
         }
         let text = fs::read_to_string(&path).unwrap();
-        assert!(text.starts_with("step,time,mass,energy\n0,0,1,-0\n10,"), "{text}");
+        assert!(
+            text.starts_with("step,time,mass,energy\n0,0,1,-0\n10,"),
+            "{text}"
+        );
         let (h, got) = parse_csv(&path);
         assert_eq!(h, cols);
         assert_eq!(got.len(), rows.len());
@@ -802,7 +832,10 @@ mod tests {
             }
         }
         // Wrong length: error, nothing written.
-        assert!(matches!(w.row(&[1.0, 2.0]), Err(OutputError::Invalid { .. })));
+        assert!(matches!(
+            w.row(&[1.0, 2.0]),
+            Err(OutputError::Invalid { .. })
+        ));
         assert!(w.row(&[1.0; 5]).is_err());
         assert_eq!(parse_csv(&path).1.len(), rows.len());
         drop(w);

@@ -14,7 +14,17 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 pub const COLUMNS: [&str; 11] = [
-    "step", "t", "dt", "energy", "mass", "interface", "c_min", "c_max", "wall_s", "rejected", "solver_iterations",
+    "step",
+    "t",
+    "dt",
+    "energy",
+    "mass",
+    "interface",
+    "c_min",
+    "c_max",
+    "wall_s",
+    "rejected",
+    "solver_iterations",
 ];
 
 #[derive(Clone, Debug, Default)]
@@ -74,9 +84,16 @@ pub fn output_schedule(cfg: &SceneConfig) -> Vec<(f64, bool, bool)> {
     let mut events: Vec<(f64, bool, bool)> = vec![(0.0, true, true), (t_end, true, true)];
     let grid = |every: f64| -> Vec<f64> {
         let n = (t_end / every).floor() as u64;
-        (1..=n).map(|k| k as f64 * every).filter(|&t| t < t_end * (1.0 - 1e-12)).collect()
+        (1..=n)
+            .map(|k| k as f64 * every)
+            .filter(|&t| t < t_end * (1.0 - 1e-12))
+            .collect()
     };
-    events.extend(grid(cfg.output.every.expect("filled")).into_iter().map(|t| (t, true, false)));
+    events.extend(
+        grid(cfg.output.every.expect("filled"))
+            .into_iter()
+            .map(|t| (t, true, false)),
+    );
     if let Some(v) = cfg.output.vtk_every {
         events.extend(grid(v).into_iter().map(|t| (t, false, true)));
     }
@@ -155,7 +172,16 @@ fn advance(
     let t_end = cfg.time.t_end;
     let progress = Progress::new(opts.quiet, t_end, &stepper.describe());
     let (mut rejected, mut iterations, mut last_dt) = (0u64, 0u64, 0.0);
-    let mut summary = RunSummary { dir: dir.to_path_buf(), steps: 0, rejected: 0, t: 0.0, wall_s: 0.0, energy: f64::NAN, c_min: 0.0, c_max: 0.0 };
+    let mut summary = RunSummary {
+        dir: dir.to_path_buf(),
+        steps: 0,
+        rejected: 0,
+        t: 0.0,
+        wall_s: 0.0,
+        energy: f64::NAN,
+        c_min: 0.0,
+        c_max: 0.0,
+    };
     for &(t_out, row, snapshot) in &schedule {
         let eps = 1e-9 * t_out.max(1.0);
         while stepper.time() < t_out - eps {
@@ -165,13 +191,31 @@ fn advance(
             last_dt = r.dt;
             progress.tick(stepper.time(), r.dt, stepper.steps(), rejected);
         }
-        let t = if t_out == t_end || (stepper.time() - t_out).abs() <= eps { t_out } else { stepper.time() };
-        let (c_min, c_max) = integrate::check_field(c, scene.free_energy.is_logarithmic(), stepper.steps(), t)?;
+        let t = if t_out == t_end || (stepper.time() - t_out).abs() <= eps {
+            t_out
+        } else {
+            stepper.time()
+        };
+        let (c_min, c_max) =
+            integrate::check_field(c, scene.free_energy.is_logarithmic(), stepper.steps(), t)?;
         let energy = diagnostics::energy(scene, c, &mut lc);
         if !energy.is_finite() {
-            return Err(Error::Numerical { step: stepper.steps(), t, cause: format!("the free energy is {energy}") });
+            return Err(Error::Numerical {
+                step: stepper.steps(),
+                t,
+                cause: format!("the free energy is {energy}"),
+            });
         }
-        summary = RunSummary { dir: dir.to_path_buf(), steps: stepper.steps(), rejected, t, wall_s: wall.elapsed().as_secs_f64(), energy, c_min, c_max };
+        summary = RunSummary {
+            dir: dir.to_path_buf(),
+            steps: stepper.steps(),
+            rejected,
+            t,
+            wall_s: wall.elapsed().as_secs_f64(),
+            energy,
+            c_min,
+            c_max,
+        };
         if row {
             csv.row(&[
                 stepper.steps() as f64,
@@ -213,28 +257,42 @@ impl Progress {
         let bar = (!quiet && terminal).then(|| {
             let b = indicatif::ProgressBar::new(1000);
             b.set_style(
-                indicatif::ProgressStyle::with_template("{bar:30} {percent:>3}% {msg} [{elapsed_precise}, ~{eta} left]")
-                    .expect("valid template"),
+                indicatif::ProgressStyle::with_template(
+                    "{bar:30} {percent:>3}% {msg} [{elapsed_precise}, ~{eta} left]",
+                )
+                .expect("valid template"),
             );
             b
         });
         if !quiet {
             eprintln!("sphch: {what}, to t = {t_end}");
         }
-        Progress { bar, plain: !quiet && !terminal, start: Instant::now(), last_log: 0.0.into(), t_end }
+        Progress {
+            bar,
+            plain: !quiet && !terminal,
+            start: Instant::now(),
+            last_log: 0.0.into(),
+            t_end,
+        }
     }
 
     fn tick(&self, t: f64, dt: f64, steps: u64, rejected: u64) {
         if let Some(b) = &self.bar {
             if steps % 64 == 0 || t >= self.t_end {
                 b.set_position((1000.0 * t / self.t_end) as u64);
-                b.set_message(format!("t = {t:.4e}  dt = {dt:.3e}  steps {steps}  rejected {rejected}"));
+                b.set_message(format!(
+                    "t = {t:.4e}  dt = {dt:.3e}  steps {steps}  rejected {rejected}"
+                ));
             }
         } else if self.plain && steps % 256 == 0 {
             let w = self.start.elapsed().as_secs_f64();
             if w - self.last_log.get() >= 10.0 {
                 self.last_log.set(w);
-                let left = if t > 0.0 { w * (self.t_end - t) / t } else { f64::NAN };
+                let left = if t > 0.0 {
+                    w * (self.t_end - t) / t
+                } else {
+                    f64::NAN
+                };
                 eprintln!("sphch: t = {t:.4e} of {}, dt = {dt:.3e}, steps {steps}, rejected {rejected}, ~{left:.0} s left", self.t_end);
             }
         }

@@ -46,9 +46,21 @@ pub fn free_energy(cfg: &SceneConfig) -> Box<dyn FreeEnergy> {
     let m = &cfg.model;
     let v = |x: Option<f64>| x.expect("validated");
     match m.free_energy {
-        FreeEnergyKind::RegularSolution => Box::new(RegularSolution { omega: v(m.omega), kbt: v(m.kbt) }),
-        FreeEnergyKind::FloryHuggins => Box::new(FloryHuggins { kbt: v(m.kbt), n1: v(m.n1), n2: v(m.n2), chi: v(m.chi) }),
-        FreeEnergyKind::DoubleWell => Box::new(DoubleWell { rho_s: v(m.rho_s), c_alpha: v(m.c_alpha), c_beta: v(m.c_beta) }),
+        FreeEnergyKind::RegularSolution => Box::new(RegularSolution {
+            omega: v(m.omega),
+            kbt: v(m.kbt),
+        }),
+        FreeEnergyKind::FloryHuggins => Box::new(FloryHuggins {
+            kbt: v(m.kbt),
+            n1: v(m.n1),
+            n2: v(m.n2),
+            chi: v(m.chi),
+        }),
+        FreeEnergyKind::DoubleWell => Box::new(DoubleWell {
+            rho_s: v(m.rho_s),
+            c_alpha: v(m.c_alpha),
+            c_beta: v(m.c_beta),
+        }),
     }
 }
 
@@ -88,7 +100,8 @@ impl Scene {
         }
         let matrix = operators::assemble_laplacian(&neighbors, &kernel, &volume, None);
         let stencil = Stencil::lattice(&kernel, lattice.spacing, lattice.dim());
-        let fast = (lattice.fully_periodic() && lattice.dim() == 2).then_some((&stencil, [lattice.counts[0], lattice.counts[1]]));
+        let fast = (lattice.fully_periodic() && lattice.dim() == 2)
+            .then_some((&stencil, [lattice.counts[0], lattice.counts[1]]));
         let laplacian = Laplacian::new(matrix, fast);
         let free_energy = free_energy(&config);
         Ok(Scene {
@@ -122,10 +135,20 @@ impl Scene {
                 let (c0, amp) = (i.c0.expect("validated"), i.amplitude.expect("validated"));
                 let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(i.seed.unwrap_or(0));
                 (0..self.len())
-                    .map(|_| if amp > 0.0 { c0 + rng.gen_range(-amp..=amp) } else { c0 })
+                    .map(|_| {
+                        if amp > 0.0 {
+                            c0 + rng.gen_range(-amp..=amp)
+                        } else {
+                            c0
+                        }
+                    })
                     .collect()
             }
-            InitialKind::File => read_field_csv(i.path.as_ref().expect("validated"), &self.lattice, self.free_energy.is_logarithmic())?,
+            InitialKind::File => read_field_csv(
+                i.path.as_ref().expect("validated"),
+                &self.lattice,
+                self.free_energy.is_logarithmic(),
+            )?,
         };
         Ok(c)
     }
@@ -140,10 +163,17 @@ pub fn read_field_csv(path: &Path, lattice: &Lattice, log: bool) -> Result<Vec<f
     let mut lines = text.lines().enumerate();
     let header: Vec<String> = match lines.next() {
         Some((_, h)) => h.split(',').map(|s| s.trim().to_string()).collect(),
-        None => return Err(bad_input!("{name}: empty file; expected a header line `x,y,c`")),
+        None => {
+            return Err(bad_input!(
+                "{name}: empty file; expected a header line `x,y,c`"
+            ))
+        }
     };
     if header != ["x", "y", "c"] {
-        return Err(bad_input!("{name}, line 1: header is `{}`; expected `x,y,c`", header.join(",")));
+        return Err(bad_input!(
+            "{name}, line 1: header is `{}`; expected `x,y,c`",
+            header.join(",")
+        ));
     }
     let dim = lattice.dim();
     let mut field = vec![f64::NAN; lattice.len()];
@@ -155,7 +185,10 @@ pub fn read_field_csv(path: &Path, lattice: &Lattice, log: bool) -> Result<Vec<f
         }
         let cols: Vec<&str> = line.split(',').map(str::trim).collect();
         if cols.len() != 3 {
-            return Err(bad_input!("{name}, line {no}: {} columns; expected 3 (x,y,c)", cols.len()));
+            return Err(bad_input!(
+                "{name}, line {no}: {} columns; expected 3 (x,y,c)",
+                cols.len()
+            ));
         }
         let mut v = [0.0; 3];
         for (a, s) in cols.iter().enumerate() {
@@ -163,7 +196,9 @@ pub fn read_field_csv(path: &Path, lattice: &Lattice, log: bool) -> Result<Vec<f
                 .parse::<f64>()
                 .map_err(|_| bad_input!("{name}, line {no}: `{s}` is not a number"))?;
             if !v[a].is_finite() {
-                return Err(bad_input!("{name}, line {no}: `{s}` is not a finite number"));
+                return Err(bad_input!(
+                    "{name}, line {no}: `{s}` is not a finite number"
+                ));
             }
         }
         if log && !(v[2] > 0.0 && v[2] < 1.0) {
@@ -186,7 +221,12 @@ pub fn read_field_csv(path: &Path, lattice: &Lattice, log: bool) -> Result<Vec<f
             stride *= lattice.counts[a];
         }
         if seen[flat] > 0 {
-            return Err(bad_input!("{name}, line {no}: particle at ({}, {}) already given on line {}", v[0], v[1], seen[flat]));
+            return Err(bad_input!(
+                "{name}, line {no}: particle at ({}, {}) already given on line {}",
+                v[0],
+                v[1],
+                seen[flat]
+            ));
         }
         seen[flat] = no;
         field[flat] = v[2];

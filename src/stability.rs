@@ -17,14 +17,20 @@ pub fn lambda_min(scene: &Scene) -> f64 {
         let mut min = 0.0f64;
         for my in 0..=ny / 2 {
             for mx in 0..=nx / 2 {
-                let k = [2.0 * PI * mx as f64 / l.box_length(0), 2.0 * PI * my as f64 / l.box_length(1), 0.0];
+                let k = [
+                    2.0 * PI * mx as f64 / l.box_length(0),
+                    2.0 * PI * my as f64 / l.box_length(1),
+                    0.0,
+                ];
                 min = min.min(scene.stencil.symbol(k));
             }
         }
         return min;
     }
     let n = scene.len();
-    let mut x: Vec<f64> = (0..n).map(|i| if i % 2 == 0 { 1.0 } else { -0.7 } + (i % 7) as f64 * 0.01).collect();
+    let mut x: Vec<f64> = (0..n)
+        .map(|i| if i % 2 == 0 { 1.0 } else { -0.7 } + (i % 7) as f64 * 0.01)
+        .collect();
     let mut y = vec![0.0; n];
     let mut est = 0.0;
     for _ in 0..300 {
@@ -57,7 +63,12 @@ pub fn explicit_limit_from(lambda_min: f64, kappa: f64, mobility: f64, f2_max: f
 
 pub fn explicit_limit(scene: &Scene) -> f64 {
     let range = initial_range(scene);
-    explicit_limit_from(lambda_min(scene), scene.kappa, scene.mobility, max_curvature(&*scene.free_energy, range))
+    explicit_limit_from(
+        lambda_min(scene),
+        scene.kappa,
+        scene.mobility,
+        max_curvature(&*scene.free_energy, range),
+    )
 }
 
 /// The range of the initial field, without reading an initial file twice.
@@ -67,7 +78,12 @@ fn initial_range(scene: &Scene) -> (f64, f64) {
         (Some(c0), Some(a)) => (c0 - a, c0 + a),
         _ => scene
             .initial_field()
-            .map(|c| c.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v))))
+            .map(|c| {
+                c.iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+                        (lo.min(v), hi.max(v))
+                    })
+            })
             .unwrap_or((0.5, 0.5)),
     }
 }
@@ -89,7 +105,13 @@ pub fn growth_rate(stencil: &Stencil, f2: f64, kappa: f64, mobility: f64, k: [f6
     mobility * l * (f2 - kappa * l)
 }
 
-pub fn linear_stability(stencil: &Stencil, f2: f64, kappa: f64, mobility: f64, spacing: f64) -> LinearStability {
+pub fn linear_stability(
+    stencil: &Stencil,
+    f2: f64,
+    kappa: f64,
+    mobility: f64,
+    spacing: f64,
+) -> LinearStability {
     let n = 20_000;
     let kmax = PI / spacing;
     let (mut band, mut best) = (None::<(f64, f64)>, (0.0, f64::NEG_INFINITY));
@@ -119,10 +141,17 @@ pub fn check_report(scene: &Scene) -> Result<String> {
     let cfg = &scene.config;
     let c = scene.initial_field()?;
     let mean = c.iter().sum::<f64>() / c.len() as f64;
-    let range = c.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+    let range = c
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
     let nl = &scene.neighbors;
     let counts: Vec<usize> = (0..nl.len()).map(|i| nl.neighbors(i).len()).collect();
-    let (nmin, nmax) = (counts.iter().min().copied().unwrap_or(0), counts.iter().max().copied().unwrap_or(0));
+    let (nmin, nmax) = (
+        counts.iter().min().copied().unwrap_or(0),
+        counts.iter().max().copied().unwrap_or(0),
+    );
     let nmean = nl.pairs() as f64 / nl.len() as f64;
     let implicit = cfg.time.scheme != crate::config::SchemeKind::Explicit;
     let mem = memory_estimate(scene.len() as f64, nmean, implicit);
@@ -132,25 +161,64 @@ pub fn check_report(scene: &Scene) -> Result<String> {
     let limit = explicit_limit_from(lmin, scene.kappa, scene.mobility, f2max);
     let bih = explicit_limit_from(lmin, scene.kappa, scene.mobility, 0.0);
     let f2 = fe.d2f(mean);
-    let ls = linear_stability(&scene.stencil, f2, scene.kappa, scene.mobility, scene.lattice.spacing);
+    let ls = linear_stability(
+        &scene.stencil,
+        f2,
+        scene.kappa,
+        scene.mobility,
+        scene.lattice.spacing,
+    );
 
     let mut s = String::new();
     let l = &scene.lattice;
     let support = scene.kernel.support_radius() / l.spacing;
-    let _ = writeln!(s, "scene {}: {} particles ({:?}), spacing {}, boundaries {:?}", cfg.name, scene.len(), l.counts, l.spacing, cfg.domain.boundary);
+    let _ = writeln!(
+        s,
+        "scene {}: {} particles ({:?}), spacing {}, boundaries {:?}",
+        cfg.name,
+        scene.len(),
+        l.counts,
+        l.spacing,
+        cfg.domain.boundary
+    );
     let _ = writeln!(s, "kernel: quintic spline, support {support} (h = {}) spacings, neighbours per particle {nmin}..{nmax} (mean {nmean:.1})", support / 3.0);
-    let _ = writeln!(s, "operator: {} nonzeros in L{}", scene.laplacian.matrix.nnz(), if implicit { format!(", about {} in L²", nnz_squared_estimate(scene)) } else { String::new() });
+    let _ = writeln!(
+        s,
+        "operator: {} nonzeros in L{}",
+        scene.laplacian.matrix.nnz(),
+        if implicit {
+            format!(", about {} in L²", nnz_squared_estimate(scene))
+        } else {
+            String::new()
+        }
+    );
     let _ = writeln!(s, "memory estimate: {:.1} MB", mem / 1e6);
     if let Some(pd) = PhaseDiagram::of(fe) {
-        let _ = writeln!(s, "phase diagram: binodal {:.7} / {:.7}, spinodal {:.5} / {:.5}", pd.binodal.0, pd.binodal.1, pd.spinodal.0, pd.spinodal.1);
+        let _ = writeln!(
+            s,
+            "phase diagram: binodal {:.7} / {:.7}, spinodal {:.5} / {:.5}",
+            pd.binodal.0, pd.binodal.1, pd.spinodal.0, pd.spinodal.1
+        );
     } else {
         let _ = writeln!(s, "phase diagram: f0 is convex, a single phase");
     }
-    let _ = writeln!(s, "initial field: mean {mean:.6}, range [{:.6}, {:.6}], f0''(mean) = {f2:.5}", range.0, range.1);
+    let _ = writeln!(
+        s,
+        "initial field: mean {mean:.6}, range [{:.6}, {:.6}], f0''(mean) = {f2:.5}",
+        range.0, range.1
+    );
     let _ = writeln!(s, "explicit stability: λ_min = {lmin:.6}, largest f0'' = {f2max:.4}: dt < {limit:.5} (biharmonic alone: {bih:.5})");
-    if let Some(dt) = cfg.time.dt.filter(|_| cfg.time.scheme == crate::config::SchemeKind::Explicit) {
+    if let Some(dt) = cfg
+        .time
+        .dt
+        .filter(|_| cfg.time.scheme == crate::config::SchemeKind::Explicit)
+    {
         let verdict = if dt < limit { "stable" } else { "UNSTABLE" };
-        let _ = writeln!(s, "  time.dt = {dt}: {verdict}; {:.3e} steps to t_end", cfg.time.t_end / dt);
+        let _ = writeln!(
+            s,
+            "  time.dt = {dt}: {verdict}; {:.3e} steps to t_end",
+            cfg.time.t_end / dt
+        );
     }
     match ls.band {
         Some((lo, hi)) => {
@@ -181,4 +249,3 @@ fn nnz_squared_estimate(scene: &Scene) -> usize {
     let r = 2.0 * scene.kernel.support_radius() / scene.lattice.spacing;
     (scene.len() as f64 * (PI * r * r)) as usize
 }
-

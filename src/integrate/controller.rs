@@ -25,7 +25,13 @@ const LADDER: f64 = 8.0;
 
 impl Controller {
     pub fn new(tol: f64, dt_min: f64, dt_max: f64, dt_initial: f64) -> Self {
-        Controller { tol, dt_min, dt_max, dt_next: dt_initial.clamp(dt_min, dt_max), last_reason: String::new() }
+        Controller {
+            tol,
+            dt_min,
+            dt_max,
+            dt_next: dt_initial.clamp(dt_min, dt_max),
+            last_reason: String::new(),
+        }
     }
 
     pub fn tol(&self) -> f64 {
@@ -70,14 +76,30 @@ impl Controller {
             p2 += (b - mean) * (b - mean);
         }
         let err = scale * (e2 / p2.max(f64::MIN_POSITIVE)).sqrt() / self.tol;
-        let factor = if err > 0.0 { SAFETY * err.powf(-1.0 / power) } else { MAX_GROWTH };
+        let factor = if err > 0.0 {
+            SAFETY * err.powf(-1.0 / power)
+        } else {
+            MAX_GROWTH
+        };
         let ok = err <= 1.0;
-        let grow = if ok { factor.min(MAX_GROWTH) } else { factor.clamp(MAX_SHRINK, 0.9) };
+        let grow = if ok {
+            factor.min(MAX_GROWTH)
+        } else {
+            factor.clamp(MAX_SHRINK, 0.9)
+        };
         // Only a full step says how large the next one may be; a landing step may not shrink it.
-        let base = if ok && dt < self.dt_next { self.dt_next.max(dt * grow) } else { dt * grow };
+        let base = if ok && dt < self.dt_next {
+            self.dt_next.max(dt * grow)
+        } else {
+            dt * grow
+        };
         self.dt_next = Self::ladder(base).clamp(self.dt_min, self.dt_max);
         if !ok {
-            self.last_reason = format!("relative local error {:.3e} above time.tol = {:.1e}", err * self.tol, self.tol);
+            self.last_reason = format!(
+                "relative local error {:.3e} above time.tol = {:.1e}",
+                err * self.tol,
+                self.tol
+            );
         }
         ok
     }
@@ -103,12 +125,19 @@ mod tests {
         let mut c = Controller::new(1e-3, 1e-8, 100.0, 0.1);
         assert_eq!(c.propose(0.05, None), 0.05);
         assert_eq!(c.propose(0.12, None), 0.06);
-        assert_eq!(c.propose(1.0, Some(0.01)), 0.02, "ratio to the last step limited");
+        assert_eq!(
+            c.propose(1.0, Some(0.01)),
+            0.02,
+            "ratio to the last step limited"
+        );
         let a = vec![0.0, 1.0, 2.0];
         assert!(c.accept(&a, &a, 1.0, 2.0, 0.1));
         assert!(c.propose(1e9, None) <= 0.2 + 1e-12, "growth limited to 2");
         let b = vec![0.1, 1.0, 2.0];
-        assert!(!c.accept(&b, &a, 1.0, 2.0, 0.2), "error far above tol is rejected");
+        assert!(
+            !c.accept(&b, &a, 1.0, 2.0, 0.2),
+            "error far above tol is rejected"
+        );
         assert!(c.propose(1e9, None) < 0.2);
     }
 

@@ -1,6 +1,6 @@
 //! The paper's scheme: forward Euler on `dc/dt = M L μ` with a fixed step.
 
-use super::{chemical_potential, check_field, StepReport, TimeStepper};
+use super::{check_field, chemical_potential, StepReport, TimeStepper};
 use crate::error::Result;
 use crate::scene::Scene;
 use rayon::prelude::*;
@@ -17,7 +17,14 @@ pub struct Explicit<'a> {
 impl<'a> Explicit<'a> {
     pub fn new(scene: &'a Scene, dt: f64) -> Self {
         let n = scene.len();
-        Explicit { scene, dt, steps: 0, lc: vec![0.0; n], mu: vec![0.0; n], lmu: vec![0.0; n] }
+        Explicit {
+            scene,
+            dt,
+            steps: 0,
+            lc: vec![0.0; n],
+            mu: vec![0.0; n],
+            lmu: vec![0.0; n],
+        }
     }
 
     /// Resume from a known step count (time is always steps · dt, never a running sum).
@@ -41,14 +48,20 @@ impl TimeStepper for Explicit<'_> {
         chemical_potential(s, c, &mut self.lc, &mut self.mu);
         s.laplacian.apply(&self.mu, &mut self.lmu);
         let a = self.dt * s.mobility;
-        c.par_chunks_mut(4096).zip(self.lmu.par_chunks(4096)).for_each(|(c, l)| {
-            for (c, &l) in c.iter_mut().zip(l) {
-                *c += a * l;
-            }
-        });
+        c.par_chunks_mut(4096)
+            .zip(self.lmu.par_chunks(4096))
+            .for_each(|(c, l)| {
+                for (c, &l) in c.iter_mut().zip(l) {
+                    *c += a * l;
+                }
+            });
         self.steps += 1;
         check_field(c, s.free_energy.is_logarithmic(), self.steps, self.time())?;
-        Ok(StepReport { dt: self.dt, rejected: 0, solver_iterations: 0 })
+        Ok(StepReport {
+            dt: self.dt,
+            rejected: 0,
+            solver_iterations: 0,
+        })
     }
 
     fn describe(&self) -> String {

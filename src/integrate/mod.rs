@@ -46,13 +46,21 @@ pub fn check_field(c: &[f64], logarithmic: bool, step: u64, t: f64) -> Result<(f
     let (lo, hi, nan) = c
         .par_chunks(4096)
         .map(|ch| {
-            ch.iter().fold((f64::INFINITY, f64::NEG_INFINITY, false), |(lo, hi, nan), &v| {
-                (lo.min(v), hi.max(v), nan || !v.is_finite())
-            })
+            ch.iter().fold(
+                (f64::INFINITY, f64::NEG_INFINITY, false),
+                |(lo, hi, nan), &v| (lo.min(v), hi.max(v), nan || !v.is_finite()),
+            )
         })
-        .reduce(|| (f64::INFINITY, f64::NEG_INFINITY, false), |a, b| (a.0.min(b.0), a.1.max(b.1), a.2 || b.2));
+        .reduce(
+            || (f64::INFINITY, f64::NEG_INFINITY, false),
+            |a, b| (a.0.min(b.0), a.1.max(b.1), a.2 || b.2),
+        );
     if nan {
-        return Err(Error::Numerical { step, t, cause: "the concentration became NaN or infinite".into() });
+        return Err(Error::Numerical {
+            step,
+            t,
+            cause: "the concentration became NaN or infinite".into(),
+        });
     }
     if logarithmic && (lo <= 0.0 || hi >= 1.0) {
         return Err(Error::Numerical {

@@ -27,7 +27,10 @@ struct Level {
 
 impl Level {
     fn new(n: usize) -> Level {
-        Level { c: vec![0.0; n], lg: vec![0.0; n] }
+        Level {
+            c: vec![0.0; n],
+            lg: vec![0.0; n],
+        }
     }
 }
 
@@ -62,12 +65,23 @@ impl<'a> SemiImplicit<'a> {
     pub fn new(scene: &'a Scene, c0: &[f64]) -> Result<Self> {
         let t = &scene.config.time;
         let solver = make_solver(scene)?;
-        let range = c0.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+        let range = c0
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+                (lo.min(v), hi.max(v))
+            });
         let (stabilization, s_range) = match t.stabilization {
             Some(s) => (s, range),
             None => default_stabilization(scene, range),
         };
-        let controller = t.adaptive.then(|| Controller::new(t.tol, t.dt_min, t.dt_max, t.dt_initial.or(t.dt).unwrap_or(1e-3)));
+        let controller = t.adaptive.then(|| {
+            Controller::new(
+                t.tol,
+                t.dt_min,
+                t.dt_max,
+                t.dt_initial.or(t.dt).unwrap_or(1e-3),
+            )
+        });
         let n = scene.len();
         Ok(SemiImplicit {
             scene,
@@ -141,11 +155,13 @@ impl<'a> SemiImplicit<'a> {
     /// `L g(c)` with `g = f0'(c) − S c`, into `lg`.
     fn explicit_part(scene: &Scene, s: f64, g: &mut [f64], c: &[f64], lg: &mut [f64]) {
         let fe = &*scene.free_energy;
-        g.par_chunks_mut(4096).zip(c.par_chunks(4096)).for_each(|(g, c)| {
-            for (g, &c) in g.iter_mut().zip(c) {
-                *g = fe.df(c) - s * c;
-            }
-        });
+        g.par_chunks_mut(4096)
+            .zip(c.par_chunks(4096))
+            .for_each(|(g, c)| {
+                for (g, &c) in g.iter_mut().zip(c) {
+                    *g = fe.df(c) - s * c;
+                }
+            });
         // L annihilates constants; removing the mean first keeps round-off from adding mass.
         let mean = g.iter().sum::<f64>() / g.len() as f64;
         g.iter_mut().for_each(|g| *g -= mean);
@@ -157,7 +173,10 @@ impl<'a> SemiImplicit<'a> {
         if self.s_fixed || (range.0 >= self.s_range.0 && range.1 <= self.s_range.1) {
             return;
         }
-        let (s, r) = default_stabilization(self.scene, (range.0.min(self.s_range.0), range.1.max(self.s_range.1)));
+        let (s, r) = default_stabilization(
+            self.scene,
+            (range.0.min(self.s_range.0), range.1.max(self.s_range.1)),
+        );
         self.s_range = r;
         if s > self.stabilization {
             self.stabilization = s;
@@ -170,7 +189,11 @@ impl<'a> SemiImplicit<'a> {
     }
 
     fn fail(&self, cause: String) -> Error {
-        Error::Numerical { step: self.steps, t: self.t, cause }
+        Error::Numerical {
+            step: self.steps,
+            t: self.t,
+            cause,
+        }
     }
 
     /// Compute the step's result into `self.double` (adaptive: two half steps, with `self.full`
@@ -180,12 +203,42 @@ impl<'a> SemiImplicit<'a> {
         let solver = &mut *self.solver;
         let now = (c, &self.now_lg[..], self.now_dt);
         let prev = (&self.prev.c[..], &self.prev.lg[..]);
-        let mut iters = Self::single_step(solver, sc, order, s, &mut self.rhs, now, prev, dt, &mut self.full)?;
+        let mut iters = Self::single_step(
+            solver,
+            sc,
+            order,
+            s,
+            &mut self.rhs,
+            now,
+            prev,
+            dt,
+            &mut self.full,
+        )?;
         if self.controller.is_some() {
-            iters += Self::single_step(solver, sc, order, s, &mut self.rhs, now, prev, 0.5 * dt, &mut self.half.c)?;
+            iters += Self::single_step(
+                solver,
+                sc,
+                order,
+                s,
+                &mut self.rhs,
+                now,
+                prev,
+                0.5 * dt,
+                &mut self.half.c,
+            )?;
             Self::explicit_part(sc, s, &mut self.g, &self.half.c, &mut self.half.lg);
             let mid = (&self.half.c[..], &self.half.lg[..], Some(0.5 * dt));
-            iters += Self::single_step(solver, sc, order, s, &mut self.rhs, mid, (c, &self.now_lg[..]), 0.5 * dt, &mut self.double)?;
+            iters += Self::single_step(
+                solver,
+                sc,
+                order,
+                s,
+                &mut self.rhs,
+                mid,
+                (c, &self.now_lg[..]),
+                0.5 * dt,
+                &mut self.double,
+            )?;
         }
         Ok(iters)
     }
@@ -198,12 +251,19 @@ fn make_solver<'a>(scene: &'a Scene) -> Result<Box<dyn LinearSolver + 'a>> {
     let s = &scene.config.solver;
     let bad = |e: String| crate::bad_input!("key `solver.kind`: {e}");
     Ok(match s.kind {
-        SolverKind::Fft | SolverKind::Auto if periodic_2d => {
-            Box::new(FftSolver::new(&scene.laplacian, &scene.stencil, [l.counts[0], l.counts[1]], l.spacing))
-        }
+        SolverKind::Fft | SolverKind::Auto if periodic_2d => Box::new(FftSolver::new(
+            &scene.laplacian,
+            &scene.stencil,
+            [l.counts[0], l.counts[1]],
+            l.spacing,
+        )),
         SolverKind::Fft => return Err(bad("\"fft\" needs a fully periodic 2D domain".into())),
-        SolverKind::Direct | SolverKind::Auto => Box::new(sparse::Direct::new(&scene.laplacian.matrix).map_err(bad)?),
-        SolverKind::Cg => Box::new(sparse::Cg::new(&scene.laplacian.matrix, s.tol, s.max_iterations).map_err(bad)?),
+        SolverKind::Direct | SolverKind::Auto => {
+            Box::new(sparse::Direct::new(&scene.laplacian.matrix).map_err(bad)?)
+        }
+        SolverKind::Cg => Box::new(
+            sparse::Cg::new(&scene.laplacian.matrix, s.tol, s.max_iterations).map_err(bad)?,
+        ),
     })
 }
 
@@ -241,7 +301,13 @@ impl TimeStepper for SemiImplicit<'_> {
     fn step(&mut self, c: &mut [f64], t_stop: f64) -> Result<StepReport> {
         let log = self.scene.free_energy.is_logarithmic();
         if self.steps == 0 {
-            Self::explicit_part(self.scene, self.stabilization, &mut self.g, c, &mut self.now_lg);
+            Self::explicit_part(
+                self.scene,
+                self.stabilization,
+                &mut self.g,
+                c,
+                &mut self.now_lg,
+            );
         }
         let mut report = StepReport::default();
         loop {
@@ -265,7 +331,11 @@ impl TimeStepper for SemiImplicit<'_> {
             let result = if adaptive { &self.double } else { &self.full };
             let outcome = attempt
                 .map_err(|e| format!("linear solve failed: {e}"))
-                .and_then(|iters| check_field(result, log, self.steps + 1, self.t + dt).map(|r| (iters, r)).map_err(|e| e.to_string()));
+                .and_then(|iters| {
+                    check_field(result, log, self.steps + 1, self.t + dt)
+                        .map(|r| (iters, r))
+                        .map_err(|e| e.to_string())
+                });
             let (iters, range) = match (outcome, &mut self.controller) {
                 (Ok(v), _) => v,
                 (Err(e), Some(ctl)) => {
@@ -278,8 +348,18 @@ impl TimeStepper for SemiImplicit<'_> {
             report.solver_iterations += iters;
             if let Some(ctl) = &mut self.controller {
                 // Richardson: the two half steps are off by (full − double)/(2^p − 1).
-                let p = if self.order == 2 && self.now_dt.is_some() { 2 } else { 1 };
-                if !ctl.accept(&self.full, &self.double, 1.0 / ((1 << p) - 1) as f64, (p + 1) as f64, dt) {
+                let p = if self.order == 2 && self.now_dt.is_some() {
+                    2
+                } else {
+                    1
+                };
+                if !ctl.accept(
+                    &self.full,
+                    &self.double,
+                    1.0 / ((1 << p) - 1) as f64,
+                    (p + 1) as f64,
+                    dt,
+                ) {
                     report.rejected += 1;
                     continue;
                 }
@@ -295,9 +375,19 @@ impl TimeStepper for SemiImplicit<'_> {
             }
             self.now_dt = Some(if adaptive { 0.5 * dt } else { dt });
             self.last_dt = Some(dt);
-            self.t = if (t_stop - (self.t + dt)).abs() <= 1e-12 * t_stop.abs().max(1.0) { t_stop } else { self.t + dt };
+            self.t = if (t_stop - (self.t + dt)).abs() <= 1e-12 * t_stop.abs().max(1.0) {
+                t_stop
+            } else {
+                self.t + dt
+            };
             self.steps += 1;
-            Self::explicit_part(self.scene, self.stabilization, &mut self.g, c, &mut self.now_lg);
+            Self::explicit_part(
+                self.scene,
+                self.stabilization,
+                &mut self.g,
+                c,
+                &mut self.now_lg,
+            );
             self.update_stabilization(c, range);
             report.dt = dt;
             return Ok(report);

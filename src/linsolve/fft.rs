@@ -31,7 +31,12 @@ pub struct FftSolver<'a> {
 
 impl<'a> FftSolver<'a> {
     /// `counts` and `spacing` of the periodic lattice whose operator is `laplacian` with interior `stencil`.
-    pub fn new(laplacian: &'a Laplacian, stencil: &Stencil, counts: [usize; 2], spacing: f64) -> Self {
+    pub fn new(
+        laplacian: &'a Laplacian,
+        stencil: &Stencil,
+        counts: [usize; 2],
+        spacing: f64,
+    ) -> Self {
         let [nx, ny] = counts;
         let mut planner = FftPlanner::new();
         let (fwd_x, inv_x) = (planner.plan_fft_forward(nx), planner.plan_fft_inverse(nx));
@@ -44,7 +49,11 @@ impl<'a> FftSolver<'a> {
                 lambda[ix * ny + iy] = stencil.symbol([kx, ky, 0.0]);
             }
         }
-        let scratch_len = [&fwd_x, &inv_x, &fwd_y, &inv_y].iter().map(|f| f.get_inplace_scratch_len()).max().unwrap_or(0);
+        let scratch_len = [&fwd_x, &inv_x, &fwd_y, &inv_y]
+            .iter()
+            .map(|f| f.get_inplace_scratch_len())
+            .max()
+            .unwrap_or(0);
         let n = nx * ny;
         FftSolver {
             nx,
@@ -91,24 +100,34 @@ impl LinearSolver for FftSolver<'_> {
         for (b, &r) in self.buf.iter_mut().zip(rhs) {
             *b = Complex64::new(r, 0.0);
         }
-        self.fwd_x.process_with_scratch(&mut self.buf, &mut self.scratch);
+        self.fwd_x
+            .process_with_scratch(&mut self.buf, &mut self.scratch);
         Self::transpose(&self.buf, &mut self.tbuf, ny, nx);
-        self.fwd_y.process_with_scratch(&mut self.tbuf, &mut self.scratch);
+        self.fwd_y
+            .process_with_scratch(&mut self.tbuf, &mut self.scratch);
         let scale = 1.0 / (nx * ny) as f64;
         for (v, &inv) in self.tbuf.iter_mut().zip(&self.inverse) {
             *v *= inv * scale;
         }
-        self.inv_y.process_with_scratch(&mut self.tbuf, &mut self.scratch);
+        self.inv_y
+            .process_with_scratch(&mut self.tbuf, &mut self.scratch);
         Self::transpose(&self.tbuf, &mut self.buf, nx, ny);
-        self.inv_x.process_with_scratch(&mut self.buf, &mut self.scratch);
+        self.inv_x
+            .process_with_scratch(&mut self.buf, &mut self.scratch);
         for (xi, b) in x.iter_mut().zip(&self.buf) {
             *xi = b.re;
         }
-        let mut stats = SolveStats { iterations: 0, residual: f64::NAN };
+        let mut stats = SolveStats {
+            iterations: 0,
+            residual: f64::NAN,
+        };
         if self.check_next {
             stats.residual = residual(self.laplacian, self.coefficients, rhs, x, &mut self.work);
             if !(stats.residual < 1e-10) {
-                return Err(format!("FFT solve residual {:.3e} exceeds 1e-10", stats.residual));
+                return Err(format!(
+                    "FFT solve residual {:.3e} exceeds 1e-10",
+                    stats.residual
+                ));
             }
             self.check_next = false;
         }
@@ -121,7 +140,13 @@ impl LinearSolver for FftSolver<'_> {
 }
 
 /// `‖(I − a L + b L²) x − r‖ / ‖r‖` through the operator itself.
-pub fn residual(l: &Laplacian, (a, b): (f64, f64), rhs: &[f64], x: &[f64], work: &mut [Vec<f64>; 2]) -> f64 {
+pub fn residual(
+    l: &Laplacian,
+    (a, b): (f64, f64),
+    rhs: &[f64],
+    x: &[f64],
+    work: &mut [Vec<f64>; 2],
+) -> f64 {
     let [lx, llx] = work;
     l.apply(x, lx);
     l.apply(lx, llx);

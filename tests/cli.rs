@@ -1,0 +1,214 @@
+//! The command line as a user meets it: run directories, snapshots that read back, refusals of
+//! bad input with exit code 2 and nothing written.
+
+mod common;
+use common::sphch;
+use sphch::output::{read_vtu, PvdCollection};
+use std::path::Path;
+
+fn small_run(out: &Path, extra: &[&str]) -> std::process::Output {
+    let mut cmd = sphch();
+    cmd.args(["run", "--quiet", "--out"]).arg(out);
+    for a in [
+        "domain.particles=[24,24]",
+        "time.t_end=0.05",
+        "output.every=0.01",
+        "output.vtk_times=[0.02]",
+    ] {
+        cmd.args(["--set", a]);
+    }
+    for a in extra {
+        cmd.args(["--set", a]);
+    }
+    cmd.output().unwrap()
+}
+
+#[test]
+fn run_writes_config_timeseries_snapshots_and_pvd() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let r = small_run(&out, &[]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    for col in [
+        "step",
+        "t",
+        "dt",
+        "energy",
+        "mass",
+        "interface",
+        "c_min",
+        "c_max",
+        "wall_s",
+    ] {
+        assert!(
+            header.split(',').any(|c| c == col),
+            "column {col} in {header}"
+        );
+    }
+    assert_eq!(csv.lines().count(), 1 + 6, "rows at t = 0, 0.01, ..., 0.05");
+    let pvd = PvdCollection::load(&out.join("validation.pvd")).unwrap();
+    let times: Vec<f64> = pvd.entries().iter().map(|e| e.0).collect();
+    assert_eq!(times, vec![0.0, 0.02, 0.05]);
+    let (points, data) = read_vtu(&out.join(&pvd.entries()[2].1)).unwrap();
+    assert_eq!(points.len(), 24 * 24);
+    let names: Vec<&str> = data.iter().map(|d| d.0.as_str()).collect();
+    assert_eq!(names, vec!["c", "mu"]);
+    assert!(data[0].1.iter().all(|c| (c - 0.4).abs() < 1e-3));
+    // The resolved config reproduces the run's scene.
+    let resolved = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(
+        resolved.contains("particles = [24, 24]") && resolved.contains("interface_level"),
+        "{resolved}"
+    );
+    // A second run into the same directory is refused and changes nothing.
+    let before = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let again = small_run(&out, &[]);
+    assert_eq!(again.status.code(), Some(2));
+    assert_eq!(
+        before,
+        std::fs::read_to_string(out.join("timeseries.csv")).unwrap()
+    );
+}
+
+#[test]
+fn an_initial_file_reproduces_the_built_in_field_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a");
+    assert!(small_run(&a, &[]).status.success());
+    // Write the t = 0 snapshot as x,y,c in reverse order.
+    let (points, data) = read_vtu(&a.join("validation_000000.vtu")).unwrap();
+    let mut text = String::from("x,y,c\n");
+    for (p, c) in points.iter().zip(&data[0].1).rev() {
+        text.push_str(&format!("{:?},{:?},{:?}\n", p[0], p[1], c));
+    }
+    let file = dir.path().join("init.csv");
+    std::fs::write(&file, text).unwrap();
+    let b = dir.path().join("b");
+    let mut cmd = sphch();
+    cmd.args(["run", "--quiet", "--out"]).arg(&b);
+    let text = std::fs::read_to_string(a.join("config.toml")).unwrap();
+    let cfg = text
+        .replace(
+            "kind = \"uniform_noise\"",
+            &format!("kind = \"file\"\npath = {:?}", file.display().to_string()),
+        )
+        .lines()
+        .filter(|l| {
+            !l.starts_with("c0 =") && !l.starts_with("amplitude =") && !l.starts_with("seed =")
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let scene_file = dir.path().join("scene.toml");
+    std::fs::write(&scene_file, cfg).unwrap();
+    let r = cmd.arg(&scene_file).output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    for f in ["validation_000001.vtu", "validation_000002.vtu"] {
+        assert_eq!(
+            read_vtu(&a.join(f)).unwrap().1,
+            read_vtu(&b.join(f)).unwrap().1,
+            "{f}"
+        );
+    }
+}
+
+/// Run with overrides that must be refused: exit 2, the message names `needle`, nothing created.
+fn refused(extra: &[&str], needle: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("never");
+    let r = small_run(&out, extra);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(2), "{extra:?}: {err}");
+    assert!(
+        err.contains(needle),
+        "{extra:?}: message `{err}` should name `{needle}`"
+    );
+    assert!(!out.exists(), "{extra:?}: the output directory was created");
+}
+
+#[test]
+fn bad_input_is_refused_before_anything_is_written() {
+    refused(&["model.omgea=1"], "omgea");
+    refused(&["model.kbt=0"], "model.kbt");
+    refused(&["model.kbt=-0.2"], "> 0");
+    refused(&["initial.c0=1.5"], "initial.c0");
+    refused(&["domain.particles=[0,24]"], "domain.particles");
+    refused(&["time.dt=0"], "time.dt");
+    refused(&["time.dt=-1"], "time.dt");
+    refused(
+        &[
+            "time.scheme=explicit",
+            "time.dt=0.05",
+            "time.adaptive=false",
+            "output.every=0.05",
+            "output.vtk_times=[]",
+        ],
+        "stability limit",
+    );
+    refused(&["domain.boundary=[\"periodic\",\"wall\"]"], "free_surface");
+    refused(&["domain.particles=[100000,100000]"], "GB");
+}
+
+#[test]
+fn malformed_initial_files_name_the_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases: [(&str, &str); 7] = [
+        ("MISSING", "cannot read"),
+        ("x,y,c\n0.5,0.5,0.4\n0.5,0.5,0.4\n", "line 3"),
+        ("x,y,c\n0.5,0.5,abc\n", "line 2"),
+        ("x,y,c\n0.5,0.5,1.4\n", "outside (0, 1)"),
+        ("x,y,c\n0.7,0.5,0.4\n", "matches no particle"),
+        ("x,y,c\n0.5,0.5,0.4\n", "missing"),
+        ("a,b\n", "header"),
+    ];
+    for (i, (content, needle)) in cases.iter().enumerate() {
+        let file = dir.path().join(format!("bad{i}.csv"));
+        if *content != "MISSING" {
+            std::fs::write(&file, content).unwrap();
+        }
+        let p = format!("initial.path={:?}", file.display().to_string());
+        let scene = dir.path().join(format!("s{i}.toml"));
+        let text = sphch::config::VALIDATION_SCENE.replace(
+            "kind = \"uniform_noise\"\nc0 = 0.4\namplitude = 5e-4\nseed = 1",
+            "kind = \"file\"",
+        );
+        std::fs::write(&scene, text).unwrap();
+        let out = dir.path().join(format!("out{i}"));
+        let r = sphch()
+            .args(["run", "--quiet", "--out"])
+            .arg(&out)
+            .arg(&scene)
+            .args(["--set", "domain.particles=[24,24]", "--set", &p])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{content}: {err}");
+        assert!(err.contains(needle), "`{err}` should contain `{needle}`");
+        assert!(!out.exists());
+    }
+}
+
+#[test]
+fn check_warns_for_the_wide_kernel_only() {
+    let run = |extra: &[&str]| {
+        let mut c = sphch();
+        c.arg("check");
+        for e in extra {
+            c.args(["--set", e]);
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success());
+        String::from_utf8(o.stdout).unwrap()
+    };
+    let default = run(&[]);
+    assert!(
+        default.contains("neighbours per particle 28..28"),
+        "{default}"
+    );
+    assert!(default.contains("fastest wavelength 11.6"), "{default}");
+    assert!(!default.contains("warning:"));
+    let wide = run(&["kernel.smoothing_length=3.1"]);
+    assert!(wide.contains("neighbours per particle 276..276"), "{wide}");
+    assert!(wide.lines().any(|l| l.starts_with("warning:")), "{wide}");
+}
