@@ -6,6 +6,7 @@
 //! `integrate` (explicit, semi-implicit + `linsolve`) → `run` (diagnostics, `output`).
 //! `stability` answers `sphch check`; `analysis` measures patterns; `bench` times the kernels.
 
+pub mod accuracy;
 pub mod analysis;
 pub mod bench;
 pub mod config;

@@ -41,6 +41,15 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Work-precision study on the validation scene: error against wall time for every scheme.
+    Accuracy {
+        /// Where accuracy.csv goes.
+        #[arg(long, default_value = "results/accuracy")]
+        out: PathBuf,
+        /// Only T = 50 and fewer explicit runs.
+        #[arg(long)]
+        quick: bool,
+    },
     /// Time the kernels side by side and print a Markdown report.
     Bench {
         /// Fewer repetitions and no 10⁶-particle case.
@@ -69,6 +78,11 @@ fn main() -> ExitCode {
             .and_then(Scene::build)
             .and_then(|s| stability::check_report(&s))
             .map(|r| print!("{r}")),
+        Command::Accuracy { out, quick } => sphch::accuracy::study(&out, quick).map(|entries| {
+            for e in entries {
+                println!("{:<16} {:<24} {:>8} order {} errors {:?} F {:.2e} wall {:.3} s steps {}", e.kernel, e.method, e.parameter, e.order, e.errors, e.energy_error, e.wall_s, e.steps);
+            }
+        }),
         Command::Bench { quick } => sphch::bench::run(quick).map(|r| print!("{r}")),
     };
     match result {

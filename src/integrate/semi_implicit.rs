@@ -168,10 +168,11 @@ impl<'a> SemiImplicit<'a> {
         scene.laplacian.apply(g, lg);
     }
 
-    /// Raise S when c reaches compositions where f0'' exceeds 2S (the energy-stability condition).
-    fn update_stabilization(&mut self, c: &[f64], range: (f64, f64)) {
+    /// Raise S when c reaches compositions where f0'' exceeds 2S (the energy-stability
+    /// condition). Returns whether S changed, so the step that got there is redone.
+    fn update_stabilization(&mut self, c: &[f64], range: (f64, f64)) -> bool {
         if self.s_fixed || (range.0 >= self.s_range.0 && range.1 <= self.s_range.1) {
-            return;
+            return false;
         }
         let (s, r) = default_stabilization(
             self.scene,
@@ -179,12 +180,29 @@ impl<'a> SemiImplicit<'a> {
         );
         self.s_range = r;
         if s > self.stabilization {
-            self.stabilization = s;
-            // Keep the history's explicit parts consistent with the new S.
-            Self::explicit_part(self.scene, s, &mut self.g, c, &mut self.now_lg);
-            if self.now_dt.is_some() {
-                Self::explicit_part(self.scene, s, &mut self.g, &self.prev.c, &mut self.prev.lg);
-            }
+            self.set_stabilization(s, c);
+            return true;
+        }
+        false
+    }
+
+    /// Raise a derived S to `phase_stabilization`; false if S is fixed or already there.
+    fn raise_to_phase_stabilization(&mut self, c: &[f64]) -> bool {
+        let (s, range) = phase_stabilization(self.scene, self.s_range);
+        if self.s_fixed || s <= self.stabilization {
+            return false;
+        }
+        self.s_range = (self.s_range.0.min(range.0), self.s_range.1.max(range.1));
+        self.set_stabilization(s, c);
+        true
+    }
+
+    fn set_stabilization(&mut self, s: f64, c: &[f64]) {
+        self.stabilization = s;
+        // Keep the history's explicit parts consistent with the new S.
+        Self::explicit_part(self.scene, s, &mut self.g, c, &mut self.now_lg);
+        if self.now_dt.is_some() {
+            Self::explicit_part(self.scene, s, &mut self.g, &self.prev.c, &mut self.prev.lg);
         }
     }
 
@@ -267,25 +285,40 @@ fn make_solver<'a>(scene: &'a Scene) -> Result<Box<dyn LinearSolver + 'a>> {
     })
 }
 
-/// `S = ½ max f0''` over the range c takes, widened to the binodal compositions the phases reach.
-/// Returns S and the range it covers.
+/// `S = ½ max f0''` over the range c takes, with headroom so S is not raised every step.
+/// Returns S and the range it covers. Starting from the range of the field (not the binodal)
+/// keeps S, and the error it adds, small while the pattern is still forming.
 pub fn default_stabilization(scene: &Scene, range: (f64, f64)) -> (f64, (f64, f64)) {
+    let fe = &*scene.free_energy;
+    let (lo, hi) = range;
+    let width = (hi - lo).max(1e-3);
+    let (mut lo, mut hi) = (lo - 0.25 * width, hi + 0.25 * width);
+    if fe.is_logarithmic() {
+        lo = lo.max(0.5 * range.0);
+        hi = hi.min(1.0 - 0.5 * (1.0 - range.1));
+    }
+    let n = 400;
+    let max = (0..=n).map(|i| fe.d2f(lo + (hi - lo) * i as f64 / n as f64)).fold(0.0f64, f64::max);
+    (0.5 * max, (lo, hi))
+}
+
+/// `S = ½ max f0''` over the range widened to the binodal compositions (and a little beyond,
+/// where interfaces overshoot): what the phases will need in the end.
+pub fn phase_stabilization(scene: &Scene, range: (f64, f64)) -> (f64, (f64, f64)) {
     let fe = &*scene.free_energy;
     let (mut lo, mut hi) = range;
     if let Some(pd) = PhaseDiagram::of(fe) {
-        lo = lo.min(pd.binodal.0);
-        hi = hi.max(pd.binodal.1);
+        let (b0, b1) = pd.binodal;
+        if fe.is_logarithmic() {
+            lo = lo.min(0.9 * b0);
+            hi = hi.max(1.0 - 0.9 * (1.0 - b1));
+        } else {
+            lo = lo.min(b0 - 0.1 * (b1 - b0));
+            hi = hi.max(b1 + 0.1 * (b1 - b0));
+        }
     }
-    if fe.is_logarithmic() {
-        // Cover a little beyond: interfaces overshoot the binodal slightly.
-        lo = (lo * 0.9).max(1e-300);
-        hi = 1.0 - ((1.0 - hi) * 0.9).max(1e-300);
-    }
-    let n = 200;
-    let max = (0..=n)
-        .map(|i| fe.d2f(lo + (hi - lo) * i as f64 / n as f64))
-        .chain([fe.d2f(lo), fe.d2f(hi)])
-        .fold(0.0f64, f64::max);
+    let n = 400;
+    let max = (0..=n).map(|i| fe.d2f(lo + (hi - lo) * i as f64 / n as f64)).fold(0.0f64, f64::max);
     (0.5 * max, (lo, hi))
 }
 
@@ -336,6 +369,12 @@ impl TimeStepper for SemiImplicit<'_> {
                         .map(|r| (iters, r))
                         .map_err(|e| e.to_string())
                 });
+            // First answer to a failed step: the stabilisation that covers the phases' own
+            // compositions, which a derived S reaches only as the pattern forms.
+            if outcome.is_err() && self.raise_to_phase_stabilization(c) {
+                report.rejected += 1;
+                continue;
+            }
             let (iters, range) = match (outcome, &mut self.controller) {
                 (Ok(v), _) => v,
                 (Err(e), Some(ctl)) => {
@@ -346,6 +385,11 @@ impl TimeStepper for SemiImplicit<'_> {
                 (Err(e), None) => return Err(self.fail(format!("with fixed dt = {dt}: {e}"))),
             };
             report.solver_iterations += iters;
+            if self.update_stabilization(c, range) {
+                // The step reached compositions the old S did not cover: redo it with the new S.
+                report.rejected += 1;
+                continue;
+            }
             if let Some(ctl) = &mut self.controller {
                 // Richardson: the two half steps are off by (full − double)/(2^p − 1).
                 let p = if self.order == 2 && self.now_dt.is_some() {

@@ -1,0 +1,144 @@
+//! The semi-implicit schemes: exact solves, energy decay on stiff and extreme cases, mass
+//! conservation over adaptive runs, and agreement with the paper's explicit scheme.
+
+mod common;
+use common::{scene, sphch};
+use sphch::accuracy::pattern_error;
+use sphch::diagnostics::{energy, mass};
+use sphch::integrate::{explicit::Explicit, semi_implicit::SemiImplicit, TimeStepper};
+use sphch::linsolve::{fft::FftSolver, sparse::Direct, LinearSolver};
+use sphch::scene::Scene;
+
+#[test]
+fn fft_solver_equals_the_sparse_direct_solve() {
+    for key in ["kernel.support_radius=3.1", "kernel.smoothing_length=3.1"] {
+        let s = scene(&["domain.particles=[40,30]", key]);
+        let rhs: Vec<f64> = (0..s.len()).map(|i| 0.4 + 0.1 * (((i * 7919) % 1013) as f64 / 1013.0 - 0.5)).collect();
+        let mut fft = FftSolver::new(&s.laplacian, &s.stencil, [40, 30], 1.0);
+        let mut direct = Direct::new(&s.laplacian.matrix).unwrap();
+        for (a, b) in [(0.1 * 10.5, 0.1 * 2.0), (100.0 * 10.5, 100.0 * 2.0)] {
+            fft.prepare(a, b).unwrap();
+            direct.prepare(a, b).unwrap();
+            let (mut x1, mut x2) = (vec![0.0; s.len()], vec![0.0; s.len()]);
+            let r1 = fft.solve(&rhs, &mut x1).unwrap();
+            let r2 = direct.solve(&rhs, &mut x2).unwrap();
+            assert!(r1.residual < 1e-11 && r2.residual < 1e-11, "{key}: residuals {} {}", r1.residual, r2.residual);
+            let diff = x1.iter().zip(&x2).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            assert!(diff < 1e-11, "{key} a={a}: max difference {diff}");
+        }
+    }
+}
+
+/// Run `s` with the semi-implicit scheme to `t_end`, checking c and the energy after every step.
+/// Returns (initial field, final field, energy increases seen, largest relative increase).
+fn run_checked(s: &Scene, t_end: f64, every: f64) -> (Vec<f64>, Vec<f64>, f64) {
+    let c0 = s.initial_field().unwrap();
+    let mut c = c0.clone();
+    let mut st = SemiImplicit::new(s, &c).unwrap();
+    let mut lc = vec![0.0; c.len()];
+    let mut e_prev = energy(s, &c, &mut lc);
+    let mut worst = f64::NEG_INFINITY;
+    let mut t_next = every;
+    while st.time() < t_end {
+        st.step(&mut c, t_next).unwrap();
+        if st.time() >= t_next - 1e-9 {
+            t_next += every;
+        }
+        assert!(c.iter().all(|&v| v > 0.0 && v < 1.0 && v.is_finite()), "c left (0,1) at t = {}", st.time());
+        let e = energy(s, &c, &mut lc);
+        worst = worst.max((e - e_prev) / e_prev.abs());
+        e_prev = e;
+    }
+    (c0, c, worst)
+}
+
+#[test]
+fn large_fixed_steps_stay_bounded_and_energy_decays_every_step() {
+    for dt in [10.0, 100.0] {
+        let s = scene(&[
+            "domain.particles=[64,64]",
+            "time.scheme=semi_implicit",
+            "time.adaptive=false",
+            "time.order=1",
+            &format!("time.dt={dt}"),
+        ]);
+        let (c0, c, worst) = run_checked(&s, 40.0 * dt, dt);
+        assert!(worst <= 1e-12, "dt {dt}: energy rose by {worst:e} (relative) on a step");
+        let m0 = mass(&s, &c0);
+        assert!(((mass(&s, &c) - m0) / m0).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn stiff_and_extreme_parameters_decompose_cleanly() {
+    let cases: [&[&str]; 5] = [
+        &["model.kappa=20.0", "domain.particles=[96,96]"],
+        &["model.kappa=0.2"],
+        &["initial.c0=0.15"],
+        &["model.kbt=0.1"],
+        &["initial.c0=0.01"],
+    ];
+    for extra in cases {
+        let mut o = vec!["domain.particles=[64,64]", "time.scheme=semi_implicit", "time.adaptive=false", "time.order=1", "time.dt=1.0"];
+        o.extend_from_slice(extra);
+        let s = scene(&o);
+        let (c0, c, worst) = run_checked(&s, 1000.0, 1.0);
+        assert!(worst <= 1e-12, "{extra:?}: energy rose by {worst:e} on a step");
+        let m0 = mass(&s, &c0);
+        assert!(((mass(&s, &c) - m0) / m0).abs() < 1e-10, "{extra:?}: mass");
+        let spread = c.iter().fold(0.0f64, |m, &v| m.max((v - 0.01).abs()));
+        if extra == ["initial.c0=0.01"] {
+            assert!(spread <= 5e-4, "metastable c0 = 0.01 must stay homogeneous, spread {spread}");
+        } else {
+            let (lo, hi) = c.iter().fold((1.0f64, 0.0f64), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+            assert!(hi - lo > 0.2, "{extra:?}: not decomposed, c in [{lo}, {hi}]");
+        }
+    }
+}
+
+#[test]
+fn deep_quench_beyond_linear_stabilisation_stops_cleanly_or_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("deep");
+    let r = sphch()
+        .args(["run", "--quiet", "--out"])
+        .arg(&out)
+        .args(["--set", "domain.particles=[48,48]", "--set", "model.kbt=0.05", "--set", "time.t_end=300"])
+        .args(["--set", "time.scheme=semi_implicit", "--set", "time.adaptive=true", "--set", "output.every=10", "--set", "output.vtk_every=50", "--set", "output.vtk_times=[]"])
+        .output()
+        .unwrap();
+    let code = r.status.code();
+    assert!(code == Some(0) || code == Some(3), "exit {code:?}: {}", String::from_utf8_lossy(&r.stderr));
+    if code == Some(3) {
+        let why = std::fs::read_to_string(out.join("error.txt")).unwrap();
+        assert!(why.contains("step") && why.contains("t ="), "{why}");
+    }
+    for f in std::fs::read_dir(&out).unwrap() {
+        let p = f.unwrap().path();
+        if p.extension().is_some_and(|e| e == "vtu") {
+            let (_, data) = sphch::output::read_vtu(&p).unwrap();
+            assert!(data[0].1.iter().all(|&c| c > 0.0 && c < 1.0), "{} holds c outside (0,1)", p.display());
+        }
+    }
+}
+
+#[test]
+fn default_adaptive_scheme_matches_explicit_at_the_end_of_spinodal_decomposition() {
+    let t = 50.0;
+    let ex_scene = scene(&["time.scheme=explicit", "time.adaptive=false", "time.dt=0.001"]);
+    let mut reference = ex_scene.initial_field().unwrap();
+    let mut ex = Explicit::new(&ex_scene, 0.001);
+    while ex.time() < t - 1e-9 {
+        ex.step(&mut reference, t).unwrap();
+    }
+    let s = scene(&["time.scheme=semi_implicit", "time.adaptive=true"]);
+    let mut c = s.initial_field().unwrap();
+    let m0 = mass(&s, &c);
+    let mut st = SemiImplicit::new(&s, &c).unwrap();
+    while st.time() < t {
+        st.step(&mut c, t).unwrap();
+    }
+    let err = pattern_error(&c, &reference);
+    assert!(err < 0.01, "pattern error {err} after {} steps", st.steps());
+    assert!(((mass(&s, &c) - m0) / m0).abs() < 1e-10);
+}
