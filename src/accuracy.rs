@@ -3,10 +3,10 @@
 //! reference of the paper.
 
 use crate::config::{self, SceneConfig};
+use crate::diagnostics;
 use crate::error::{Error, Result};
 use crate::run::stepper;
 use crate::scene::Scene;
-use crate::diagnostics;
 use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
@@ -31,7 +31,13 @@ pub fn simulate(cfg: SceneConfig, times: &[f64]) -> Result<Trajectory> {
     let every = scene.config.output.every.expect("filled");
     let t_end = scene.config.time.t_end;
     let mut lc = vec![0.0; c.len()];
-    let mut out = Trajectory { energy: vec![(0.0, diagnostics::energy(&scene, &c, &mut lc))], fields: vec![], wall_s: 0.0, steps: 0, rejected: 0 };
+    let mut out = Trajectory {
+        energy: vec![(0.0, diagnostics::energy(&scene, &c, &mut lc))],
+        fields: vec![],
+        wall_s: 0.0,
+        steps: 0,
+        rejected: 0,
+    };
     // Diagnostics are not the scheme's cost.
     let mut diagnostics_s = 0.0;
     let n = (t_end / every).round() as u64;
@@ -41,7 +47,8 @@ pub fn simulate(cfg: SceneConfig, times: &[f64]) -> Result<Trajectory> {
             out.rejected += st.step(&mut c, t_out)?.rejected;
         }
         let before = start.elapsed().as_secs_f64();
-        out.energy.push((t_out, diagnostics::energy(&scene, &c, &mut lc)));
+        out.energy
+            .push((t_out, diagnostics::energy(&scene, &c, &mut lc)));
         if times.iter().any(|&t| (t - t_out).abs() < 1e-9 * t.max(1.0)) {
             out.fields.push(c.clone());
         }
@@ -65,7 +72,10 @@ pub fn pattern_error(c: &[f64], reference: &[f64]) -> f64 {
 
 /// Largest `|F − F_ref| / |F_ref|` over the common output times.
 pub fn energy_error(f: &[(f64, f64)], reference: &[(f64, f64)]) -> f64 {
-    f.iter().zip(reference).map(|(a, b)| ((a.1 - b.1) / b.1).abs()).fold(0.0, f64::max)
+    f.iter()
+        .zip(reference)
+        .map(|(a, b)| ((a.1 - b.1) / b.1).abs())
+        .fold(0.0, f64::max)
 }
 
 /// One run of the study.
@@ -87,13 +97,27 @@ pub fn study(dir: &Path, quick: bool) -> Result<Vec<Entry>> {
     let t_end = if quick { 50.0 } else { 200.0 };
     let times: Vec<f64> = if quick { vec![50.0] } else { vec![50.0, 200.0] };
     let mut entries = Vec::new();
-    for (kernel, key) in [("support 3.1", "kernel.support_radius=3.1"), ("wide (h = 3.1)", "kernel.smoothing_length=3.1")] {
-        let base = [key.to_string(), format!("time.t_end={t_end}"), "output.every=10.0".into(), "output.vtk_times=[]".into()];
+    for (kernel, key) in [
+        ("support 3.1", "kernel.support_radius=3.1"),
+        ("wide (h = 3.1)", "kernel.smoothing_length=3.1"),
+    ] {
+        let base = [
+            key.to_string(),
+            format!("time.t_end={t_end}"),
+            "output.every=10.0".into(),
+            "output.vtk_times=[]".into(),
+        ];
         let with = |extra: &[String]| -> Result<SceneConfig> {
             let o: Vec<String> = base.iter().chain(extra).cloned().collect();
             config::parse(config::VALIDATION_SCENE, "validation", &o)
         };
-        let explicit = |dt: f64| vec!["time.scheme=explicit".into(), "time.adaptive=false".into(), format!("time.dt={dt}")];
+        let explicit = |dt: f64| {
+            vec![
+                "time.scheme=explicit".into(),
+                "time.adaptive=false".into(),
+                format!("time.dt={dt}"),
+            ]
+        };
         eprintln!("accuracy: {kernel}: reference, explicit dt = 0.001");
         let reference = simulate(with(&explicit(0.001))?, &times)?;
         let limit = crate::stability::explicit_limit(&Scene::build(with(&explicit(0.001))?)?);
@@ -105,12 +129,22 @@ pub fn study(dir: &Path, quick: bool) -> Result<Vec<Entry>> {
         }
         for order in [1u8, 2] {
             for dt in [0.01, 0.1, 1.0, 10.0] {
-                let fixed = vec!["time.scheme=semi_implicit".into(), "time.adaptive=false".into(), format!("time.dt={dt}"), format!("time.order={order}")];
+                let fixed = vec![
+                    "time.scheme=semi_implicit".into(),
+                    "time.adaptive=false".into(),
+                    format!("time.dt={dt}"),
+                    format!("time.order={order}"),
+                ];
                 runs.push(("semi-implicit fixed".into(), dt, order, fixed));
             }
         }
         for tol in [1e-2, 1e-3, 1e-4, 1e-5, 1e-6] {
-            let adaptive = vec!["time.scheme=semi_implicit".into(), "time.adaptive=true".into(), format!("time.tol={tol}"), "time.order=2".into()];
+            let adaptive = vec![
+                "time.scheme=semi_implicit".into(),
+                "time.adaptive=true".into(),
+                format!("time.tol={tol}"),
+                "time.order=2".into(),
+            ];
             runs.push(("semi-implicit adaptive".into(), tol, 2, adaptive));
         }
         for (method, parameter, order, extra) in runs {
@@ -118,7 +152,12 @@ pub fn study(dir: &Path, quick: bool) -> Result<Vec<Entry>> {
             let entry = match simulate(with(&extra)?, &times) {
                 Ok(tr) => Entry {
                     kernel,
-                    errors: tr.fields.iter().zip(&reference.fields).map(|(c, r)| pattern_error(c, r)).collect(),
+                    errors: tr
+                        .fields
+                        .iter()
+                        .zip(&reference.fields)
+                        .map(|(c, r)| pattern_error(c, r))
+                        .collect(),
                     energy_error: energy_error(&tr.energy, &reference.energy),
                     wall_s: tr.wall_s,
                     steps: tr.steps,
@@ -127,12 +166,30 @@ pub fn study(dir: &Path, quick: bool) -> Result<Vec<Entry>> {
                     order,
                 },
                 // A scheme that breaks down is part of the result, not a failure of the study.
-                Err(Error::Numerical { .. }) => Entry { kernel, method, parameter, order, errors: vec![f64::NAN; times.len()], energy_error: f64::NAN, wall_s: f64::NAN, steps: 0 },
+                Err(Error::Numerical { .. }) => Entry {
+                    kernel,
+                    method,
+                    parameter,
+                    order,
+                    errors: vec![f64::NAN; times.len()],
+                    energy_error: f64::NAN,
+                    wall_s: f64::NAN,
+                    steps: 0,
+                },
                 Err(e) => return Err(e),
             };
             entries.push(entry);
         }
-        entries.push(Entry { kernel, method: "explicit (reference)".into(), parameter: 0.001, order: 1, errors: vec![0.0; times.len()], energy_error: 0.0, wall_s: reference.wall_s, steps: reference.steps });
+        entries.push(Entry {
+            kernel,
+            method: "explicit (reference)".into(),
+            parameter: 0.001,
+            order: 1,
+            errors: vec![0.0; times.len()],
+            energy_error: 0.0,
+            wall_s: reference.wall_s,
+            steps: reference.steps,
+        });
     }
     write_csv(dir, &entries, &times)?;
     Ok(entries)

@@ -4,7 +4,8 @@
 //! Data flows one way:
 //! `config` (scene file) → `scene` (lattice, `neighbors`, `operators`, `model`) →
 //! `integrate` (explicit, semi-implicit + `linsolve`) → `run` (diagnostics, `output`).
-//! `stability` answers `sphch check`; `analysis` measures patterns; `bench` times the kernels.
+//! `stability` answers `sphch check`; `analysis` measures patterns; `bench` times the kernels;
+//! `plots` (with `figures`) draws the PNGs.
 
 pub mod accuracy;
 pub mod analysis;
@@ -12,6 +13,7 @@ pub mod bench;
 pub mod config;
 pub mod diagnostics;
 pub mod error;
+pub mod figures;
 pub mod geometry;
 pub mod integrate;
 pub mod kernel;
@@ -20,6 +22,7 @@ pub mod model;
 pub mod neighbors;
 pub mod operators;
 pub mod output;
+pub mod plots;
 pub mod run;
 pub mod scene;
 pub mod stability;

@@ -50,6 +50,8 @@ enum Command {
         #[arg(long)]
         quick: bool,
     },
+    /// PNG figures from a run directory (concentration series, interface length) or a study (accuracy).
+    Figures { dir: PathBuf },
     /// Time the kernels side by side and print a Markdown report.
     Bench {
         /// Fewer repetitions and no 10⁶-particle case.
@@ -80,7 +82,22 @@ fn main() -> ExitCode {
             .map(|r| print!("{r}")),
         Command::Accuracy { out, quick } => sphch::accuracy::study(&out, quick).map(|entries| {
             for e in entries {
-                println!("{:<16} {:<24} {:>8} order {} errors {:?} F {:.2e} wall {:.3} s steps {}", e.kernel, e.method, e.parameter, e.order, e.errors, e.energy_error, e.wall_s, e.steps);
+                println!(
+                    "{:<16} {:<24} {:>8} order {} errors {:?} F {:.2e} wall {:.3} s steps {}",
+                    e.kernel,
+                    e.method,
+                    e.parameter,
+                    e.order,
+                    e.errors,
+                    e.energy_error,
+                    e.wall_s,
+                    e.steps
+                );
+            }
+        }),
+        Command::Figures { dir } => sphch::plots::figures(&dir).map(|files| {
+            for f in files {
+                println!("{}", f.display());
             }
         }),
         Command::Bench { quick } => sphch::bench::run(quick).map(|r| print!("{r}")),

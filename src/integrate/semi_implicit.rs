@@ -72,7 +72,7 @@ impl<'a> SemiImplicit<'a> {
             });
         let (stabilization, s_range) = match t.stabilization {
             Some(s) => (s, range),
-            None => default_stabilization(scene, range),
+            None => phase_stabilization(scene, range),
         };
         let controller = t.adaptive.then(|| {
             Controller::new(
@@ -186,17 +186,6 @@ impl<'a> SemiImplicit<'a> {
         false
     }
 
-    /// Raise a derived S to `phase_stabilization`; false if S is fixed or already there.
-    fn raise_to_phase_stabilization(&mut self, c: &[f64]) -> bool {
-        let (s, range) = phase_stabilization(self.scene, self.s_range);
-        if self.s_fixed || s <= self.stabilization {
-            return false;
-        }
-        self.s_range = (self.s_range.0.min(range.0), self.s_range.1.max(range.1));
-        self.set_stabilization(s, c);
-        true
-    }
-
     fn set_stabilization(&mut self, s: f64, c: &[f64]) {
         self.stabilization = s;
         // Keep the history's explicit parts consistent with the new S.
@@ -298,27 +287,34 @@ pub fn default_stabilization(scene: &Scene, range: (f64, f64)) -> (f64, (f64, f6
         hi = hi.min(1.0 - 0.5 * (1.0 - range.1));
     }
     let n = 400;
-    let max = (0..=n).map(|i| fe.d2f(lo + (hi - lo) * i as f64 / n as f64)).fold(0.0f64, f64::max);
+    let max = (0..=n)
+        .map(|i| fe.d2f(lo + (hi - lo) * i as f64 / n as f64))
+        .fold(0.0f64, f64::max);
     (0.5 * max, (lo, hi))
 }
 
-/// `S = ½ max f0''` over the range widened to the binodal compositions (and a little beyond,
-/// where interfaces overshoot): what the phases will need in the end.
+/// The default S: `½ max f0''` over the range c will take, the binodal compositions and, under a
+/// log free energy, down to 0.4 of the binodal distance from 0 and 1, where interfaces overshoot.
+/// Measured on the validation scene to t = 3000: S = 11.7 (binodal only) took 46 276 steps,
+/// S = 21 took 6 804, S = 30 took 4 936, S = 60 took 6 133 — too small an S makes the scheme
+/// nearly unstable and the controller crawls; too large adds error.
 pub fn phase_stabilization(scene: &Scene, range: (f64, f64)) -> (f64, (f64, f64)) {
     let fe = &*scene.free_energy;
     let (mut lo, mut hi) = range;
     if let Some(pd) = PhaseDiagram::of(fe) {
         let (b0, b1) = pd.binodal;
         if fe.is_logarithmic() {
-            lo = lo.min(0.9 * b0);
-            hi = hi.max(1.0 - 0.9 * (1.0 - b1));
+            lo = lo.min(0.4 * b0);
+            hi = hi.max(1.0 - 0.4 * (1.0 - b1));
         } else {
             lo = lo.min(b0 - 0.1 * (b1 - b0));
             hi = hi.max(b1 + 0.1 * (b1 - b0));
         }
     }
     let n = 400;
-    let max = (0..=n).map(|i| fe.d2f(lo + (hi - lo) * i as f64 / n as f64)).fold(0.0f64, f64::max);
+    let max = (0..=n)
+        .map(|i| fe.d2f(lo + (hi - lo) * i as f64 / n as f64))
+        .fold(0.0f64, f64::max);
     (0.5 * max, (lo, hi))
 }
 
@@ -369,12 +365,6 @@ impl TimeStepper for SemiImplicit<'_> {
                         .map(|r| (iters, r))
                         .map_err(|e| e.to_string())
                 });
-            // First answer to a failed step: the stabilisation that covers the phases' own
-            // compositions, which a derived S reaches only as the pattern forms.
-            if outcome.is_err() && self.raise_to_phase_stabilization(c) {
-                report.rejected += 1;
-                continue;
-            }
             let (iters, range) = match (outcome, &mut self.controller) {
                 (Ok(v), _) => v,
                 (Err(e), Some(ctl)) => {

@@ -1,0 +1,1397 @@
+//! PNG figures: concentration fields (grayscale, as in the paper) and simple line/point charts.
+//!
+//! Everything is rendered with plotters' bitmap backend and an embedded DejaVu Sans font
+//! (`assets/DejaVuSans.ttf`, Bitstream Vera / DejaVu licence, see `assets/FONT-LICENSE.txt`), so no
+//! system fonts are needed. Every function returns `Err(String)` naming the output path instead of
+//! panicking; non-finite data points are skipped. Files are written atomically: the image is rendered
+//! to a hidden temporary `.png` next to the target and renamed over it, so a reader never sees a
+//! half-written figure. Missing parent directories are created.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Once;
+
+use plotters::coord::combinators::WithKeyPoints;
+use plotters::coord::ranged1d::ValueFormatter;
+use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+/// The embedded font (DejaVu Sans).
+static FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+/// Family name under which the font is registered (plotters' default family).
+const FONT: &str = "sans-serif";
+/// Largest image we agree to allocate (pixels); 3 bytes per pixel.
+const MAX_PIXELS: u64 = 1 << 26;
+/// Size of the charts.
+const CHART_SIZE: (u32, u32) = (900, 650);
+
+/// Register the embedded font once (idempotent; called at the start of every public fn).
+fn ensure_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // Register under the generic family names too, so any default style plotters picks resolves.
+        // A failure here cannot happen with the embedded font; if it did, text drawing would return
+        // an error (FontUnavailable), which surfaces as a clean Err.
+        for family in [FONT, "serif", "monospace"] {
+            let _ = plotters::style::register_font(family, FontStyle::Normal, FONT_BYTES);
+        }
+    });
+}
+
+// ---------------------------------------------------------------------------------------------
+// Public API
+// ---------------------------------------------------------------------------------------------
+
+/// One data series of a chart: `points` as (x, y); `line = true` draws a polyline (broken at
+/// non-finite points, with small markers too if there are at most 25 points), `line = false` draws
+/// markers only. An empty `label` leaves the series out of the legend.
+#[derive(Clone, Copy, Debug)]
+pub struct LogLogSeries<'a> {
+    pub label: &'a str,
+    pub points: &'a [(f64, f64)],
+    pub line: bool,
+}
+
+/// A straight reference line in log–log space, y = through.1 · (x / through.0)^slope, drawn dashed
+/// over the x range of the data.
+#[derive(Clone, Copy, Debug)]
+pub struct PowerLaw<'a> {
+    pub label: &'a str,
+    pub slope: f64,
+    pub through: (f64, f64),
+}
+
+/// A concentration field as a grayscale image, dark = c = 1, bright = c = 0 (as in the paper), one
+/// square of `px` × `px` pixels per particle, row 0 of the field (y = 0) at the BOTTOM of the image.
+/// `c` is row-major with x fastest: index = ix + nx*iy. Values are clamped to [0, 1]; NaN particles
+/// are drawn red so they stand out.
+pub fn field_png(path: &Path, c: &[f64], nx: usize, ny: usize, px: u32) -> Result<(), String> {
+    ensure_font();
+    let (w, h) = field_dims(path, c.len(), nx, ny, px)?;
+    let rgb = field_rgb(c, nx, ny, px);
+    write_png(path, (w, h), |root| {
+        let elem = BitMapElement::with_ref((0, 0), (w, h), &rgb)
+            .ok_or_else(|| "internal error: bitmap buffer has the wrong size".to_string())?;
+        root.draw(&elem).map_err(|e| e.to_string())
+    })
+}
+
+/// Several fields side by side (a time series, e.g. the paper's Fig. 1 with six panels), each with a
+/// caption underneath (e.g. "t = 500") and an optional overall title on top (empty = none). Panels are
+/// laid out row by row in `columns` columns (0 = all in one row). Each panel is drawn as in
+/// [`field_png`] with a thin grey frame.
+pub fn field_series_png(
+    path: &Path,
+    title: &str,
+    panels: &[(String, &[f64])],
+    nx: usize,
+    ny: usize,
+    px: u32,
+    columns: usize,
+) -> Result<(), String> {
+    ensure_font();
+    if panels.is_empty() {
+        return Err(format!("figure {}: no panels to draw", path.display()));
+    }
+    for (i, (cap, c)) in panels.iter().enumerate() {
+        field_dims(path, c.len(), nx, ny, px)
+            .map_err(|e| format!("{e} (panel {i}, caption {cap:?})"))?;
+    }
+    let layout = SeriesLayout::new(path, title, panels, nx, ny, px, columns)?;
+    let rasters: Vec<Vec<u8>> = panels
+        .iter()
+        .map(|(_, c)| field_rgb(c, nx, ny, px))
+        .collect();
+    write_png(path, (layout.width, layout.height), |root| {
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let (pw, ph) = (layout.panel_w as i32, layout.panel_h as i32);
+        let frame = RGBColor(120, 120, 120);
+        let caption_style = TextStyle::from((FONT, layout.caption_font).into_font())
+            .color(&BLACK)
+            .pos(Pos::new(HPos::Center, VPos::Top));
+        for (i, ((caption, _), rgb)) in panels.iter().zip(&rasters).enumerate() {
+            let (x0, y0) = layout.panel_origin(i);
+            root.draw(&Rectangle::new(
+                [(x0 - 1, y0 - 1), (x0 + pw, y0 + ph)],
+                frame.stroke_width(1),
+            ))
+            .map_err(|e| e.to_string())?;
+            let elem = BitMapElement::with_ref((x0, y0), (layout.panel_w, layout.panel_h), rgb)
+                .ok_or_else(|| "internal error: bitmap buffer has the wrong size".to_string())?;
+            root.draw(&elem).map_err(|e| e.to_string())?;
+            if !caption.is_empty() {
+                let pos = (x0 + pw / 2, y0 + ph + layout.caption_pad);
+                root.draw(&Text::new(caption.clone(), pos, caption_style.clone()))
+                    .map_err(|e| e.to_string())?;
+            }
+        }
+        if !title.is_empty() {
+            let style = TextStyle::from((FONT, layout.title_font).into_font())
+                .color(&BLACK)
+                .pos(Pos::new(HPos::Center, VPos::Center));
+            let pos = (
+                (layout.width / 2) as i32,
+                (layout.margin + layout.title_h / 2) as i32,
+            );
+            root.draw(&Text::new(title.to_string(), pos, style))
+                .map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    })
+}
+
+/// A log–log line/point chart (900 × 650) with a legend box and axis labels. Points with a
+/// non-finite or non-positive coordinate are skipped. `lines` are dashed reference power laws drawn
+/// over the x range of the (valid) data; the y range is widened to include them. With no valid data
+/// at all an empty chart saying "no data" is written.
+pub fn loglog_png(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[LogLogSeries],
+    lines: &[PowerLaw],
+) -> Result<(), String> {
+    ensure_font();
+    let valid = |x: f64, y: f64| x.is_finite() && y.is_finite() && x > 0.0 && y > 0.0;
+    let data = series
+        .iter()
+        .flat_map(|s| s.points.iter().copied())
+        .filter(|&(x, y)| valid(x, y));
+    let data_x = Bounds::of(data.clone().map(|p| p.0));
+    // Reference lines, clipped to the data's x range.
+    let mut ref_lines: Vec<(usize, [(f64, f64); 2])> = Vec::new();
+    if let Some((xa, xb)) = data_x {
+        for (i, l) in lines.iter().enumerate() {
+            let (x0, y0) = l.through;
+            if !(valid(x0, y0) && l.slope.is_finite()) {
+                continue;
+            }
+            let f = |x: f64| y0 * (x / x0).powf(l.slope);
+            let seg = [(xa, f(xa)), (xb, f(xb))];
+            if seg.iter().all(|&(x, y)| valid(x, y)) {
+                ref_lines.push((i, seg));
+            }
+        }
+    }
+    let has_data = data_x.is_some();
+    let all_y = data
+        .map(|p| p.1)
+        .chain(ref_lines.iter().flat_map(|(_, s)| [s[0].1, s[1].1]));
+    let (x0, x1) = log_range(data_x);
+    let (y0, y1) = log_range(Bounds::of(all_y));
+    let to_unit = |(x, y): (f64, f64)| {
+        (
+            (x / x0).ln() / (x1 / x0).ln(),
+            (y / y0).ln() / (y1 / y0).ln(),
+        )
+    };
+
+    write_png(path, CHART_SIZE, |root| {
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let mut builder = ChartBuilder::on(root);
+        builder
+            .margin(20)
+            .margin_right(30)
+            .x_label_area_size(60)
+            .y_label_area_size(85);
+        if !title.is_empty() {
+            builder.caption(title, (FONT, 26));
+        }
+        let mut chart = builder
+            .build_cartesian_2d(log_axis(x0, x1), log_axis(y0, y1))
+            .map_err(|e| e.to_string())?;
+        configure_mesh(&mut chart, x_label, y_label, (0.0, 0.0))?;
+
+        let mut unit_pts = Vec::new();
+        draw_data(&mut chart, series, &valid, &to_unit, &mut unit_pts)?;
+        for (i, seg) in &ref_lines {
+            let color = REF_COLORS[i % REF_COLORS.len()];
+            let style = color.stroke_width(2);
+            let anno = chart
+                .draw_series(DashedLineSeries::new(seg.iter().copied(), 10, 6, style))
+                .map_err(|e| e.to_string())?;
+            let label = lines[*i].label;
+            if !label.is_empty() {
+                anno.label(label).legend(move |(x, y)| {
+                    EmptyElement::at((x, y))
+                        + PathElement::new(vec![(0, 0), (7, 0)], style)
+                        + PathElement::new(vec![(11, 0), (18, 0)], style)
+                        + PathElement::new(vec![(22, 0), (26, 0)], style)
+                });
+            }
+            push_segment_samples(&mut unit_pts, &[to_unit(seg[0]), to_unit(seg[1])]);
+        }
+        if !has_data {
+            draw_no_data(root)?;
+        }
+        let any_label = series.iter().any(|s| !s.label.is_empty())
+            || ref_lines.iter().any(|(i, _)| !lines[*i].label.is_empty());
+        if any_label {
+            draw_legend(&mut chart, best_corner(&unit_pts))?;
+        }
+        Ok(())
+    })
+}
+
+/// A linear-axes line/point chart (900 × 650), e.g. row-averaged concentration profiles c against y
+/// at several times; same series struct and conventions as [`loglog_png`] (non-finite points skipped,
+/// "no data" chart when nothing is valid).
+pub fn lines_png(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[LogLogSeries],
+) -> Result<(), String> {
+    ensure_font();
+    let valid = |x: f64, y: f64| x.is_finite() && y.is_finite();
+    let data = series
+        .iter()
+        .flat_map(|s| s.points.iter().copied())
+        .filter(|&(x, y)| valid(x, y));
+    let bx = Bounds::of(data.clone().map(|p| p.0));
+    let has_data = bx.is_some();
+    let (x0, x1) = lin_range(bx);
+    let (y0, y1) = lin_range(Bounds::of(data.map(|p| p.1)));
+    let to_unit = |(x, y): (f64, f64)| ((x - x0) / (x1 - x0), (y - y0) / (y1 - y0));
+
+    write_png(path, CHART_SIZE, |root| {
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let mut builder = ChartBuilder::on(root);
+        builder
+            .margin(20)
+            .margin_right(30)
+            .x_label_area_size(60)
+            .y_label_area_size(85);
+        if !title.is_empty() {
+            builder.caption(title, (FONT, 26));
+        }
+        let mut chart = builder
+            .build_cartesian_2d(lin_axis(x0, x1), lin_axis(y0, y1))
+            .map_err(|e| e.to_string())?;
+        configure_mesh(
+            &mut chart,
+            x_label,
+            y_label,
+            (1e-9 * (x1 - x0), 1e-9 * (y1 - y0)),
+        )?;
+        let mut unit_pts = Vec::new();
+        draw_data(&mut chart, series, &valid, &to_unit, &mut unit_pts)?;
+        if !has_data {
+            draw_no_data(root)?;
+        }
+        if series.iter().any(|s| !s.label.is_empty()) {
+            draw_legend(&mut chart, best_corner(&unit_pts))?;
+        }
+        Ok(())
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// Output
+// ---------------------------------------------------------------------------------------------
+
+type Root<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+
+/// Render `draw` onto a `size` bitmap (initially black: `draw` must fill it) and write it to `path` as
+/// PNG, atomically
+/// (temporary sibling file with a `.png` extension, so plotters' encoder picks PNG, then rename).
+fn write_png<F>(path: &Path, size: (u32, u32), draw: F) -> Result<(), String>
+where
+    F: FnOnce(&Root<'_>) -> Result<(), String>,
+{
+    let name = path
+        .file_name()
+        .ok_or_else(|| format!("figure {}: path has no file name", path.display()))?
+        .to_string_lossy()
+        .into_owned();
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| {
+            format!(
+                "figure {}: cannot create directory {}: {e}",
+                path.display(),
+                parent.display()
+            )
+        })?;
+    }
+    let tmp = tmp_path(path, &name);
+    let result = (|| {
+        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+        draw(&root)?;
+        root.present().map_err(|e| format!("encoding PNG: {e}"))
+        // `root` is dropped here; after a failed draw its Drop may still write `tmp`, removed below.
+    })();
+    let result = result.and_then(|()| {
+        std::fs::rename(&tmp, path)
+            .map_err(|e| format!("renaming {} into place: {e}", tmp.display()))
+    });
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.map_err(|e| format!("figure {}: {e}", path.display()))
+}
+
+fn tmp_path(path: &Path, name: &str) -> PathBuf {
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    path.with_file_name(format!(".{name}.{}-{n}.tmp.png", std::process::id()))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Fields
+// ---------------------------------------------------------------------------------------------
+
+/// Validate a field's shape and return the image size in pixels.
+fn field_dims(
+    path: &Path,
+    len: usize,
+    nx: usize,
+    ny: usize,
+    px: u32,
+) -> Result<(u32, u32), String> {
+    let err = |m: String| Err(format!("figure {}: {m}", path.display()));
+    if nx == 0 || ny == 0 || px == 0 {
+        return err(format!(
+            "empty field image (nx = {nx}, ny = {ny}, px = {px})"
+        ));
+    }
+    if nx.checked_mul(ny) != Some(len) {
+        return err(format!(
+            "field has {len} values, expected nx*ny = {nx}*{ny}"
+        ));
+    }
+    let (w, h) = (
+        (nx as u64).saturating_mul(px as u64),
+        (ny as u64).saturating_mul(px as u64),
+    );
+    if w.saturating_mul(h) > MAX_PIXELS {
+        return err(format!("image of {w}x{h} pixels is too large"));
+    }
+    Ok((w as u32, h as u32))
+}
+
+/// Gray level for a concentration: c = 1 → black, c = 0 → white; NaN → red.
+fn field_color(c: f64) -> [u8; 3] {
+    if c.is_nan() {
+        return [220, 0, 0];
+    }
+    let g = (255.0 * (1.0 - c.clamp(0.0, 1.0))).round() as u8;
+    [g, g, g]
+}
+
+/// RGB raster (top row first) of a field, y = 0 at the bottom, `px` pixels per particle.
+fn field_rgb(c: &[f64], nx: usize, ny: usize, px: u32) -> Vec<u8> {
+    let px = px as usize;
+    let w = nx * px;
+    let mut out = Vec::with_capacity(3 * w * ny * px);
+    let mut row = Vec::with_capacity(3 * w);
+    for iy in (0..ny).rev() {
+        row.clear();
+        for ix in 0..nx {
+            let rgb = field_color(c[ix + nx * iy]);
+            for _ in 0..px {
+                row.extend_from_slice(&rgb);
+            }
+        }
+        for _ in 0..px {
+            out.extend_from_slice(&row);
+        }
+    }
+    out
+}
+
+/// Geometry of a multi-panel field figure.
+struct SeriesLayout {
+    width: u32,
+    height: u32,
+    panel_w: u32,
+    panel_h: u32,
+    cols: usize,
+    /// Width of one column (≥ panel width, wide enough for the longest caption).
+    cell_w: u32,
+    /// Left edge of the first column.
+    x_offset: u32,
+    margin: u32,
+    gap: u32,
+    title_h: u32,
+    title_font: f64,
+    caption_font: f64,
+    caption_pad: i32,
+    caption_h: u32,
+}
+
+impl SeriesLayout {
+    fn new(
+        path: &Path,
+        title: &str,
+        panels: &[(String, &[f64])],
+        nx: usize,
+        ny: usize,
+        px: u32,
+        columns: usize,
+    ) -> Result<Self, String> {
+        let n = panels.len().max(1);
+        let cols = if columns == 0 { n } else { columns.min(n) };
+        let rows = n.div_ceil(cols) as u64;
+        let (panel_w, panel_h) = (nx as u32 * px, ny as u32 * px);
+        let caption_font = (panel_w as f64 / 9.0).clamp(13.0, 22.0);
+        let title_font: f64 = 26.0;
+        let text_w = |s: &str, size: f64| -> u64 {
+            if s.is_empty() {
+                return 0;
+            }
+            (FONT, size)
+                .into_font()
+                .box_size(s)
+                .map(|(w, _)| w as u64)
+                .unwrap_or(0)
+        };
+        let cap_w = panels
+            .iter()
+            .map(|(c, _)| text_w(c, caption_font))
+            .max()
+            .unwrap_or(0);
+        let any_caption = panels.iter().any(|(c, _)| !c.is_empty());
+        let (margin, gap) = (14u32, 16u32);
+        let caption_pad = 6i32;
+        let caption_h = if any_caption {
+            (caption_font * 1.4).ceil() as u32 + caption_pad as u32
+        } else {
+            0
+        };
+        let title_h = if title.is_empty() {
+            0
+        } else {
+            (title_font * 1.8).ceil() as u32
+        };
+        let cell_w = (panel_w as u64).max(cap_w + 4);
+        let cols64 = cols as u64;
+        let grid_w = cols64 * cell_w + (cols64 - 1) * gap as u64;
+        let width =
+            (2 * margin as u64 + grid_w).max(text_w(title, title_font) + 2 * margin as u64 + 8);
+        let height = 2 * margin as u64
+            + title_h as u64
+            + rows * (panel_h as u64 + 2 + caption_h as u64)
+            + (rows - 1) * gap as u64;
+        if width * height > MAX_PIXELS {
+            return Err(format!(
+                "figure {}: image of {width}x{height} pixels is too large",
+                path.display()
+            ));
+        }
+        // Centre the grid horizontally if the title made the image wider.
+        let x_offset = margin as u64 + (width - 2 * margin as u64 - grid_w) / 2;
+        Ok(Self {
+            width: width as u32,
+            height: height as u32,
+            panel_w,
+            panel_h,
+            cols,
+            cell_w: cell_w as u32,
+            x_offset: x_offset as u32,
+            margin,
+            gap,
+            title_h,
+            title_font,
+            caption_font,
+            caption_pad,
+            caption_h,
+        })
+    }
+
+    /// Top-left pixel of panel `i`.
+    fn panel_origin(&self, i: usize) -> (i32, i32) {
+        let (col, row) = ((i % self.cols) as u32, (i / self.cols) as u32);
+        let x = self.x_offset + col * (self.cell_w + self.gap) + (self.cell_w - self.panel_w) / 2;
+        let y =
+            self.margin + self.title_h + 1 + row * (self.panel_h + 2 + self.caption_h + self.gap);
+        (x as i32, y as i32)
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Charts
+// ---------------------------------------------------------------------------------------------
+
+/// Distinct series colours (matplotlib's "tab10").
+const COLORS: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+/// Colours of the dashed reference lines.
+const REF_COLORS: [RGBColor; 4] = [
+    RGBColor(0, 0, 0),
+    RGBColor(110, 110, 110),
+    RGBColor(150, 30, 30),
+    RGBColor(30, 60, 150),
+];
+
+/// Minimum and maximum of the finite values of an iterator.
+struct Bounds;
+impl Bounds {
+    fn of(it: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+        it.filter(|v| v.is_finite()).fold(None, |acc, v| match acc {
+            None => Some((v, v)),
+            Some((a, b)) => Some((a.min(v), b.max(v))),
+        })
+    }
+}
+
+/// Padded axis range in log space for positive bounds (default 1..10).
+fn log_range(b: Option<(f64, f64)>) -> (f64, f64) {
+    let Some((a, b)) = b else { return (1.0, 10.0) };
+    let (la, lb) = (a.log10(), b.log10());
+    let (la, lb) = if lb - la < 1e-9 {
+        (la - 0.5, lb + 0.5)
+    } else {
+        let p = 0.05 * (lb - la);
+        (la - p, lb + p)
+    };
+    // Keep the padded range inside the normal positive doubles.
+    let (x0, x1) = (10f64.powf(la.max(-300.0)), 10f64.powf(lb.min(300.0)));
+    if x0 > 0.0 && x1.is_finite() && x1 > x0 {
+        (x0.min(a), x1.max(b))
+    } else {
+        (1.0, 10.0)
+    }
+}
+
+/// A log axis with our own ticks: powers of ten, plus 2 and 5 (or all of 1..9) times them when the
+/// range spans too few decades for three labels; minor grid lines at the other integer multiples.
+fn log_axis(a: f64, b: f64) -> WithKeyPoints<LogCoord<f64>> {
+    let (bold, light) = log_ticks(a, b);
+    (a..b)
+        .log_scale()
+        .with_key_points(bold)
+        .with_light_points(light)
+}
+
+fn log_ticks(a: f64, b: f64) -> (Vec<f64>, Vec<f64>) {
+    let inside = |v: &f64| *v >= a * (1.0 - 1e-9) && *v <= b * (1.0 + 1e-9);
+    let (e0, e1) = (a.log10().floor() as i32 - 1, b.log10().ceil() as i32 + 1);
+    let multiples = |ms: &[f64], step: i32| -> Vec<f64> {
+        (e0..=e1)
+            .filter(|e| e.rem_euclid(step) == 0)
+            .flat_map(|e| ms.iter().map(move |m| m * 10f64.powi(e)))
+            .filter(inside)
+            .collect()
+    };
+    let decades = (e1 - e0) as usize;
+    if decades > 12 {
+        let step = decades.div_ceil(10) as i32;
+        return (multiples(&[1.0], step), Vec::new());
+    }
+    let all: [f64; 9] = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0];
+    let mut bold = Vec::new();
+    for ms in [&[1.0][..], &[1.0, 2.0, 5.0][..], &all[..]] {
+        bold = multiples(ms, 1);
+        if bold.len() >= 3 {
+            break;
+        }
+    }
+    if bold.len() < 3 {
+        // Less than a factor of ~2.5: ordinary "nice" linear ticks.
+        return (nice_ticks(a, b, 5), Vec::new());
+    }
+    let light = if decades <= 9 {
+        multiples(&all, 1)
+            .into_iter()
+            .filter(|v| !bold.iter().any(|b| (b / v - 1.0).abs() < 1e-9))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    (bold, light)
+}
+
+/// About `n` round-numbered ticks in [a, b].
+fn nice_ticks(a: f64, b: f64, n: usize) -> Vec<f64> {
+    nice_steps(a, b, n)
+        .map(|(ticks, _)| ticks)
+        .unwrap_or_else(|| vec![a, b])
+}
+
+/// Round-numbered ticks in [a, b] (about `n`) and the step between them.
+fn nice_steps(a: f64, b: f64, n: usize) -> Option<(Vec<f64>, f64)> {
+    let raw = (b - a) / n.max(1) as f64;
+    if !(raw.is_finite() && raw > 0.0 && a.is_finite() && b.is_finite()) {
+        return None;
+    }
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 2.5, 5.0, 10.0]
+        .iter()
+        .map(|m| m * mag)
+        .find(|s| *s >= raw)
+        .unwrap_or(10.0 * mag);
+    let (first, last) = ((a / step).ceil(), (b / step).floor());
+    if !(first.is_finite() && last.is_finite()) || last - first > 1000.0 || last < first {
+        return None;
+    }
+    let ticks = (0..=(last - first) as i64)
+        .map(|k| (first + k as f64) * step)
+        .collect();
+    Some((ticks, step))
+}
+
+/// A linear axis with our own round-numbered ticks (plotters' own tick search can hang or assert on
+/// extreme ranges) and a minor grid at a fifth (or quarter) of the tick step.
+struct LinAxis {
+    a: f64,
+    b: f64,
+    bold: Vec<f64>,
+    light: Vec<f64>,
+}
+
+fn lin_axis(a: f64, b: f64) -> LinAxis {
+    let (bold, light) = match nice_steps(a, b, 10) {
+        Some((bold, step)) => {
+            let mantissa = step / 10f64.powf(step.log10().floor());
+            let fine = step
+                / if (mantissa - 2.0).abs() < 1e-6 {
+                    4.0
+                } else {
+                    5.0
+                };
+            let (f0, f1) = ((a / fine).ceil(), (b / fine).floor());
+            let light = if f0.is_finite() && f1.is_finite() && f1 >= f0 && f1 - f0 <= 2000.0 {
+                (0..=(f1 - f0) as i64)
+                    .map(|k| (f0 + k as f64) * fine)
+                    .filter(|v| !bold.iter().any(|t| (t - v).abs() < 1e-6 * fine))
+                    .collect()
+            } else {
+                Vec::new()
+            };
+            (bold, light)
+        }
+        None => (vec![a, b], Vec::new()),
+    };
+    LinAxis { a, b, bold, light }
+}
+
+impl Ranged for LinAxis {
+    type FormatOption = DefaultFormatting;
+    type ValueType = f64;
+
+    fn map(&self, v: &f64, limit: (i32, i32)) -> i32 {
+        let t = (v - self.a) / (self.b - self.a);
+        let p = limit.0 as f64 + t * (limit.1 - limit.0) as f64;
+        // NaN casts to 0; the clamp keeps far-away points from overflowing the rasteriser.
+        p.round().clamp(-1e7, 1e7) as i32
+    }
+
+    fn key_points<Hint: KeyPointHint>(&self, hint: Hint) -> Vec<f64> {
+        if hint.weight().allow_light_points() {
+            self.light.clone()
+        } else {
+            self.bold.clone()
+        }
+    }
+
+    fn range(&self) -> std::ops::Range<f64> {
+        self.a..self.b
+    }
+}
+
+/// Padded linear axis range (default 0..1).
+fn lin_range(b: Option<(f64, f64)>) -> (f64, f64) {
+    let Some((a, b)) = b else { return (0.0, 1.0) };
+    // Keep the span (and the padding) finite.
+    let (a, b) = (a.max(-1e300), b.min(1e300));
+    if b - a <= 1e-12 * a.abs().max(b.abs()) || !(b - a).is_finite() {
+        let d = if a == 0.0 { 1.0 } else { 0.1 * a.abs() };
+        (a - d, b + d)
+    } else {
+        let p = 0.04 * (b - a);
+        (a - p, b + p)
+    }
+}
+
+/// Tick-label text: plain decimals for moderate magnitudes, scientific notation otherwise.
+fn fmt_num(v: f64) -> String {
+    if !v.is_finite() {
+        return String::new();
+    }
+    let a = v.abs();
+    if a == 0.0 {
+        return "0".into();
+    }
+    let trim = |s: String| -> String {
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    };
+    if (1e-3..1e5).contains(&a) {
+        let decimals = (3 - a.log10().floor() as i32).clamp(0, 7) as usize;
+        trim(format!("{v:.decimals$}"))
+    } else {
+        let s = format!("{v:.2e}");
+        match s.split_once('e') {
+            Some((m, e)) => format!("{}e{e}", trim(m.to_string())),
+            None => s,
+        }
+    }
+}
+
+fn configure_mesh<'a, X, Y>(
+    chart: &mut ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, Y>>,
+    x_label: &str,
+    y_label: &str,
+    zero_tol: (f64, f64),
+) -> Result<(), String>
+where
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    // Round-off ticks of a linear axis (e.g. 5.6e-17 for 0) print as "0".
+    let fmt_x = |v: &f64| fmt_num(if v.abs() < zero_tol.0 { 0.0 } else { *v });
+    let fmt_y = |v: &f64| fmt_num(if v.abs() < zero_tol.1 { 0.0 } else { *v });
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .x_label_formatter(&fmt_x)
+        .y_label_formatter(&fmt_y)
+        .label_style((FONT, 16))
+        .axis_desc_style((FONT, 19))
+        .light_line_style(RGBColor(240, 240, 240))
+        .bold_line_style(RGBColor(205, 205, 205))
+        .draw()
+        .map_err(|e| e.to_string())
+}
+
+/// Pixel offsets of the marker polygons: circle, square, triangle, diamond, inverted triangle.
+fn marker_shape(kind: usize, r: i32) -> Vec<(i32, i32)> {
+    let rf = r as f64;
+    let poly = |n: usize, rot: f64, scale: f64| -> Vec<(i32, i32)> {
+        (0..n)
+            .map(|k| {
+                let t = rot + std::f64::consts::TAU * k as f64 / n as f64;
+                (
+                    (scale * rf * t.cos()).round() as i32,
+                    (-scale * rf * t.sin()).round() as i32,
+                )
+            })
+            .collect()
+    };
+    match kind % 5 {
+        0 => poly(16, 0.0, 1.0),
+        1 => vec![
+            (-r + 1, -r + 1),
+            (r - 1, -r + 1),
+            (r - 1, r - 1),
+            (-r + 1, r - 1),
+        ],
+        2 => poly(3, std::f64::consts::FRAC_PI_2, 1.2),
+        3 => poly(4, 0.0, 1.2),
+        _ => poly(3, -std::f64::consts::FRAC_PI_2, 1.2),
+    }
+}
+
+/// Append unit-square samples along a polyline (for choosing the legend corner).
+fn push_segment_samples(out: &mut Vec<(f64, f64)>, pts: &[(f64, f64)]) {
+    if pts.len() == 1 {
+        out.push(pts[0]);
+    }
+    for w in pts.windows(2) {
+        for k in 0..=8 {
+            let t = k as f64 / 8.0;
+            out.push((
+                w[0].0 + t * (w[1].0 - w[0].0),
+                w[0].1 + t * (w[1].1 - w[0].1),
+            ));
+        }
+    }
+}
+
+/// Draw the data series (lines split at invalid points, markers) and register their legend entries.
+/// Also records the drawn geometry in unit-square coordinates into `unit_pts`.
+fn draw_data<'a, X, Y>(
+    chart: &mut ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, Y>>,
+    series: &[LogLogSeries],
+    valid: &dyn Fn(f64, f64) -> bool,
+    to_unit: &dyn Fn((f64, f64)) -> (f64, f64),
+    unit_pts: &mut Vec<(f64, f64)>,
+) -> Result<(), String>
+where
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    let mut marker_kind = 0usize;
+    for (i, s) in series.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .copied()
+            .filter(|&(x, y)| valid(x, y))
+            .collect();
+        let markers = !s.line || pts.len() <= 25;
+        let kind = marker_kind;
+        if markers {
+            marker_kind += 1;
+        }
+        let r = if s.line { 4 } else { 5 };
+        if s.line {
+            let mut segments: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
+            for &(x, y) in s.points {
+                if valid(x, y) {
+                    segments.last_mut().unwrap().push((x, y));
+                } else if !segments.last().unwrap().is_empty() {
+                    segments.push(Vec::new());
+                }
+            }
+            for seg in segments.iter().filter(|s| !s.is_empty()) {
+                chart
+                    .draw_series(LineSeries::new(seg.iter().copied(), color.stroke_width(2)))
+                    .map_err(|e| e.to_string())?;
+                let unit: Vec<_> = seg.iter().map(|&p| to_unit(p)).collect();
+                push_segment_samples(unit_pts, &unit);
+            }
+        } else {
+            unit_pts.extend(pts.iter().map(|&p| to_unit(p)));
+        }
+        if markers {
+            let shape = marker_shape(kind, r);
+            chart
+                .draw_series(
+                    pts.iter().map(|&p| {
+                        EmptyElement::at(p) + Polygon::new(shape.clone(), color.filled())
+                    }),
+                )
+                .map_err(|e| e.to_string())?;
+        }
+        if !s.label.is_empty() {
+            let line_w = if s.line { 2 } else { 0 };
+            let shape = if markers {
+                marker_shape(kind, r)
+            } else {
+                Vec::new()
+            };
+            chart
+                .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+                .map_err(|e| e.to_string())?
+                .label(s.label)
+                .legend(move |(x, y)| {
+                    let line_pts = if line_w > 0 {
+                        vec![(0, 0), (24, 0)]
+                    } else {
+                        Vec::new()
+                    };
+                    let marker: Vec<(i32, i32)> =
+                        shape.iter().map(|&(dx, dy)| (dx + 12, dy)).collect();
+                    EmptyElement::at((x, y))
+                        + PathElement::new(line_pts, color.stroke_width(line_w.max(1)))
+                        + Polygon::new(marker, color.filled())
+                });
+        }
+    }
+    Ok(())
+}
+
+/// The plot-area corner with the fewest drawn points (unit-square coordinates).
+fn best_corner(unit_pts: &[(f64, f64)]) -> SeriesLabelPosition {
+    let count = |fx: &dyn Fn(f64) -> bool, fy: &dyn Fn(f64) -> bool| {
+        unit_pts.iter().filter(|&&(x, y)| fx(x) && fy(y)).count()
+    };
+    let (lo, hi) = (|v: f64| v < 0.42, |v: f64| v > 0.58);
+    // Preference order on ties: upper right, upper left, lower right, lower left.
+    let counts = [
+        count(&hi, &hi),
+        count(&lo, &hi),
+        count(&hi, &lo),
+        count(&lo, &lo),
+    ];
+    let best = (0..4).min_by_key(|&k| (counts[k], k)).unwrap_or(0);
+    match best {
+        0 => SeriesLabelPosition::UpperRight,
+        1 => SeriesLabelPosition::UpperLeft,
+        2 => SeriesLabelPosition::LowerRight,
+        _ => SeriesLabelPosition::LowerLeft,
+    }
+}
+
+fn draw_legend<'a, X, Y>(
+    chart: &mut ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, Y>>,
+    pos: SeriesLabelPosition,
+) -> Result<(), String>
+where
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    chart
+        .configure_series_labels()
+        .position(pos)
+        .margin(14)
+        .legend_area_size(30)
+        .label_font((FONT, 16))
+        .background_style(WHITE.mix(0.88))
+        .border_style(RGBColor(150, 150, 150))
+        .draw()
+        .map_err(|e| e.to_string())
+}
+
+fn draw_no_data(root: &Root<'_>) -> Result<(), String> {
+    let (w, h) = root.dim_in_pixel();
+    let style = TextStyle::from((FONT, 28).into_font())
+        .color(&RGBColor(150, 150, 150))
+        .pos(Pos::new(HPos::Center, VPos::Center));
+    root.draw(&Text::new(
+        "no data",
+        ((w / 2) as i32, (h / 2) as i32),
+        style,
+    ))
+    .map_err(|e| e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', 0x0d, 0x0a, 0x1a, 0x0a];
+
+    /// Checks the file is a PNG and returns (width, height) from its IHDR chunk.
+    fn png_size(path: &Path) -> (u32, u32) {
+        let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        assert!(bytes.len() > 33, "{} too short", path.display());
+        assert_eq!(bytes[..8], PNG_SIGNATURE, "{} is not a PNG", path.display());
+        assert_eq!(&bytes[12..16], b"IHDR");
+        let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
+        (be(&bytes[16..20]), be(&bytes[20..24]))
+    }
+
+    /// Names of the files in `dir` (to check no temporary file is left behind).
+    fn names(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    /// 4 × 3 field: row y = 0 is c = 1, the others c = 0.
+    fn bottom_dark(nx: usize, ny: usize) -> Vec<f64> {
+        (0..nx * ny)
+            .map(|i| if i / nx == 0 { 1.0 } else { 0.0 })
+            .collect()
+    }
+
+    #[test]
+    fn field_png_size_colours_and_orientation() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("field.png");
+        let (nx, ny, px) = (4, 3, 5);
+        let c = bottom_dark(nx, ny);
+        field_png(&path, &c, nx, ny, px).unwrap();
+        assert_eq!(png_size(&path), (nx as u32 * px, ny as u32 * px));
+        assert_eq!(names(dir.path()), vec!["field.png".to_string()]);
+
+        // The raster that was written: y = 0 (c = 1) at the bottom and dark, c = 0 at the top, bright.
+        let rgb = field_rgb(&c, nx, ny, px);
+        let (w, h) = (nx * px as usize, ny * px as usize);
+        assert_eq!(rgb.len(), 3 * w * h);
+        let pix = |x: usize, y: usize| &rgb[3 * (x + w * y)..3 * (x + w * y) + 3];
+        for x in [0, w / 2, w - 1] {
+            for y in h - px as usize..h {
+                assert!(
+                    pix(x, y).iter().all(|&v| v < 30),
+                    "bottom pixel ({x},{y}) not dark"
+                );
+            }
+            for y in 0..h - px as usize {
+                assert!(
+                    pix(x, y).iter().all(|&v| v > 225),
+                    "pixel ({x},{y}) not bright"
+                );
+            }
+        }
+        // x fastest: a single dark particle at (ix, iy) = (3, 2) lands in the top-right square.
+        let mut c2 = vec![0.0; nx * ny];
+        c2[3 + nx * 2] = 1.0;
+        let rgb2 = field_rgb(&c2, nx, ny, px);
+        assert!(rgb2[3 * (w - 1)] < 30, "top-right not dark");
+        assert!(rgb2[0] > 225 && rgb2[3 * (w * (h - 1))] > 225);
+    }
+
+    #[test]
+    fn field_colours_clamp_and_flag_nan() {
+        assert_eq!(field_color(1.0), [0, 0, 0]);
+        assert_eq!(field_color(0.0), [255, 255, 255]);
+        assert_eq!(field_color(7.0), [0, 0, 0]);
+        assert_eq!(field_color(-3.0), [255, 255, 255]);
+        assert_eq!(field_color(f64::INFINITY), [0, 0, 0]);
+        assert_eq!(field_color(0.5), [128, 128, 128]);
+        assert_eq!(field_color(f64::NAN), [220, 0, 0]);
+        let dir = tempfile::tempdir().unwrap();
+        let c = [f64::NAN, 2.0, -1.0, f64::NEG_INFINITY];
+        field_png(&dir.path().join("nan.png"), &c, 2, 2, 1).unwrap();
+        assert_eq!(png_size(&dir.path().join("nan.png")), (2, 2));
+    }
+
+    #[test]
+    fn field_png_bad_input_is_a_clean_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bad.png");
+        let path_s = path.display().to_string();
+        for (c, nx, ny, px) in [
+            (vec![0.0; 5], 2, 2, 1),
+            (vec![], 0, 0, 3),
+            (vec![0.0; 4], 2, 2, 0),
+            (vec![0.0; 4], 0, 4, 2),
+        ] {
+            let e = field_png(&path, &c, nx, ny, px).unwrap_err();
+            assert!(e.contains(&path_s), "{e}");
+        }
+        // Too large an image is refused instead of allocating it.
+        let e = field_png(&path, &[0.0; 4], 2, 2, 1 << 20).unwrap_err();
+        assert!(e.contains("too large"), "{e}");
+        // A directory where the file should go: Err, and no temporary file left.
+        std::fs::create_dir(&path).unwrap();
+        let e = field_png(&path, &[0.0; 4], 2, 2, 2).unwrap_err();
+        assert!(e.contains(&path_s), "{e}");
+        assert_eq!(names(dir.path()), vec!["bad.png".to_string()]);
+    }
+
+    #[test]
+    fn field_png_overwrites_and_creates_parent_dirs() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a/b/f.png");
+        field_png(&path, &[0.0; 6], 3, 2, 2).unwrap();
+        assert_eq!(png_size(&path), (6, 4));
+        field_png(&path, &[1.0; 12], 4, 3, 3).unwrap();
+        assert_eq!(png_size(&path), (12, 9));
+        assert_eq!(names(&dir.path().join("a/b")), vec!["f.png".to_string()]);
+    }
+
+    #[test]
+    fn field_series_layout_and_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let (nx, ny, px) = (10, 8, 3);
+        let fields: Vec<Vec<f64>> = (0..6)
+            .map(|k| (0..nx * ny).map(|i| ((i + k) % 3) as f64 / 2.0).collect())
+            .collect();
+        let panels: Vec<(String, &[f64])> = fields
+            .iter()
+            .enumerate()
+            .map(|(k, f)| (format!("t = {}", 100 * k), f.as_slice()))
+            .collect();
+        let path = dir.path().join("series.png");
+        field_series_png(&path, "Fig. 1", &panels, nx, ny, px, 3).unwrap();
+        let (w, h) = png_size(&path);
+        let l = SeriesLayout::new(&path, "Fig. 1", &panels, nx, ny, px, 3).unwrap();
+        assert_eq!((w, h), (l.width, l.height));
+        assert!(
+            w >= 3 * nx as u32 * px && h >= 2 * ny as u32 * px,
+            "{w}x{h}"
+        );
+        // Panels do not overlap and stay inside the image.
+        for i in 0..6 {
+            let (x, y) = l.panel_origin(i);
+            assert!(x >= 1 && y >= 1);
+            assert!(x as u32 + l.panel_w < w && y as u32 + l.panel_h + l.caption_h <= h);
+        }
+        assert!(l.panel_origin(1).0 >= l.panel_origin(0).0 + l.panel_w as i32);
+        assert!(l.panel_origin(3).1 >= l.panel_origin(0).1 + (l.panel_h + l.caption_h) as i32);
+
+        // One row when columns = 0 (and when columns exceeds the count); no title, no captions.
+        let bare: Vec<(String, &[f64])> = panels.iter().map(|(_, f)| (String::new(), *f)).collect();
+        let p2 = dir.path().join("row.png");
+        field_series_png(&p2, "", &bare[..4], nx, ny, px, 0).unwrap();
+        let (w2, h2) = png_size(&p2);
+        let l2 = SeriesLayout::new(&p2, "", &bare[..4], nx, ny, px, 0).unwrap();
+        assert_eq!((w2, h2), (l2.width, l2.height));
+        assert!(
+            w2 >= 4 * nx as u32 * px && h2 < ny as u32 * px + 2 * l2.margin + 3,
+            "{w2}x{h2}"
+        );
+        field_series_png(&p2, "", &bare[..2], nx, ny, px, 9).unwrap();
+
+        // Clean errors.
+        assert!(field_series_png(&path, "x", &[], nx, ny, px, 3)
+            .unwrap_err()
+            .contains("no panels"));
+        let short = vec![0.0; 3];
+        let bad: Vec<(String, &[f64])> = vec![panels[0].clone(), ("broken".into(), &short)];
+        let e = field_series_png(&path, "x", &bad, nx, ny, px, 2).unwrap_err();
+        assert!(
+            e.contains("panel 1") && e.contains(&path.display().to_string()),
+            "{e}"
+        );
+        let mut left = names(dir.path());
+        left.sort();
+        assert_eq!(left, vec!["row.png".to_string(), "series.png".to_string()]);
+    }
+
+    #[test]
+    fn loglog_png_writes_chart() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("loglog.png");
+        let a: Vec<(f64, f64)> = (1..50)
+            .map(|i| (i as f64, (i as f64).powf(1.0 / 3.0)))
+            .collect();
+        let b: Vec<(f64, f64)> = (1..10)
+            .map(|i| (10.0 * i as f64, 0.5 * (i as f64)))
+            .collect();
+        loglog_png(
+            &path,
+            "L(t)",
+            "t",
+            "L",
+            &[
+                LogLogSeries {
+                    label: "a",
+                    points: &a,
+                    line: true,
+                },
+                LogLogSeries {
+                    label: "b",
+                    points: &b,
+                    line: false,
+                },
+            ],
+            &[PowerLaw {
+                label: "t^(1/3)",
+                slope: 1.0 / 3.0,
+                through: (1.0, 1.0),
+            }],
+        )
+        .unwrap();
+        assert_eq!(png_size(&path), CHART_SIZE);
+        assert_eq!(names(dir.path()), vec!["loglog.png".to_string()]);
+    }
+
+    #[test]
+    fn loglog_png_survives_nan_empty_and_nonpositive_data() {
+        let dir = tempfile::tempdir().unwrap();
+        let nan = [
+            (f64::NAN, 1.0),
+            (1.0, f64::NAN),
+            (2.0, 3.0),
+            (f64::INFINITY, 2.0),
+            (-1.0, 1.0),
+            (3.0, 0.0),
+            (4.0, 5.0),
+        ];
+        let only_bad = [(f64::NAN, f64::NAN), (0.0, 1.0), (-2.0, -3.0)];
+        let single = [(5.0, 5.0)];
+        let lines = [
+            PowerLaw {
+                label: "nan slope",
+                slope: f64::NAN,
+                through: (1.0, 1.0),
+            },
+            PowerLaw {
+                label: "bad anchor",
+                slope: 1.0,
+                through: (-1.0, 1.0),
+            },
+            PowerLaw {
+                label: "huge",
+                slope: 1e6,
+                through: (1.0, 1.0),
+            },
+            PowerLaw {
+                label: "",
+                slope: -1.0,
+                through: (2.0, 3.0),
+            },
+        ];
+        let cases: Vec<(&str, Vec<LogLogSeries>)> = vec![
+            (
+                "mixed",
+                vec![
+                    LogLogSeries {
+                        label: "nan",
+                        points: &nan,
+                        line: true,
+                    },
+                    LogLogSeries {
+                        label: "empty",
+                        points: &[],
+                        line: true,
+                    },
+                    LogLogSeries {
+                        label: "",
+                        points: &nan,
+                        line: false,
+                    },
+                ],
+            ),
+            (
+                "bad",
+                vec![LogLogSeries {
+                    label: "bad",
+                    points: &only_bad,
+                    line: false,
+                }],
+            ),
+            (
+                "single",
+                vec![LogLogSeries {
+                    label: "one",
+                    points: &single,
+                    line: true,
+                }],
+            ),
+            ("none", vec![]),
+        ];
+        for (name, series) in &cases {
+            let path = dir.path().join(format!("{name}.png"));
+            let r = loglog_png(&path, name, "x", "y", series, &lines);
+            eprintln!("{name}: {r:?}");
+            match r {
+                Ok(()) => assert_eq!(png_size(&path), CHART_SIZE),
+                Err(e) => assert!(e.contains(&path.display().to_string()), "{e}"),
+            }
+        }
+        // Lots of series: colours and markers cycle.
+        let many: Vec<Vec<(f64, f64)>> = (1..30)
+            .map(|k| vec![(1.0, k as f64), (10.0, 2.0 * k as f64)])
+            .collect();
+        let labels: Vec<String> = (1..30).map(|k| format!("s{k}")).collect();
+        let s: Vec<LogLogSeries> = many
+            .iter()
+            .zip(&labels)
+            .enumerate()
+            .map(|(k, (p, l))| LogLogSeries {
+                label: l,
+                points: p,
+                line: k % 2 == 0,
+            })
+            .collect();
+        loglog_png(&dir.path().join("many.png"), "many", "x", "y", &s, &[]).unwrap();
+        // Tiny and huge magnitudes.
+        let ext = [(1e-300, 1e300), (1e300, 1e-300), (1.0, 1.0)];
+        let p = dir.path().join("extreme.png");
+        let r = loglog_png(
+            &p,
+            "",
+            "",
+            "",
+            &[LogLogSeries {
+                label: "e",
+                points: &ext,
+                line: true,
+            }],
+            &[],
+        );
+        eprintln!("extreme: {r:?}");
+        match r {
+            Ok(()) => assert_eq!(png_size(&p), CHART_SIZE),
+            Err(e) => assert!(e.contains(&p.display().to_string()), "{e}"),
+        }
+    }
+
+    #[test]
+    fn lines_png_writes_chart_and_handles_degenerate_data() {
+        let dir = tempfile::tempdir().unwrap();
+        let prof: Vec<(f64, f64)> = (0..64)
+            .map(|i| (i as f64 / 63.0, (i as f64 / 10.0).sin()))
+            .collect();
+        let flat = [
+            (0.0, 0.5),
+            (1.0, 0.5),
+            (f64::NAN, 0.2),
+            (2.0, f64::INFINITY),
+        ];
+        let path = dir.path().join("lines.png");
+        lines_png(
+            &path,
+            "profile",
+            "y",
+            "c",
+            &[
+                LogLogSeries {
+                    label: "t = 1",
+                    points: &prof,
+                    line: true,
+                },
+                LogLogSeries {
+                    label: "flat",
+                    points: &flat,
+                    line: false,
+                },
+            ],
+        )
+        .unwrap();
+        assert_eq!(png_size(&path), CHART_SIZE);
+        for (name, pts) in [
+            ("empty", &[][..]),
+            ("point", &[(0.0, 0.0)][..]),
+            ("nan", &[(f64::NAN, f64::NAN)][..]),
+        ] {
+            let p = dir.path().join(format!("{name}.png"));
+            lines_png(
+                &p,
+                name,
+                "x",
+                "y",
+                &[LogLogSeries {
+                    label: name,
+                    points: pts,
+                    line: true,
+                }],
+            )
+            .unwrap();
+            assert_eq!(png_size(&p), CHART_SIZE);
+        }
+        lines_png(&dir.path().join("noseries.png"), "", "", "", &[]).unwrap();
+        let huge = [(-1e308, -1e308), (1e308, 1e308), (0.0, 5e-324)];
+        let p = dir.path().join("huge.png");
+        let r = lines_png(
+            &p,
+            "huge",
+            "x",
+            "y",
+            &[LogLogSeries {
+                label: "h",
+                points: &huge,
+                line: true,
+            }],
+        );
+        if r.is_ok() {
+            assert_eq!(png_size(&p), CHART_SIZE);
+        }
+    }
+
+    #[test]
+    fn tick_helpers() {
+        assert_eq!(fmt_num(0.0), "0");
+        assert_eq!(fmt_num(0.30000000000000004), "0.3");
+        assert_eq!(fmt_num(1000.0), "1000");
+        assert_eq!(fmt_num(-2.5), "-2.5");
+        assert_eq!(fmt_num(1e-5), "1e-5");
+        assert_eq!(fmt_num(1e-61), "1e-61");
+        assert_eq!(fmt_num(2.5e6), "2.5e6");
+        assert_eq!(fmt_num(f64::NAN), "");
+        let (bold, light) = log_ticks(0.9, 1100.0);
+        assert_eq!(bold, vec![1.0, 10.0, 100.0, 1000.0]);
+        assert!(light.contains(&20.0) && !light.contains(&10.0));
+        let (bold, _) = log_ticks(3.0, 40.0);
+        assert_eq!(bold, vec![5.0, 10.0, 20.0]);
+        let (bold, _) = log_ticks(0.45, 0.55);
+        assert!(
+            bold.len() >= 3 && bold.iter().all(|v| (0.45..=0.55).contains(v)),
+            "{bold:?}"
+        );
+        let (bold, light) = log_ticks(1e-40, 1e40);
+        assert!(bold.len() <= 11 && light.is_empty(), "{bold:?}");
+        let (a, b) = log_range(Some((5.0, 5.0)));
+        assert!(a < 5.0 && b > 5.0);
+        let (a, b) = lin_range(Some((0.0, 0.0)));
+        assert!(a < 0.0 && b > 0.0);
+    }
+}
