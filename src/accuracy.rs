@@ -92,15 +92,14 @@ pub struct Entry {
 
 /// The study on the validation scene for both kernel readings, written to `dir`.
 /// `quick`: only T = 50 and fewer runs (minutes instead of an hour).
-pub fn study(dir: &Path, quick: bool) -> Result<Vec<Entry>> {
+/// `default_kernel_only`: skip the wide reading (its explicit reference alone takes 8 minutes).
+pub fn study(dir: &Path, quick: bool, default_kernel_only: bool) -> Result<Vec<Entry>> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let t_end = if quick { 50.0 } else { 200.0 };
     let times: Vec<f64> = if quick { vec![50.0] } else { vec![50.0, 200.0] };
     let mut entries = Vec::new();
-    for (kernel, key) in [
-        ("support 3.1", "kernel.support_radius=3.1"),
-        ("wide (h = 3.1)", "kernel.smoothing_length=3.1"),
-    ] {
+    let kernels = [("support 3.1", "kernel.support_radius=3.1"), ("wide (h = 3.1)", "kernel.smoothing_length=3.1")];
+    for (kernel, key) in kernels.into_iter().take(if default_kernel_only { 1 } else { 2 }) {
         let base = [
             key.to_string(),
             format!("time.t_end={t_end}"),

@@ -49,6 +49,9 @@ enum Command {
         /// Only T = 50 and fewer explicit runs.
         #[arg(long)]
         quick: bool,
+        /// Only the default kernel (support 3.1).
+        #[arg(long)]
+        default_kernel_only: bool,
     },
     /// PNG figures from a run directory (concentration series, interface length) or a study (accuracy).
     Figures { dir: PathBuf },
@@ -80,7 +83,7 @@ fn main() -> ExitCode {
             .and_then(Scene::build)
             .and_then(|s| stability::check_report(&s))
             .map(|r| print!("{r}")),
-        Command::Accuracy { out, quick } => sphch::accuracy::study(&out, quick).map(|entries| {
+        Command::Accuracy { out, quick, default_kernel_only } => sphch::accuracy::study(&out, quick, default_kernel_only).map(|entries| {
             for e in entries {
                 println!(
                     "{:<16} {:<24} {:>8} order {} errors {:?} F {:.2e} wall {:.3} s steps {}",
