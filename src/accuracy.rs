@@ -98,8 +98,14 @@ pub fn study(dir: &Path, quick: bool, default_kernel_only: bool) -> Result<Vec<E
     let t_end = if quick { 50.0 } else { 200.0 };
     let times: Vec<f64> = if quick { vec![50.0] } else { vec![50.0, 200.0] };
     let mut entries = Vec::new();
-    let kernels = [("support 3.1", "kernel.support_radius=3.1"), ("wide (h = 3.1)", "kernel.smoothing_length=3.1")];
-    for (kernel, key) in kernels.into_iter().take(if default_kernel_only { 1 } else { 2 }) {
+    let kernels = [
+        ("support 3.1", "kernel.support_radius=3.1"),
+        ("wide (h = 3.1)", "kernel.smoothing_length=3.1"),
+    ];
+    for (kernel, key) in kernels
+        .into_iter()
+        .take(if default_kernel_only { 1 } else { 2 })
+    {
         let base = [
             key.to_string(),
             format!("time.t_end={t_end}"),

@@ -109,13 +109,23 @@ pub fn run(quick: bool) -> Result<String> {
         let _ = writeln!(r, "| {label} | explicit Euler | {:.3} |", t_ex * 1e3);
         // Order 1 at a fixed dt = 1 is energy-stable, so it can be repeated from any state; an
         // adaptive SBDF2 step costs three such solves and two explicit parts.
-        let imp = scene(&[key, "time.scheme=semi_implicit", "time.adaptive=false", "time.dt=1.0", "time.order=1"])?;
+        let imp = scene(&[
+            key,
+            "time.scheme=semi_implicit",
+            "time.adaptive=false",
+            "time.dt=1.0",
+            "time.order=1",
+        ])?;
         let mut c = c0.clone();
         let mut si = SemiImplicit::new(&imp, &c)?;
         let t_si = time_it(budget, || {
             si.step(&mut c, 1e15).expect("semi-implicit step");
         });
-        let _ = writeln!(r, "| {label} | semi-implicit order 1, FFT solve, fixed dt = 1 | {:.3} |", t_si * 1e3);
+        let _ = writeln!(
+            r,
+            "| {label} | semi-implicit order 1, FFT solve, fixed dt = 1 | {:.3} |",
+            t_si * 1e3
+        );
     }
     Ok(r)
 }

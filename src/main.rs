@@ -83,7 +83,11 @@ fn main() -> ExitCode {
             .and_then(Scene::build)
             .and_then(|s| stability::check_report(&s))
             .map(|r| print!("{r}")),
-        Command::Accuracy { out, quick, default_kernel_only } => sphch::accuracy::study(&out, quick, default_kernel_only).map(|entries| {
+        Command::Accuracy {
+            out,
+            quick,
+            default_kernel_only,
+        } => sphch::accuracy::study(&out, quick, default_kernel_only).map(|entries| {
             for e in entries {
                 println!(
                     "{:<16} {:<24} {:>8} order {} errors {:?} F {:.2e} wall {:.3} s steps {}",
