@@ -106,7 +106,19 @@ pub struct ModelConfig {
 #[serde(rename_all = "snake_case")]
 pub enum InitialKind {
     UniformNoise,
+    /// Horizontal bands from the bottom up (the membrane scene), each uniform plus noise.
+    Layers,
     File,
+}
+
+/// One band of `initial.layers`: from the previous band's `y_max` (or 0) up to its own `y_max`
+/// (length units; absent on the last band, which reaches the top).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Layer {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub y_max: Option<f64>,
+    pub c0: f64,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -121,6 +133,8 @@ pub struct InitialConfig {
     pub seed: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub path: Option<PathBuf>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub layers: Vec<Layer>,
 }
 
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
@@ -161,9 +175,11 @@ pub struct TimeConfig {
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum SolverKind {
-    /// FFT on a fully periodic lattice, sparse Cholesky otherwise.
+    /// FFT on a fully periodic lattice, Fourier-banded with one periodic axis, sparse Cholesky otherwise.
     Auto,
     Fft,
+    /// FFT along the one periodic axis, banded Cholesky across the other (2D).
+    FourierBanded,
     Direct,
     Cg,
 }
@@ -366,7 +382,7 @@ impl SceneConfig {
         if self.output.every.is_none() && self.time.t_end.is_finite() {
             self.output.every = Some(self.time.t_end / 100.0);
         }
-        if self.initial.kind == InitialKind::UniformNoise && self.initial.seed.is_none() {
+        if self.initial.kind != InitialKind::File && self.initial.seed.is_none() {
             self.initial.seed = Some(0);
         }
     }
@@ -526,7 +542,13 @@ impl SceneConfig {
                     ));
                 }
                 forbid(i.path.as_ref(), "initial.path", ctx)?;
+                forbid(
+                    (!i.layers.is_empty()).then_some(&i.layers),
+                    "initial.layers",
+                    ctx,
+                )?;
             }
+            InitialKind::Layers => self.validate_layers(log)?,
             InitialKind::File => {
                 let ctx = "for initial.kind = \"file\"";
                 if i.path.is_none() {
@@ -536,6 +558,11 @@ impl SceneConfig {
                 }
                 forbid(i.c0.or(i.amplitude), "initial.c0/amplitude", ctx)?;
                 forbid(i.seed, "initial.seed", ctx)?;
+                forbid(
+                    (!i.layers.is_empty()).then_some(&i.layers),
+                    "initial.layers",
+                    ctx,
+                )?;
             }
         }
 
@@ -601,6 +628,15 @@ impl SceneConfig {
         if s.kind == SolverKind::Fft && !periodic {
             return Err(bad_input!("key `solver.kind` = \"fft\" needs a fully periodic domain; use \"direct\" or \"cg\""));
         }
+        let periodic_axes = self
+            .domain
+            .boundary
+            .iter()
+            .filter(|b| **b == BoundaryKind::Periodic)
+            .count();
+        if s.kind == SolverKind::FourierBanded && periodic_axes != 1 {
+            return Err(bad_input!("key `solver.kind` = \"fourier_banded\" needs exactly one periodic axis (this domain has {periodic_axes}); use \"auto\""));
+        }
 
         let o = &self.output;
         let every = o.every.expect("filled by fill_defaults");
@@ -625,6 +661,68 @@ impl SceneConfig {
                     return Err(bad_input!(
                         "key `{key}` = {v}: the explicit scheme needs a multiple of time.dt = {dt}"
                     ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// `initial.kind = "layers"`: bands that tile the height in increasing `y_max`, each c0 ±
+    /// amplitude inside (0, 1) under a logarithmic free energy.
+    fn validate_layers(&self, log: bool) -> Result<()> {
+        let i = &self.initial;
+        let ctx = "for initial.kind = \"layers\"";
+        forbid(
+            i.c0,
+            "initial.c0",
+            &format!("{ctx} (each layer has its own c0)"),
+        )?;
+        forbid(i.path.as_ref(), "initial.path", ctx)?;
+        let amp = finite(
+            require(i.amplitude, "initial.amplitude", ctx)?,
+            "initial.amplitude",
+        )?;
+        if amp < 0.0 {
+            return Err(bad_input!("key `initial.amplitude` = {amp}: must be >= 0"));
+        }
+        if i.layers.is_empty() {
+            return Err(bad_input!(
+                "key `initial.layers` is required {ctx}: give bands from the bottom up, e.g. [{{ y_max = 150.0, c0 = 0.4 }}, {{ c0 = 0.01 }}]"
+            ));
+        }
+        let height = self.domain.particles[1] as f64 * self.domain.spacing;
+        let last = i.layers.len() - 1;
+        let mut below = 0.0;
+        for (k, layer) in i.layers.iter().enumerate() {
+            let key = format!("initial.layers[{k}]");
+            let c0 = finite(layer.c0, &format!("{key}.c0"))?;
+            if log && !(c0 - amp > 0.0 && c0 + amp < 1.0) {
+                return Err(bad_input!(
+                    "key `{key}.c0` = {c0}: c0 ± initial.amplitude = [{}, {}] must lie in (0, 1) for a logarithmic free energy",
+                    c0 - amp,
+                    c0 + amp
+                ));
+            }
+            match (layer.y_max, k == last) {
+                (Some(y), false) => {
+                    let y = finite(y, &format!("{key}.y_max"))?;
+                    if !(y > below && y < height) {
+                        return Err(bad_input!(
+                            "key `{key}.y_max` = {y}: must exceed the band below ({below}) and lie below the top of the box ({height})"
+                        ));
+                    }
+                    below = y;
+                }
+                (None, true) => {}
+                (Some(y), true) => {
+                    return Err(bad_input!(
+                        "key `{key}.y_max` = {y}: the last band reaches the top of the box; leave its y_max out"
+                    ))
+                }
+                (None, false) => {
+                    return Err(bad_input!(
+                        "key `{key}.y_max` is missing: every band but the last needs one"
+                    ))
                 }
             }
         }
@@ -702,6 +800,35 @@ mod tests {
         assert!(err(&["domain.particles=[10,10,10]"]).contains("3D"));
         assert!(err(&["kernel.kind=cubic"]).contains("quintic"));
         assert!(err(&["initial.amplitude=0.5"]).contains("initial.amplitude"));
+    }
+
+    fn layered(layers: &str) -> Result<SceneConfig> {
+        let text = VALIDATION_SCENE
+            .replace("kind = \"uniform_noise\"\nc0 = 0.4", "kind = \"layers\"")
+            .replace("seed = 1", &format!("seed = 1\nlayers = {layers}"));
+        parse(&text, "layers", &[])
+    }
+
+    #[test]
+    fn layers_must_tile_the_height_from_the_bottom_up() {
+        let ok = layered("[{ y_max = 50.0, c0 = 0.4 }, { c0 = 0.01 }]").unwrap();
+        assert_eq!(ok.initial.layers.len(), 2);
+        let again = parse(&ok.to_toml(), "resolved", &[]).unwrap();
+        assert_eq!(again.initial.layers, ok.initial.layers);
+        let msg = |l: &str| match layered(l) {
+            Err(Error::BadInput(m)) => m,
+            other => panic!("{l}: expected a refusal, got {other:?}"),
+        };
+        assert!(msg("[]").contains("initial.layers"));
+        assert!(msg("[{ y_max = 50.0, c0 = 0.4 }]").contains("layers[0].y_max"));
+        assert!(msg("[{ c0 = 0.4 }, { c0 = 0.01 }]").contains("layers[0].y_max"));
+        assert!(msg("[{ y_max = 150.0, c0 = 0.4 }, { c0 = 0.01 }]").contains("top of the box"));
+        assert!(
+            msg("[{ y_max = 60.0, c0 = 0.4 }, { y_max = 40.0, c0 = 0.3 }, { c0 = 0.01 }]")
+                .contains("layers[1].y_max")
+        );
+        assert!(msg("[{ y_max = 50.0, c0 = 0.4 }, { c0 = 0.0001 }]").contains("layers[1].c0"));
+        assert!(msg("[{ y_max = 50.0, c0 = nan }, { c0 = 0.01 }]").contains("layers[0].c0"));
     }
 
     #[test]

@@ -161,45 +161,87 @@ impl Stencil {
     }
 }
 
-/// The unit-property Laplacian with a fast product. On a fully periodic 2D lattice the operator is
-/// translation invariant, so the product runs over the stencil row by row (contiguous, vectorisable)
-/// instead of through the CSR indices; `apply_csr` is the general path it is tested against.
+/// The unit-property Laplacian with a fast product. On a 2D lattice periodic along x the operator
+/// is translation invariant along x, so every row of particles (fixed y) shares one stencil and
+/// the product runs over it row by row (contiguous, vectorisable) instead of through the CSR
+/// indices; `apply_csr` is the general path it is tested against.
 pub struct Laplacian {
     pub matrix: CsrMatrix<f64>,
-    periodic_2d: Option<PeriodicStencil2d>,
+    lines: Option<LineStencils>,
 }
 
-struct PeriodicStencil2d {
+/// The stencil of each row of particles of a lattice periodic along x.
+struct LineStencils {
     nx: usize,
-    ny: usize,
-    center: f64,
-    /// (dx, dy, weight) with dx, dy already reduced modulo nx, ny.
-    terms: Vec<(usize, usize, f64)>,
+    /// For row iy: (dx, jy, weight), the neighbour of particle ix being (ix + dx mod nx, jy).
+    rows: Vec<Vec<(usize, usize, f64)>>,
+}
+
+impl LineStencils {
+    /// The stencils read off the first particle of each row, if every other particle of the row
+    /// has the same one shifted.
+    fn from_matrix(m: &CsrMatrix<f64>, [nx, ny]: [usize; 2]) -> Option<LineStencils> {
+        if m.nrows() != nx * ny {
+            return None;
+        }
+        let rows: Vec<Vec<(usize, usize, f64)>> = (0..ny)
+            .map(|iy| {
+                let r = m.row(iy * nx);
+                r.col_indices()
+                    .iter()
+                    .zip(r.values())
+                    .map(|(&j, &v)| (j % nx, j / nx, v))
+                    .collect()
+            })
+            .collect();
+        // Positions differ in round-off, so the weights agree to round-off, not bitwise.
+        let tol = 1e-12 * m.values().iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let invariant = (0..nx * ny).into_par_iter().all(|i| {
+            let (ix, iy) = (i % nx, i / nx);
+            let r = m.row(i);
+            let mut entries: Vec<(usize, usize, f64)> = r
+                .col_indices()
+                .iter()
+                .zip(r.values())
+                .map(|(&j, &v)| ((j % nx + nx - ix) % nx, j / nx, v))
+                .collect();
+            let mut expected = rows[iy].clone();
+            entries.sort_by_key(|e| (e.1, e.0));
+            expected.sort_by_key(|e| (e.1, e.0));
+            entries.len() == expected.len()
+                && entries
+                    .iter()
+                    .zip(&expected)
+                    .all(|(a, b)| a.0 == b.0 && a.1 == b.1 && (a.2 - b.2).abs() <= tol)
+        });
+        invariant.then_some(LineStencils { nx, rows })
+    }
+
+    fn apply(&self, x: &[f64], y: &mut [f64]) {
+        let nx = self.nx;
+        y.par_chunks_mut(nx).enumerate().for_each(|(iy, row)| {
+            row.iter_mut().for_each(|r| *r = 0.0);
+            for &(dx, jy, w) in &self.rows[iy] {
+                let src = &x[jy * nx..][..nx];
+                // Neighbour of column ix is column (ix + dx) mod nx: two contiguous pieces.
+                let (head, tail) = row.split_at_mut(nx - dx);
+                for (r, &v) in head.iter_mut().zip(&src[dx..]) {
+                    *r += w * v;
+                }
+                for (r, &v) in tail.iter_mut().zip(&src[..dx]) {
+                    *r += w * v;
+                }
+            }
+        });
+    }
 }
 
 impl Laplacian {
-    /// `stencil` is given for a fully periodic uniform 2D lattice of `counts`, enabling the fast path.
-    pub fn new(matrix: CsrMatrix<f64>, stencil: Option<(&Stencil, [usize; 2])>) -> Self {
-        let periodic_2d = stencil.map(|(s, [nx, ny])| PeriodicStencil2d {
-            nx,
-            ny,
-            center: s.weight.iter().sum(),
-            // (L A)_i = Σ w (A_i − A_j), x_j = x_i − d: neighbour index offset is −offset.
-            terms: s
-                .offsets
-                .iter()
-                .zip(&s.weight)
-                .map(|(o, &w)| {
-                    let dx = (-o[0]).rem_euclid(nx as i64) as usize;
-                    let dy = (-o[1]).rem_euclid(ny as i64) as usize;
-                    (dx, dy, -w)
-                })
-                .collect(),
-        });
-        Laplacian {
-            matrix,
-            periodic_2d,
-        }
+    /// `periodic_x_counts`: the lattice's [nx, ny] when it is 2D and periodic along x, enabling
+    /// the fast path (kept only if the matrix is verified translation invariant along x).
+    pub fn new(matrix: CsrMatrix<f64>, periodic_x_counts: Option<[usize; 2]>) -> Self {
+        let lines = periodic_x_counts.and_then(|c| LineStencils::from_matrix(&matrix, c));
+        Laplacian { matrix, lines }
     }
 
     pub fn len(&self) -> usize {
@@ -210,9 +252,14 @@ impl Laplacian {
         self.len() == 0
     }
 
+    /// Whether the row-stencil fast path is in use.
+    pub fn has_fast_path(&self) -> bool {
+        self.lines.is_some()
+    }
+
     /// `y = L x`, by the fastest path available.
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
-        match &self.periodic_2d {
+        match &self.lines {
             Some(s) => s.apply(x, y),
             None => self.apply_csr(x, y),
         }
@@ -255,29 +302,6 @@ impl Laplacian {
     }
 }
 
-impl PeriodicStencil2d {
-    fn apply(&self, x: &[f64], y: &mut [f64]) {
-        let nx = self.nx;
-        y.par_chunks_mut(nx).enumerate().for_each(|(iy, row)| {
-            let xrow = &x[iy * nx..(iy + 1) * nx];
-            for (r, &v) in row.iter_mut().zip(xrow) {
-                *r = self.center * v;
-            }
-            for &(dx, dy, w) in &self.terms {
-                let src = &x[((iy + dy) % self.ny) * nx..][..nx];
-                // Neighbour of column ix is column (ix + dx) mod nx: two contiguous pieces.
-                let (head, tail) = row.split_at_mut(nx - dx);
-                for (r, &v) in head.iter_mut().zip(&src[dx..]) {
-                    *r += w * v;
-                }
-                for (r, &v) in tail.iter_mut().zip(&src[..dx]) {
-                    *r += w * v;
-                }
-            }
-        });
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -293,7 +317,8 @@ mod tests {
         let vol = vec![1.0; lat.len()];
         let m = assemble_laplacian(&nl, &k, &vol, None);
         let st = Stencil::lattice(&k, 1.0, 2);
-        let lap = Laplacian::new(m, Some((&st, [n, n])));
+        let lap = Laplacian::new(m, Some([n, n]));
+        assert!(lap.has_fast_path());
         (lat, lap, st)
     }
 
@@ -378,6 +403,33 @@ mod tests {
         // The wide kernel's O((k h)²) correction is larger: h = 3.1 gives about 1 % at k = 0.05.
         let ratio = wide.symbol([k, 0.0, 0.0]) / (-k * k);
         assert!((ratio - 1.0).abs() < 2e-2, "wide ratio {ratio}");
+    }
+
+    #[test]
+    fn row_stencils_hold_on_a_strip_and_are_refused_where_x_is_bounded() {
+        let build = |b: [Boundary; 2]| {
+            let lat = Lattice::new(vec![24, 18], 1.0, b.to_vec());
+            let k = QuinticSpline::with_support(3.1, 2);
+            let nl = search(&lat, &lat.positions(), k.support_radius());
+            let m = assemble_laplacian(&nl, &k, &vec![1.0; lat.len()], None);
+            Laplacian::new(m, Some([24, 18]))
+        };
+        let strip = build([Boundary::Periodic, Boundary::FreeSurface]);
+        assert!(strip.has_fast_path());
+        let x: Vec<f64> = (0..strip.len())
+            .map(|i| ((i * 7919) % 1013) as f64 / 1013.0)
+            .collect();
+        let (mut a, mut b) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+        strip.apply(&x, &mut a);
+        strip.apply_csr(&x, &mut b);
+        let err = a
+            .iter()
+            .zip(&b)
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 1e-13, "strip fast path differs by {err}");
+        assert!(!build([Boundary::FreeSurface, Boundary::Periodic]).has_fast_path());
+        assert!(!build([Boundary::FreeSurface, Boundary::FreeSurface]).has_fast_path());
     }
 
     #[test]

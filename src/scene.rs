@@ -100,9 +100,9 @@ impl Scene {
         }
         let matrix = operators::assemble_laplacian(&neighbors, &kernel, &volume, None);
         let stencil = Stencil::lattice(&kernel, lattice.spacing, lattice.dim());
-        let fast = (lattice.fully_periodic() && lattice.dim() == 2)
-            .then_some((&stencil, [lattice.counts[0], lattice.counts[1]]));
-        let laplacian = Laplacian::new(matrix, fast);
+        let periodic_x = (lattice.dim() == 2 && lattice.is_periodic(0))
+            .then_some([lattice.counts[0], lattice.counts[1]]);
+        let laplacian = Laplacian::new(matrix, periodic_x);
         let free_energy = free_energy(&config);
         Ok(Scene {
             kappa: config.model.kappa,
@@ -130,20 +130,33 @@ impl Scene {
     /// The field at t = 0 (reads the initial file, whose errors name the line).
     pub fn initial_field(&self) -> Result<Vec<f64>> {
         let i = &self.config.initial;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(i.seed.unwrap_or(0));
+        let amp = i.amplitude.unwrap_or(0.0);
+        // One draw per particle in index order, so a layered and a uniform field share their noise.
+        let mut noisy = |c0: f64| {
+            if amp > 0.0 {
+                c0 + rng.gen_range(-amp..=amp)
+            } else {
+                c0
+            }
+        };
         let c = match i.kind {
             InitialKind::UniformNoise => {
-                let (c0, amp) = (i.c0.expect("validated"), i.amplitude.expect("validated"));
-                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(i.seed.unwrap_or(0));
-                (0..self.len())
-                    .map(|_| {
-                        if amp > 0.0 {
-                            c0 + rng.gen_range(-amp..=amp)
-                        } else {
-                            c0
-                        }
-                    })
-                    .collect()
+                let c0 = i.c0.expect("validated");
+                (0..self.len()).map(|_| noisy(c0)).collect()
             }
+            InitialKind::Layers => self
+                .positions
+                .iter()
+                .map(|p| {
+                    let band = i
+                        .layers
+                        .iter()
+                        .find(|l| l.y_max.is_none_or(|y| p[1] < y))
+                        .expect("the last band has no y_max");
+                    noisy(band.c0)
+                })
+                .collect(),
             InitialKind::File => read_field_csv(
                 i.path.as_ref().expect("validated"),
                 &self.lattice,

@@ -14,7 +14,7 @@ use super::controller::Controller;
 use super::{check_field, StepReport, TimeStepper};
 use crate::config::SolverKind;
 use crate::error::{Error, Result};
-use crate::linsolve::{fft::FftSolver, sparse, LinearSolver};
+use crate::linsolve::{fft::FftSolver, fourier_banded::FourierBanded, sparse, LinearSolver};
 use crate::model::PhaseDiagram;
 use crate::scene::Scene;
 use rayon::prelude::*;
@@ -251,10 +251,14 @@ impl<'a> SemiImplicit<'a> {
     }
 }
 
-/// The solver the scene asks for: FFT on a fully periodic 2D lattice, sparse Cholesky otherwise.
+/// The solver the scene asks for: FFT on a fully periodic 2D lattice, Fourier-banded with one
+/// periodic axis, sparse Cholesky otherwise.
 fn make_solver<'a>(scene: &'a Scene) -> Result<Box<dyn LinearSolver + 'a>> {
     let l = &scene.lattice;
     let periodic_2d = l.fully_periodic() && l.dim() == 2;
+    let periodic: Vec<usize> = (0..l.dim()).filter(|&a| l.is_periodic(a)).collect();
+    let strip =
+        (l.dim() == 2 && periodic.len() == 1).then(|| ([l.counts[0], l.counts[1]], periodic[0]));
     let s = &scene.config.solver;
     let bad = |e: String| crate::bad_input!("key `solver.kind`: {e}");
     Ok(match s.kind {
@@ -265,6 +269,22 @@ fn make_solver<'a>(scene: &'a Scene) -> Result<Box<dyn LinearSolver + 'a>> {
             l.spacing,
         )),
         SolverKind::Fft => return Err(bad("\"fft\" needs a fully periodic 2D domain".into())),
+        SolverKind::FourierBanded | SolverKind::Auto if strip.is_some() => {
+            let (counts, axis) = strip.expect("checked");
+            match FourierBanded::new(&scene.laplacian, counts, axis) {
+                Ok(s) => Box::new(s),
+                Err(e) if s.kind == SolverKind::Auto => {
+                    eprintln!("sphch: note: Fourier-banded solver not applicable ({e}); using the sparse Cholesky");
+                    Box::new(sparse::Direct::new(&scene.laplacian.matrix).map_err(bad)?)
+                }
+                Err(e) => return Err(bad(e)),
+            }
+        }
+        SolverKind::FourierBanded => {
+            return Err(bad(
+                "\"fourier_banded\" needs a 2D domain with exactly one periodic axis".into(),
+            ))
+        }
         SolverKind::Direct | SolverKind::Auto => {
             Box::new(sparse::Direct::new(&scene.laplacian.matrix).map_err(bad)?)
         }

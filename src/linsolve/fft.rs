@@ -1,7 +1,7 @@
 //! Exact solver for a fully periodic uniform 2D lattice: there the Laplacian is circulant, so
 //! `I − a L + b L²` is diagonal in Fourier space with eigenvalues `1 − a λ(k) + b λ(k)²`.
 
-use super::{LinearSolver, SolveStats};
+use super::{Audit, LinearSolver, SolveStats};
 use crate::operators::{Laplacian, Stencil};
 use rustfft::num_complex::Complex64;
 use rustfft::{Fft, FftPlanner};
@@ -23,9 +23,9 @@ pub struct FftSolver<'a> {
     buf: Vec<Complex64>,
     tbuf: Vec<Complex64>,
     scratch: Vec<Complex64>,
-    /// For the residual check on the first solve after each `prepare`.
+    /// Residual checks through the operator, on a sample of the prepared systems.
     laplacian: &'a Laplacian,
-    check_next: bool,
+    audit: Audit,
     work: [Vec<f64>; 2],
 }
 
@@ -69,7 +69,7 @@ impl<'a> FftSolver<'a> {
             tbuf: vec![Complex64::default(); n],
             scratch: vec![Complex64::default(); scratch_len],
             laplacian,
-            check_next: true,
+            audit: Audit::default(),
             work: [vec![0.0; n], vec![0.0; n]],
         }
     }
@@ -90,7 +90,7 @@ impl LinearSolver for FftSolver<'_> {
                 *inv = 1.0 / (1.0 - a * l + b * l * l);
             }
             self.coefficients = (a, b);
-            self.check_next = true;
+            self.audit.prepared();
         }
         Ok(())
     }
@@ -121,7 +121,7 @@ impl LinearSolver for FftSolver<'_> {
             iterations: 0,
             residual: f64::NAN,
         };
-        if self.check_next {
+        if self.audit.take() {
             stats.residual = residual(self.laplacian, self.coefficients, rhs, x, &mut self.work);
             if !(stats.residual < 1e-10) {
                 return Err(format!(
@@ -129,7 +129,6 @@ impl LinearSolver for FftSolver<'_> {
                     stats.residual
                 ));
             }
-            self.check_next = false;
         }
         Ok(stats)
     }

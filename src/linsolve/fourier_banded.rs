@@ -1,0 +1,438 @@
+//! Exact solver for a 2D lattice periodic along one axis and bounded (free surfaces) along the
+//! other — the membrane scene. Along the periodic axis the operator is translation invariant, so
+//! a Fourier transform along it splits `I − a L + b L²` into one small system per mode; across
+//! the bounded axis each mode's Laplacian is banded (half-bandwidth = the kernel's reach in
+//! spacings), so every mode is a banded SPD system of `nf` unknowns, factorised by banded
+//! Cholesky in O(nf·w²). A refactorisation costs about a millisecond where a sparse Cholesky of
+//! the whole operator costs seconds, so no factorisations need caching.
+//!
+//! The structure is checked, not assumed: `new` fails (and the caller falls back to a general
+//! solver) unless every row of L equals the first one of its line shifted along the periodic
+//! axis, mirror-symmetric along it (real mode matrices), and each mode matrix is symmetric.
+
+use super::fft::residual;
+use super::{Audit, LinearSolver, SolveStats};
+use crate::operators::Laplacian;
+use rayon::prelude::*;
+use rustfft::num_complex::Complex64;
+use rustfft::{Fft, FftPlanner};
+use std::f64::consts::PI;
+use std::sync::Arc;
+
+/// Factorisations kept (2.4 MB each for the membrane scene).
+const CACHED: usize = 4;
+
+pub struct FourierBanded<'a> {
+    /// Particles along the periodic and the bounded axis.
+    np: usize,
+    nf: usize,
+    periodic_axis: usize,
+    /// Half-bandwidth of L across the bounded axis.
+    w: usize,
+    /// Distinct modes m = 0..=np/2 (mode np − m has the same matrix as m).
+    modes: usize,
+    /// Mode Laplacians, banded: `lm[(m·nf + f)·(2w+1) + (d + w)] = L_m(f, f + d)`.
+    lm: Vec<f64>,
+    /// Banded Cholesky factors of the mode systems for the last few (a, b), most recent last
+    /// (SBDF2's half steps repeat theirs while Δt stays on one ladder value); half-bandwidth
+    /// q = 2w: `factor[(m·nf + i)·(q+1) + k] = G_m(i, i − k)`.
+    factors: Vec<((f64, f64), Vec<f64>)>,
+    fwd: Arc<dyn Fft<f64>>,
+    inv: Arc<dyn Fft<f64>>,
+    /// Lines along the periodic axis, one per position across (`nf` lines of `np`).
+    lines: Vec<Complex64>,
+    /// The same data mode-major: `spec[m·nf + f]`.
+    spec: Vec<Complex64>,
+    scratch: Vec<Complex64>,
+    laplacian: &'a Laplacian,
+    audit: Audit,
+    work: [Vec<f64>; 2],
+}
+
+impl<'a> FourierBanded<'a> {
+    /// `counts` of the lattice and which axis (0 or 1) is periodic; L must be the lattice's operator.
+    pub fn new(
+        laplacian: &'a Laplacian,
+        counts: [usize; 2],
+        periodic_axis: usize,
+    ) -> Result<Self, String> {
+        let (np, nf) = (counts[periodic_axis], counts[1 - periodic_axis]);
+        let m = &laplacian.matrix;
+        if m.nrows() != np * nf {
+            return Err(format!(
+                "operator has {} rows, lattice {} particles",
+                m.nrows(),
+                np * nf
+            ));
+        }
+        let index = |p: usize, f: usize| {
+            if periodic_axis == 0 {
+                p + np * f
+            } else {
+                f + nf * p
+            }
+        };
+        let coords = |i: usize| {
+            let (a, b) = (i % counts[0], i / counts[0]);
+            if periodic_axis == 0 {
+                (a, b)
+            } else {
+                (b, a)
+            }
+        };
+        let w = (0..np * nf)
+            .flat_map(|i| {
+                let f = coords(i).1;
+                m.row(i)
+                    .col_indices()
+                    .iter()
+                    .map(move |&j| coords(j).1.abs_diff(f))
+                    .collect::<Vec<_>>()
+            })
+            .max()
+            .unwrap_or(0);
+        if 2 * w + 1 > nf {
+            return Err(format!(
+                "the kernel reaches {w} spacings across an axis of {nf} particles"
+            ));
+        }
+        let band = 2 * w + 1;
+        // The row of particle (0, f): table[(f·np + dp)·band + d + w] = L((0,f), (dp, f+d)).
+        let mut table = vec![0.0; nf * np * band];
+        let mut scale = 0.0f64;
+        for f in 0..nf {
+            let row = m.row(index(0, f));
+            for (&j, &v) in row.col_indices().iter().zip(row.values()) {
+                let (pj, fj) = coords(j);
+                table[(f * np + pj) * band + (fj + w - f)] = v;
+                scale = scale.max(v.abs());
+            }
+        }
+        let tol = 1e-12 * scale.max(f64::MIN_POSITIVE);
+        // Translation invariance along the periodic axis, and mirror symmetry (real modes).
+        for i in 0..np * nf {
+            let (p, f) = coords(i);
+            let row = m.row(i);
+            let mut sum = 0.0;
+            for (&j, &v) in row.col_indices().iter().zip(row.values()) {
+                let (pj, fj) = coords(j);
+                let dp = (pj + np - p) % np;
+                let t = table[(f * np + dp) * band + (fj + w - f)];
+                let mirrored = table[(f * np + (np - dp) % np) * band + (fj + w - f)];
+                if (v - t).abs() > tol || (v - mirrored).abs() > tol {
+                    return Err(format!(
+                        "the operator is not translation- and mirror-invariant along axis {periodic_axis} (row {i})"
+                    ));
+                }
+                sum += v.abs();
+            }
+            let expected: f64 = table[f * np * band..(f + 1) * np * band]
+                .iter()
+                .map(|v| v.abs())
+                .sum();
+            if (sum - expected).abs() > tol * band as f64 * np as f64 {
+                return Err(format!(
+                    "row {i} of the operator has entries its line's first row lacks"
+                ));
+            }
+        }
+        let modes = np / 2 + 1;
+        let mut lm = vec![0.0; modes * nf * band];
+        lm.par_chunks_mut(nf * band)
+            .enumerate()
+            .for_each(|(mode, lm)| {
+                let cos: Vec<f64> = (0..np)
+                    .map(|dp| (2.0 * PI * (mode * dp) as f64 / np as f64).cos())
+                    .collect();
+                for f in 0..nf {
+                    for dp in 0..np {
+                        let t = &table[(f * np + dp) * band..(f * np + dp + 1) * band];
+                        for (out, &v) in lm[f * band..(f + 1) * band].iter_mut().zip(t) {
+                            *out += v * cos[dp];
+                        }
+                    }
+                }
+            });
+        for mode in 0..modes {
+            for f in 0..nf {
+                for d in 1..=w.min(nf - 1 - f) {
+                    let up = lm[(mode * nf + f) * band + w + d];
+                    let down = lm[(mode * nf + f + d) * band + w - d];
+                    if (up - down).abs() > tol * np as f64 {
+                        return Err(format!("mode {mode} of the operator is not symmetric"));
+                    }
+                }
+            }
+        }
+        let mut planner = FftPlanner::new();
+        let (fwd, inv) = (planner.plan_fft_forward(np), planner.plan_fft_inverse(np));
+        let scratch_len = fwd
+            .get_inplace_scratch_len()
+            .max(inv.get_inplace_scratch_len());
+        let n = np * nf;
+        Ok(FourierBanded {
+            np,
+            nf,
+            periodic_axis,
+            w,
+            modes,
+            lm,
+            factors: Vec::with_capacity(CACHED),
+            fwd,
+            inv,
+            lines: vec![Complex64::default(); n],
+            spec: vec![Complex64::default(); n],
+            scratch: vec![Complex64::default(); scratch_len],
+            laplacian,
+            audit: Audit::default(),
+            work: [vec![0.0; n], vec![0.0; n]],
+        })
+    }
+
+    fn index(&self, p: usize, f: usize) -> usize {
+        if self.periodic_axis == 0 {
+            p + self.np * f
+        } else {
+            f + self.nf * p
+        }
+    }
+
+    /// Mode system `I − a L_m + b L_m²` into `a_m` (banded, half-bandwidth q = 2w, full rows
+    /// `a_m[i·(2q+1) + q + e] = A(i, i + e)`), then its Cholesky factor into `g`.
+    fn factorise_mode(
+        lm: &[f64],
+        nf: usize,
+        w: usize,
+        (a, b): (f64, f64),
+        a_m: &mut [f64],
+        g: &mut [f64],
+    ) -> Result<(), String> {
+        let band = 2 * w + 1;
+        let q = 2 * w;
+        let wide = 2 * q + 1;
+        a_m.iter_mut().for_each(|v| *v = 0.0);
+        for i in 0..nf {
+            let row = &mut a_m[i * wide..(i + 1) * wide];
+            let li = &lm[i * band..(i + 1) * band];
+            // (L²)(i, k + e) = Σ_k L(i, k) L(k, k + e), k = i + d
+            for (d, &lik) in li.iter().enumerate() {
+                let Some(k) = (i + d).checked_sub(w).filter(|&k| k < nf) else {
+                    continue;
+                };
+                let lk = &lm[k * band..(k + 1) * band];
+                for (e, &lkj) in lk.iter().enumerate() {
+                    if (k + e) >= w && k + e - w < nf {
+                        row[d + e] += b * lik * lkj;
+                    }
+                }
+                row[d + w] -= a * lik;
+            }
+            row[q] += 1.0;
+        }
+        // Banded Cholesky: G(i, j) for i − q ≤ j ≤ i, stored as g[i·(q+1) + (i − j)].
+        for j in 0..nf {
+            for i in j..(j + q + 1).min(nf) {
+                let mut s = a_m[i * wide + (j + q - i)];
+                for k in i.saturating_sub(q)..j {
+                    s -= g[i * (q + 1) + (i - k)] * g[j * (q + 1) + (j - k)];
+                }
+                if i == j {
+                    if !(s > 0.0) {
+                        return Err(format!(
+                            "mode system not positive definite (pivot {s:.3e} at row {j})"
+                        ));
+                    }
+                    g[j * (q + 1)] = s.sqrt();
+                } else {
+                    g[i * (q + 1) + (i - j)] = s / g[j * (q + 1)];
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Solve `G Gᵀ x = r` in place for a complex right-hand side and a real banded factor.
+    fn substitute(g: &[f64], q: usize, x: &mut [Complex64]) {
+        let n = x.len();
+        for i in 0..n {
+            let mut s = x[i];
+            for k in i.saturating_sub(q)..i {
+                s -= x[k] * g[i * (q + 1) + (i - k)];
+            }
+            x[i] = s / g[i * (q + 1)];
+        }
+        for i in (0..n).rev() {
+            let mut s = x[i];
+            for k in (i + 1)..(i + q + 1).min(n) {
+                s -= x[k] * g[k * (q + 1) + (k - i)];
+            }
+            x[i] = s / g[i * (q + 1)];
+        }
+    }
+}
+
+impl LinearSolver for FourierBanded<'_> {
+    fn prepare(&mut self, a: f64, b: f64) -> Result<(), String> {
+        if let Some(k) = self.factors.iter().position(|f| f.0 == (a, b)) {
+            let hit = self.factors.remove(k);
+            self.factors.push(hit);
+            return Ok(());
+        }
+        let (nf, w, modes) = (self.nf, self.w, self.modes);
+        let (band, q) = (2 * w + 1, 2 * w);
+        let mut factor = if self.factors.len() == CACHED {
+            self.factors.remove(0).1
+        } else {
+            vec![0.0; modes * nf * (q + 1)]
+        };
+        let lm = &self.lm;
+        factor
+            .par_chunks_mut(nf * (q + 1))
+            .enumerate()
+            .map_init(
+                || vec![0.0; nf * (2 * q + 1)],
+                |a_m, (mode, g)| {
+                    let l = &lm[mode * nf * band..(mode + 1) * nf * band];
+                    Self::factorise_mode(l, nf, w, (a, b), a_m, g)
+                },
+            )
+            .collect::<Result<(), String>>()?;
+        self.factors.push(((a, b), factor));
+        self.audit.prepared();
+        Ok(())
+    }
+
+    fn solve(&mut self, rhs: &[f64], x: &mut [f64]) -> Result<SolveStats, String> {
+        let (np, nf) = (self.np, self.nf);
+        for f in 0..nf {
+            for p in 0..np {
+                self.lines[f * np + p] = Complex64::new(rhs[self.index(p, f)], 0.0);
+            }
+        }
+        self.fwd
+            .process_with_scratch(&mut self.lines, &mut self.scratch);
+        for f in 0..nf {
+            for m in 0..np {
+                self.spec[m * nf + f] = self.lines[f * np + m];
+            }
+        }
+        let (factor_ab, factor) = self.factors.last().ok_or("solve before prepare")?;
+        let (q, modes) = (2 * self.w, self.modes);
+        self.spec.par_chunks_mut(nf).enumerate().for_each(|(m, x)| {
+            let mode = if m < modes { m } else { np - m };
+            Self::substitute(
+                &factor[mode * nf * (q + 1)..(mode + 1) * nf * (q + 1)],
+                q,
+                x,
+            );
+        });
+        for f in 0..nf {
+            for m in 0..np {
+                self.lines[f * np + m] = self.spec[m * nf + f];
+            }
+        }
+        self.inv
+            .process_with_scratch(&mut self.lines, &mut self.scratch);
+        let scale = 1.0 / np as f64;
+        for f in 0..nf {
+            for p in 0..np {
+                x[self.index(p, f)] = self.lines[f * np + p].re * scale;
+            }
+        }
+        let mut stats = SolveStats {
+            iterations: 0,
+            residual: f64::NAN,
+        };
+        if self.audit.take() {
+            stats.residual = residual(self.laplacian, *factor_ab, rhs, x, &mut self.work);
+            if !(stats.residual < 1e-10) {
+                return Err(format!(
+                    "Fourier-banded solve residual {:.3e} exceeds 1e-10",
+                    stats.residual
+                ));
+            }
+        }
+        Ok(stats)
+    }
+
+    fn name(&self) -> &'static str {
+        "fourier-banded"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{Boundary, Lattice};
+    use crate::kernel::{Kernel, QuinticSpline};
+    use crate::linsolve::sparse::Direct;
+    use crate::neighbors;
+    use crate::operators::{assemble_laplacian, shepard_density};
+
+    fn operator(counts: [usize; 2], boundary: [Boundary; 2], support: f64) -> Laplacian {
+        let lat = Lattice::new(counts.to_vec(), 1.0, boundary.to_vec());
+        let k = QuinticSpline::with_support(support, 2);
+        let pos = lat.positions();
+        let nl = neighbors::search(&lat, &pos, k.support_radius());
+        let v = vec![1.0; lat.len()];
+        let rho = shepard_density(&nl, &k, &v, &v);
+        let vol: Vec<f64> = rho.iter().map(|r| 1.0 / r).collect();
+        Laplacian::new(assemble_laplacian(&nl, &k, &vol, None), None)
+    }
+
+    #[test]
+    fn matches_the_sparse_cholesky_on_a_periodic_free_strip() {
+        for (counts, boundary, support) in [
+            ([24, 30], [Boundary::Periodic, Boundary::FreeSurface], 3.1),
+            ([31, 20], [Boundary::FreeSurface, Boundary::Periodic], 3.1),
+            ([40, 36], [Boundary::Periodic, Boundary::FreeSurface], 9.3),
+        ] {
+            let l = operator(counts, boundary, support);
+            let axis = boundary
+                .iter()
+                .position(|b| *b == Boundary::Periodic)
+                .unwrap();
+            let mut fb = FourierBanded::new(&l, counts, axis).unwrap();
+            let mut direct = Direct::new(&l.matrix).unwrap();
+            let n = l.len();
+            let rhs: Vec<f64> = (0..n)
+                .map(|i| ((i * 7919) % 101) as f64 / 101.0 - 0.5)
+                .collect();
+            for (a, b) in [
+                (0.0, 0.0),
+                (0.3, 1.7),
+                (27.5 * 0.1, 2.0 * 0.1),
+                (2750.0, 200.0),
+            ] {
+                fb.prepare(a, b).unwrap();
+                direct.prepare(a, b).unwrap();
+                let (mut x1, mut x2) = (vec![0.0; n], vec![0.0; n]);
+                let s = fb.solve(&rhs, &mut x1).unwrap();
+                assert!(
+                    s.residual < 1e-12,
+                    "{counts:?} ({a}, {b}): residual {}",
+                    s.residual
+                );
+                direct.solve(&rhs, &mut x2).unwrap();
+                let diff = x1
+                    .iter()
+                    .zip(&x2)
+                    .map(|(p, q)| (p - q).abs())
+                    .fold(0.0, f64::max);
+                let size = x2.iter().map(|v| v.abs()).fold(0.0, f64::max);
+                assert!(
+                    diff < 1e-10 * size,
+                    "{counts:?} ({a}, {b}): differs by {diff}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn refuses_an_operator_that_is_not_translation_invariant() {
+        let counts = [24, 30];
+        let l = operator(counts, [Boundary::FreeSurface, Boundary::FreeSurface], 3.1);
+        assert!(FourierBanded::new(&l, counts, 0).is_err());
+        assert!(FourierBanded::new(&l, counts, 1).is_err());
+    }
+}
