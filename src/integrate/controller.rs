@@ -20,6 +20,8 @@ pub struct Controller {
 const SAFETY: f64 = 0.9;
 const MAX_GROWTH: f64 = 2.0;
 const MAX_SHRINK: f64 = 0.2;
+/// RMS deviation (in c) below which a field counts as uniform; far below any noise amplitude used.
+const PATTERN_FLOOR: f64 = 1e-9;
 /// Steps per factor of two on the ladder.
 const LADDER: f64 = 8.0;
 
@@ -75,7 +77,10 @@ impl Controller {
             e2 += (a - b) * (a - b);
             p2 += (b - mean) * (b - mean);
         }
-        let err = scale * (e2 / p2.max(f64::MIN_POSITIVE)).sqrt() / self.tol;
+        // A (nearly) uniform field has no pattern to be relative to: below an RMS of
+        // PATTERN_FLOOR the error is measured in units of the floor.
+        let p2 = p2.max(n * PATTERN_FLOOR * PATTERN_FLOOR);
+        let err = scale * (e2 / p2).sqrt() / self.tol;
         let factor = if err > 0.0 {
             SAFETY * err.powf(-1.0 / power)
         } else {

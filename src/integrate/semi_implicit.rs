@@ -149,7 +149,14 @@ impl<'a> SemiImplicit<'a> {
                 solver.prepare(a * s, a * scene.kappa)?;
             }
         }
-        Ok(solver.solve(rhs, out)?.iterations)
+        let iterations = solver.solve(rhs, out)?.iterations;
+        // The exact solution keeps Σ V c (the operator's V-weighted column sums vanish); remove
+        // the solver's round-off from it, which would otherwise random-walk over 10⁴ steps.
+        let v = &scene.volume;
+        let missing = dot(v, c) - dot(v, out);
+        let shift = missing / v.iter().sum::<f64>();
+        out.iter_mut().for_each(|x| *x += shift);
+        Ok(iterations)
     }
 
     /// `L g(c)` with `g = f0'(c) − S c`, into `lg`.
@@ -249,6 +256,10 @@ impl<'a> SemiImplicit<'a> {
         }
         Ok(iters)
     }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(a, b)| a * b).sum()
 }
 
 /// The solver the scene asks for: FFT on a fully periodic 2D lattice, Fourier-banded with one
