@@ -4,8 +4,8 @@
 //! wall time.
 
 use crate::error::{Error, Result};
-use crate::figures::{field_series_png, loglog_png, LogLogSeries, PowerLaw};
-use crate::output::{read_vtu, PvdCollection};
+use crate::figures::{field_series_png, lines_png, loglog_png, LogLogSeries, PowerLaw};
+use crate::output::{read_vtu, write_atomic, PvdCollection};
 use crate::{bad_input, config};
 use std::path::{Path, PathBuf};
 
@@ -62,6 +62,18 @@ fn run_figures(dir: &Path) -> Result<Vec<PathBuf>> {
     )
     .map_err(Error::Output)?;
 
+    let mut out = vec![series];
+    if cfg.domain.boundary[1] == config::BoundaryKind::FreeSurface {
+        out.extend(layer_figures(
+            dir,
+            &pvd,
+            &fields,
+            nx,
+            ny,
+            cfg.domain.spacing,
+        )?);
+    }
+
     // Interface length against time, from the time series.
     let csv = read(&dir.join("timeseries.csv"))?;
     let mut lines = csv.lines();
@@ -80,7 +92,6 @@ fn run_figures(dir: &Path) -> Result<Vec<PathBuf>> {
         })
         .filter(|p| p.0 > 0.0 && p.1 > 0.0)
         .collect();
-    let mut out = vec![series];
     if let Some(&mid) = pts.get(pts.len() / 2) {
         let path = dir.join("interface.png");
         loglog_png(
@@ -103,6 +114,69 @@ fn run_figures(dir: &Path) -> Result<Vec<PathBuf>> {
         out.push(path);
     }
     Ok(out)
+}
+
+/// Across a free surface: the row-averaged profile c̄(y) at every snapshot (profile.png), and
+/// the top polymer-rich layer (layers.csv): the crest of the highest band whose row mean exceeds
+/// ½, and whether that row is unbroken (its smallest c above ½) — the paper's "first layer
+/// remains" check.
+fn layer_figures(
+    dir: &Path,
+    pvd: &PvdCollection,
+    fields: &[(String, Vec<f64>)],
+    nx: usize,
+    ny: usize,
+    spacing: f64,
+) -> Result<Vec<PathBuf>> {
+    let mut profiles = Vec::new();
+    let mut csv = String::from("t,y_top_layer,row_mean,row_min\n");
+    for ((t, _), (label, c)) in pvd.entries().iter().zip(fields) {
+        let rows: Vec<(f64, f64)> = (0..ny)
+            .map(|iy| {
+                let row = &c[iy * nx..(iy + 1) * nx];
+                let mean = row.iter().sum::<f64>() / nx as f64;
+                (mean, row.iter().copied().fold(f64::INFINITY, f64::min))
+            })
+            .collect();
+        let y = |iy: usize| (iy as f64 + 0.5) * spacing;
+        // From the top, the first row whose mean exceeds ½, then down to the layer's crest.
+        let top = rows.iter().rposition(|r| r.0 > 0.5).map(|mut k| {
+            while k > 0 && rows[k - 1].0 > rows[k].0 {
+                k -= 1;
+            }
+            k
+        });
+        match top {
+            Some(top) => csv.push_str(&format!("{t},{},{},{}\n", y(top), rows[top].0, rows[top].1)),
+            None => csv.push_str(&format!("{t},,,\n")),
+        }
+        let points: Vec<(f64, f64)> = rows
+            .iter()
+            .enumerate()
+            .map(|(iy, r)| (y(iy), r.0))
+            .collect();
+        profiles.push((label.clone(), points));
+    }
+    let layers = dir.join("layers.csv");
+    write_atomic(&layers, csv.as_bytes())?;
+    let series: Vec<LogLogSeries> = profiles
+        .iter()
+        .map(|(l, p)| LogLogSeries {
+            label: l,
+            points: p,
+            line: true,
+        })
+        .collect();
+    let path = dir.join("profile.png");
+    lines_png(
+        &path,
+        "Row-averaged concentration across the free surfaces",
+        "y",
+        "mean of c over x",
+        &series,
+    )
+    .map_err(Error::Output)?;
+    Ok(vec![path, layers])
 }
 
 fn accuracy_figure(dir: &Path) -> Result<Vec<PathBuf>> {
