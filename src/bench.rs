@@ -3,6 +3,7 @@
 use crate::config::{self, SceneConfig};
 use crate::error::Result;
 use crate::integrate::{explicit::Explicit, semi_implicit::SemiImplicit, TimeStepper};
+use crate::linsolve::{fourier_banded::FourierBanded, sparse::Direct, LinearSolver};
 use crate::scene::Scene;
 use std::fmt::Write;
 use std::time::Instant;
@@ -28,8 +29,12 @@ pub fn time_it(budget: f64, mut f: impl FnMut()) -> f64 {
 }
 
 fn scene(overrides: &[&str]) -> Result<Scene> {
+    scene_from(config::VALIDATION_SCENE, overrides)
+}
+
+fn scene_from(text: &str, overrides: &[&str]) -> Result<Scene> {
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-    let cfg: SceneConfig = config::parse(config::VALIDATION_SCENE, "validation", &o)?;
+    let cfg: SceneConfig = config::parse(text, "bench", &o)?;
     Scene::build(cfg)
 }
 
@@ -127,5 +132,88 @@ pub fn run(quick: bool) -> Result<String> {
             t_si * 1e3
         );
     }
+    membrane(&mut r, budget, quick)?;
     Ok(r)
+}
+
+/// The membrane scene (150×300, periodic in x, free surfaces in y): the two exact solvers for
+/// its implicit systems, and the run to t = 200 against the paper's explicit step.
+fn membrane(r: &mut String, budget: f64, quick: bool) -> Result<()> {
+    let s = scene_from(config::MEMBRANE_SCENE, &[])?;
+    let n = s.len();
+    let _ = writeln!(r, "\n## Membrane scene (150×300, periodic x, free surfaces y)\n\n| solver | factorise (ms) | solve (ms) |\n|---|---|---|");
+    let rhs: Vec<f64> = (0..n)
+        .map(|i| ((i * 7919) % 1013) as f64 / 1013.0)
+        .collect();
+    let mut x = vec![0.0; n];
+    // Fresh (a, b) on every call, so no cached factorisation is reused.
+    let mut k = 0.0;
+    let mut fresh = || {
+        k += 1.0;
+        (0.1 * 27.5 * (1.0 + 1e-3 * k), 0.1 * 2.0)
+    };
+    let mut fb =
+        FourierBanded::new(&s.laplacian, [150, 300], 0).map_err(crate::error::Error::Output)?;
+    let t_fb_prep = time_it(budget, || {
+        let (a, b) = fresh();
+        fb.prepare(a, b).expect("factorises");
+    });
+    let t_fb_solve = time_it(budget, || {
+        fb.solve(&rhs, &mut x).expect("solves");
+    });
+    let _ = writeln!(
+        r,
+        "| Fourier along x, banded Cholesky across y | {:.2} | {:.2} |",
+        t_fb_prep * 1e3,
+        t_fb_solve * 1e3
+    );
+    let mut direct = Direct::new(&s.laplacian.matrix).map_err(crate::error::Error::Output)?;
+    let t0 = Instant::now();
+    let (a, b) = fresh();
+    direct.prepare(a, b).expect("factorises");
+    let t_d_prep = t0.elapsed().as_secs_f64();
+    let t_d_solve = time_it(budget, || {
+        direct.solve(&rhs, &mut x).expect("solves");
+    });
+    let _ = writeln!(
+        r,
+        "| faer sparse Cholesky (symbolic once; one numeric factorisation timed) | {:.1} | {:.2} |",
+        t_d_prep * 1e3,
+        t_d_solve * 1e3
+    );
+    drop(direct);
+
+    let t_end = if quick { 20.0 } else { 200.0 };
+    let mut c = s.initial_field()?;
+    let t0 = Instant::now();
+    let mut si = SemiImplicit::new(&s, &c)?;
+    while si.time() < t_end {
+        si.step(&mut c, t_end)?;
+    }
+    let t_si = t0.elapsed().as_secs_f64();
+    let ex_steps = if quick { 200 } else { 2000 };
+    let mut c = s.initial_field()?;
+    let mut ex = Explicit::new(&s, 1e-3);
+    let t0 = Instant::now();
+    for _ in 0..ex_steps {
+        ex.step(&mut c, 1e15)?;
+    }
+    let per_step = t0.elapsed().as_secs_f64() / ex_steps as f64;
+    let t_ex = per_step * t_end / 1e-3;
+    let _ = writeln!(
+        r,
+        "\n| run to t = {t_end} | wall time (s) | steps |\n|---|---|---|"
+    );
+    let _ = writeln!(
+        r,
+        "| adaptive SBDF2, tol 5e-6, Fourier-banded solver (no output) | {t_si:.1} | {} |",
+        si.steps()
+    );
+    let _ = writeln!(r, "| explicit Euler, dt = 0.001 ({ex_steps} steps timed, {:.3} ms each) | {t_ex:.0} (extrapolated) | {:.0} |", per_step * 1e3, t_end / 1e-3);
+    let _ = writeln!(
+        r,
+        "\nSpeed-up of the adaptive scheme over the paper's explicit step: {:.0}×.",
+        t_ex / t_si
+    );
+    Ok(())
 }

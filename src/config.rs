@@ -8,6 +8,8 @@ use std::path::{Path, PathBuf};
 
 /// The paper's validation scene (§3.1), embedded so `sphch run` works without a file.
 pub const VALIDATION_SCENE: &str = include_str!("../configs/validation.toml");
+/// The paper's membrane scene (§3.2), embedded for the benchmarks.
+pub const MEMBRANE_SCENE: &str = include_str!("../configs/membrane.toml");
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]

@@ -161,14 +161,11 @@ pub fn check_report(scene: &Scene) -> Result<String> {
     let limit = explicit_limit_from(lmin, scene.kappa, scene.mobility, f2max);
     let bih = explicit_limit_from(lmin, scene.kappa, scene.mobility, 0.0);
     let f2 = fe.d2f(mean);
-    let ls = linear_stability(
-        &scene.stencil,
-        f2,
-        scene.kappa,
-        scene.mobility,
-        scene.lattice.spacing,
-    );
-
+    // A layered start is analysed band by band; its mean composition exists nowhere in it.
+    let compositions: Vec<f64> = match cfg.initial.kind {
+        crate::config::InitialKind::Layers => cfg.initial.layers.iter().map(|l| l.c0).collect(),
+        _ => vec![mean],
+    };
     let mut s = String::new();
     let l = &scene.lattice;
     let support = scene.kernel.support_radius() / l.spacing;
@@ -220,26 +217,39 @@ pub fn check_report(scene: &Scene) -> Result<String> {
             cfg.time.t_end / dt
         );
     }
-    match ls.band {
-        Some((lo, hi)) => {
-            let _ = writeln!(
-                s,
-                "linear stability at c0 = {mean:.4}: growing band k = {lo:.4}..{hi:.4} (wavelength {:.2}..{:.2}), fastest wavelength {:.2} growing at {:.5}",
-                2.0 * PI / hi,
-                2.0 * PI / lo,
-                2.0 * PI / ls.k_fastest,
-                ls.sigma_fastest
-            );
+    let mut grid_growth = None;
+    for &c0 in &compositions {
+        let ls = linear_stability(
+            &scene.stencil,
+            fe.d2f(c0),
+            scene.kappa,
+            scene.mobility,
+            scene.lattice.spacing,
+        );
+        match ls.band {
+            Some((lo, hi)) => {
+                let _ = writeln!(
+                    s,
+                    "linear stability at c0 = {c0:.4}: growing band k = {lo:.4}..{hi:.4} (wavelength {:.2}..{:.2}), fastest wavelength {:.2} growing at {:.5}",
+                    2.0 * PI / hi,
+                    2.0 * PI / lo,
+                    2.0 * PI / ls.k_fastest,
+                    ls.sigma_fastest
+                );
+            }
+            None => {
+                let _ = writeln!(s, "linear stability at c0 = {c0:.4}: no growing mode (metastable or stable mixture)");
+            }
         }
-        None => {
-            let _ = writeln!(s, "linear stability at c0 = {mean:.4}: no growing mode (metastable or stable mixture)");
+        if ls.sigma_grid.iter().any(|&g| g > 0.0) {
+            grid_growth.get_or_insert(ls.sigma_grid);
         }
     }
-    if ls.sigma_grid.iter().any(|&g| g > 0.0) {
+    if let Some(sigma_grid) = grid_growth {
         let _ = writeln!(
             s,
             "warning: grid-scale modes grow (σ(π,0) = {:.4}, σ(π,π) = {:.4}): κ|λ| saturates below |f0''(c0)|, so the pattern will pixelate and coarsening can pin. Use a narrower kernel (support_radius ≈ 3 spacings).",
-            ls.sigma_grid[0], ls.sigma_grid[1]
+            sigma_grid[0], sigma_grid[1]
         );
     }
     Ok(s)

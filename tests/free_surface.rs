@@ -201,3 +201,36 @@ fn membrane_layers_put_polymer_solution_below_and_non_solvent_above() {
     }
     assert_eq!(s.config.solver.kind, sphch::config::SolverKind::Auto);
 }
+
+#[test]
+fn figures_of_a_layered_run_show_the_top_layer() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m");
+    let status = common::sphch()
+        .args(["run", "configs/membrane.toml", "-q", "--out"])
+        .arg(&out)
+        .args([
+            "--set",
+            "domain.particles=[40,60]",
+            "--set",
+            "initial.layers=[{ y_max = 30.0, c0 = 0.4 }, { c0 = 0.01 }]",
+            "--set",
+            "time.t_end=60.0",
+            "--set",
+            "output.vtk_times=[0.0, 60.0]",
+        ])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let status = common::sphch().arg("figures").arg(&out).status().unwrap();
+    assert!(status.success());
+    assert!(out.join("profile.png").exists() && out.join("series.png").exists());
+    let layers = std::fs::read_to_string(out.join("layers.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = layers.lines().map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows[0], ["t", "y_top_layer", "row_mean", "row_min"]);
+    // At t = 60 a polymer-rich layer has formed just below the initial interface at y = 30.
+    let last = &rows[2];
+    let y: f64 = last[1].parse().unwrap();
+    let mean: f64 = last[2].parse().unwrap();
+    assert!(y > 20.0 && y < 30.0 && mean > 0.5, "top layer {last:?}");
+}
