@@ -4,12 +4,13 @@
 //! Data flows one way:
 //! `config` (scene file) → `scene` (lattice, `neighbors`, `operators`, `model`) →
 //! `integrate` (explicit, semi-implicit + `linsolve`) → `run` (diagnostics, `output`).
-//! `stability` answers `sphch check`; `analysis` measures patterns; `bench` times the kernels;
+//! `stability` answers `sphch check`; `compare` sets two runs' snapshots side by side; `analysis` measures patterns; `bench` times the kernels;
 //! `plots` (with `figures`) draws the PNGs.
 
 pub mod accuracy;
 pub mod analysis;
 pub mod bench;
+pub mod compare;
 pub mod config;
 pub mod diagnostics;
 pub mod error;

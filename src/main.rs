@@ -53,6 +53,8 @@ enum Command {
         #[arg(long)]
         default_kernel_only: bool,
     },
+    /// Difference between two runs of one scene at their common snapshot times (e.g. adaptive against explicit).
+    Compare { run: PathBuf, reference: PathBuf },
     /// PNG figures from a run directory (concentration series, interface length) or a study (accuracy).
     Figures { dir: PathBuf },
     /// Time the kernels side by side and print a Markdown report.
@@ -102,6 +104,9 @@ fn main() -> ExitCode {
                 );
             }
         }),
+        Command::Compare { run, reference } => {
+            sphch::compare::compare(&run, &reference).map(|(_, report)| print!("{report}"))
+        }
         Command::Figures { dir } => sphch::plots::figures(&dir).map(|files| {
             for f in files {
                 println!("{}", f.display());
