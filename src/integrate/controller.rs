@@ -17,6 +17,13 @@ pub struct Controller {
     last_reason: String,
 }
 
+/// What the controller carries from one step to the next (its limits come from the scene).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControllerState {
+    pub dt_next: f64,
+    pub last_reason: String,
+}
+
 const SAFETY: f64 = 0.9;
 const MAX_GROWTH: f64 = 2.0;
 const MAX_SHRINK: f64 = 0.2;
@@ -44,6 +51,18 @@ impl Controller {
 
     pub fn last_reason(&self) -> &str {
         &self.last_reason
+    }
+
+    pub fn save_state(&self) -> ControllerState {
+        ControllerState {
+            dt_next: self.dt_next,
+            last_reason: self.last_reason.clone(),
+        }
+    }
+
+    pub fn restore_state(&mut self, s: &ControllerState) {
+        self.dt_next = s.dt_next;
+        self.last_reason.clone_from(&s.last_reason);
     }
 
     fn ladder(dt: f64) -> f64 {

@@ -1,6 +1,7 @@
 //! The paper's scheme: forward Euler on `dc/dt = M L μ` with a fixed step.
 
-use super::{check_field, chemical_potential, StepReport, TimeStepper};
+use super::{check_field, chemical_potential, StepReport, StepperState, TimeStepper};
+use crate::bad_input;
 use crate::error::Result;
 use crate::scene::Scene;
 use rayon::prelude::*;
@@ -66,5 +67,21 @@ impl TimeStepper for Explicit<'_> {
 
     fn describe(&self) -> String {
         format!("explicit Euler, dt = {}", self.dt)
+    }
+
+    fn save_state(&self) -> StepperState {
+        StepperState::Explicit { steps: self.steps }
+    }
+
+    fn restore_state(&mut self, state: &StepperState, _c: &[f64]) -> Result<()> {
+        match state {
+            StepperState::Explicit { steps } => {
+                self.steps = *steps;
+                Ok(())
+            }
+            StepperState::SemiImplicit(_) => Err(bad_input!(
+                "the checkpoint is of a semi-implicit run, but time.scheme = \"explicit\""
+            )),
+        }
     }
 }

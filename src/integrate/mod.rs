@@ -25,6 +25,49 @@ pub trait TimeStepper {
     fn step(&mut self, c: &mut [f64], t_stop: f64) -> Result<StepReport>;
     /// A short description for logs ("explicit dt = 0.001").
     fn describe(&self) -> String;
+    /// Everything the next steps depend on besides `c` and the scene, for a checkpoint.
+    fn save_state(&self) -> StepperState;
+    /// Continue from a saved state with the field `c` it was saved with. Scratch that is a pure
+    /// function of the state (the explicit parts L g(c)) is recomputed, bitwise as it was.
+    fn restore_state(&mut self, state: &StepperState, c: &[f64]) -> Result<()>;
+}
+
+/// A stepper's state between two accepted steps: with the field c, enough to continue exactly as
+/// the uninterrupted run would have (see `checkpoint`).
+#[derive(Clone, Debug, PartialEq)]
+pub enum StepperState {
+    /// Forward Euler needs only the step count (t = steps · dt).
+    Explicit {
+        steps: u64,
+    },
+    SemiImplicit(SemiImplicitState),
+}
+
+/// The semi-implicit scheme's history: the SBDF2 previous level, the steps that led to the
+/// current one, the stabilisation as raised so far and the step controller.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SemiImplicitState {
+    pub t: f64,
+    pub steps: u64,
+    pub stabilization: f64,
+    pub s_range: (f64, f64),
+    pub s_fixed: bool,
+    /// The step that reached the current state (`None` before the first step).
+    pub now_dt: Option<f64>,
+    /// The last accepted step (both half steps when adaptive).
+    pub last_dt: Option<f64>,
+    /// c of the level before the current one (SBDF2); meaningful when `now_dt` is set.
+    pub prev_c: Vec<f64>,
+    pub controller: Option<controller::ControllerState>,
+}
+
+impl StepperState {
+    pub fn steps(&self) -> u64 {
+        match self {
+            StepperState::Explicit { steps } => *steps,
+            StepperState::SemiImplicit(s) => s.steps,
+        }
+    }
 }
 
 /// `μ = f0'(c) − κ L c` (the paper's μ after Eq. 17); `lc` is scratch for `L c`.

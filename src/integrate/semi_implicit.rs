@@ -11,7 +11,7 @@
 //! same-step comparison finds accurate — whereas that error depends on Δt, so doubling sees it.
 
 use super::controller::Controller;
-use super::{check_field, StepReport, TimeStepper};
+use super::{check_field, SemiImplicitState, StepReport, StepperState, TimeStepper};
 use crate::config::SolverKind;
 use crate::error::{Error, Result};
 use crate::linsolve::{fft::FftSolver, sparse, LinearSolver};
@@ -428,6 +428,75 @@ impl TimeStepper for SemiImplicit<'_> {
         }
     }
 
+    fn save_state(&self) -> StepperState {
+        StepperState::SemiImplicit(SemiImplicitState {
+            t: self.t,
+            steps: self.steps,
+            stabilization: self.stabilization,
+            s_range: self.s_range,
+            s_fixed: self.s_fixed,
+            now_dt: self.now_dt,
+            last_dt: self.last_dt,
+            prev_c: self.prev.c.clone(),
+            controller: self.controller.as_ref().map(Controller::save_state),
+        })
+    }
+
+    /// The explicit parts L g(c) of both levels are recomputed from c with the saved S: they are
+    /// always `explicit_part(S, ·)` of their level (`set_stabilization` keeps it so), and that
+    /// function is deterministic, so the restored history is bitwise the saved one.
+    fn restore_state(&mut self, state: &StepperState, c: &[f64]) -> Result<()> {
+        let s = match state {
+            StepperState::SemiImplicit(s) => s,
+            StepperState::Explicit { .. } => {
+                return Err(crate::bad_input!(
+                    "the checkpoint is of an explicit run, but time.scheme = \"semi_implicit\""
+                ))
+            }
+        };
+        let n = self.scene.len();
+        if s.prev_c.len() != n || c.len() != n {
+            return Err(crate::bad_input!(
+                "the checkpoint holds {} particles, the scene {n}",
+                s.prev_c.len()
+            ));
+        }
+        match (&mut self.controller, &s.controller) {
+            (Some(ctl), Some(cs)) => ctl.restore_state(cs),
+            (None, None) => {}
+            _ => {
+                return Err(crate::bad_input!(
+                    "key `time.adaptive` differs from the run the checkpoint was written by"
+                ))
+            }
+        }
+        self.t = s.t;
+        self.steps = s.steps;
+        self.stabilization = s.stabilization;
+        self.s_range = s.s_range;
+        self.s_fixed = s.s_fixed;
+        self.now_dt = s.now_dt;
+        self.last_dt = s.last_dt;
+        self.prev.c.copy_from_slice(&s.prev_c);
+        Self::explicit_part(
+            self.scene,
+            s.stabilization,
+            &mut self.g,
+            c,
+            &mut self.now_lg,
+        );
+        if self.now_dt.is_some() {
+            Self::explicit_part(
+                self.scene,
+                s.stabilization,
+                &mut self.g,
+                &self.prev.c,
+                &mut self.prev.lg,
+            );
+        }
+        Ok(())
+    }
+
     fn describe(&self) -> String {
         let mode = match &self.controller {
             Some(c) => format!("adaptive, tol = {}", c.tol()),
@@ -439,5 +508,51 @@ impl TimeStepper for SemiImplicit<'_> {
             self.stabilization,
             self.solver.name()
         )
+    }
+}
+
+#[cfg(test)]
+mod state_tests {
+    use super::*;
+
+    /// The restored history (including the recomputed L g of both levels) is bitwise the saved
+    /// one, so a resumed run continues exactly; checked for periodic/FFT and free-surface/direct.
+    #[test]
+    fn restored_history_is_bitwise_the_saved_one() {
+        for extra in [
+            "domain.boundary=[\"periodic\",\"periodic\"]",
+            "domain.boundary=[\"periodic\",\"free_surface\"]",
+        ] {
+            let cfg = crate::config::parse(
+                crate::config::VALIDATION_SCENE,
+                "test",
+                &[
+                    "domain.particles=[24,24]".into(),
+                    "time.t_end=20.0".into(),
+                    "output.vtk_times=[]".into(),
+                    extra.into(),
+                ],
+            )
+            .unwrap();
+            let scene = Scene::build(cfg).unwrap();
+            let mut c = scene.initial_field().unwrap();
+            let mut a = SemiImplicit::new(&scene, &c).unwrap();
+            for _ in 0..12 {
+                a.step(&mut c, 20.0).unwrap();
+            }
+            let state = a.save_state();
+            let mut b = SemiImplicit::new(&scene, &c).unwrap();
+            b.restore_state(&state, &c).unwrap();
+            assert_eq!(b.save_state(), state);
+            assert_eq!(a.now_lg, b.now_lg, "{extra}: now_lg");
+            assert_eq!(a.prev.lg, b.prev.lg, "{extra}: prev.lg");
+            let mut c2 = c.clone();
+            for _ in 0..5 {
+                let ra = a.step(&mut c, 20.0).unwrap();
+                let rb = b.step(&mut c2, 20.0).unwrap();
+                assert_eq!(ra.dt, rb.dt);
+            }
+            assert_eq!(c, c2, "{extra}: fields after five more steps");
+        }
     }
 }
