@@ -204,6 +204,10 @@ pub struct OutputConfig {
     pub vtk_times: Vec<f64>,
     #[serde(default = "half")]
     pub interface_level: f64,
+    /// Simulated time between checkpoints (absent: 1/10 of t_end). A checkpoint is written at
+    /// the first output time at or after each multiple, at t = 0, at the end and on interruption.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub checkpoint_every: Option<f64>,
 }
 
 fn one() -> f64 {
@@ -271,6 +275,7 @@ pub fn parse(text: &str, origin: &str, overrides: &[String]) -> Result<SceneConf
     } else {
         format!("{origin} with --set overrides")
     };
+    refuse_non_finite(&doc, "").map_err(|e| bad_input!("{origin}: {e}"))?;
     // Deserialize from the original text when possible so errors carry line numbers.
     let source = if overrides.is_empty() {
         text.to_string()
@@ -331,6 +336,42 @@ fn apply_override(doc: &mut toml::Table, assignment: &str) -> Result<()> {
     Ok(())
 }
 
+/// TOML allows `nan` and `inf`, but no key takes them, except `time.dt_max = inf` (no limit, the
+/// default). Checked on the document, so every float is covered, also in arrays and in keys that
+/// the scheme would ignore.
+fn refuse_non_finite(table: &toml::Table, prefix: &str) -> Result<()> {
+    for (k, v) in table {
+        let key = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        refuse_non_finite_value(v, &key)?;
+    }
+    Ok(())
+}
+
+fn refuse_non_finite_value(v: &toml::Value, key: &str) -> Result<()> {
+    match v {
+        toml::Value::Float(f)
+            if !f.is_finite() && !(key == "time.dt_max" && *f == f64::INFINITY) =>
+        {
+            Err(bad_input!("key `{key}` = {f}: must be a finite number"))
+        }
+        toml::Value::Table(t) => refuse_non_finite(t, key),
+        toml::Value::Array(a) => a
+            .iter()
+            .enumerate()
+            .try_for_each(|(i, x)| refuse_non_finite_value(x, &format!("{key}[{i}]"))),
+        _ => Ok(()),
+    }
+}
+
+/// Most rows and snapshots a run may ask for: the output schedule is built up front, and each
+/// snapshot is a file of every particle.
+const MAX_ROWS: f64 = 1e7;
+const MAX_SNAPSHOTS: f64 = 1e5;
+
 fn require(value: Option<f64>, key: &str, context: &str) -> Result<f64> {
     value.ok_or_else(|| bad_input!("key `{key}` is required {context}"))
 }
@@ -365,6 +406,9 @@ impl SceneConfig {
     fn fill_defaults(&mut self) {
         if self.output.every.is_none() && self.time.t_end.is_finite() {
             self.output.every = Some(self.time.t_end / 100.0);
+        }
+        if self.output.checkpoint_every.is_none() && self.time.t_end.is_finite() {
+            self.output.checkpoint_every = Some(self.time.t_end / 10.0);
         }
         if self.initial.kind == InitialKind::UniformNoise && self.initial.seed.is_none() {
             self.initial.seed = Some(0);
@@ -605,9 +649,31 @@ impl SceneConfig {
         let o = &self.output;
         let every = o.every.expect("filled by fill_defaults");
         positive(every, "output.every")?;
+        if t.t_end / every > MAX_ROWS {
+            return Err(bad_input!(
+                "key `output.every` = {every}: t_end / every = {:.3e} rows, more than {MAX_ROWS:e}; choose a larger interval",
+                t.t_end / every
+            ));
+        }
         if let Some(v) = o.vtk_every {
             positive(v, "output.vtk_every")?;
+            if t.t_end / v > MAX_SNAPSHOTS {
+                return Err(bad_input!(
+                    "key `output.vtk_every` = {v}: t_end / vtk_every = {:.3e} snapshots, more than {MAX_SNAPSHOTS:e}; choose a larger interval",
+                    t.t_end / v
+                ));
+            }
         }
+        if o.vtk_times.len() as f64 > MAX_SNAPSHOTS {
+            return Err(bad_input!(
+                "key `output.vtk_times` has {} entries, more than {MAX_SNAPSHOTS:e}",
+                o.vtk_times.len()
+            ));
+        }
+        positive(
+            o.checkpoint_every.expect("filled by fill_defaults"),
+            "output.checkpoint_every",
+        )?;
         for &v in &o.vtk_times {
             if !(finite(v, "output.vtk_times")? >= 0.0 && v <= t.t_end) {
                 return Err(bad_input!("key `output.vtk_times` contains {v}: snapshot times must lie in [0, t_end = {}]", t.t_end));

@@ -22,6 +22,14 @@ pub enum Error {
     },
     #[error("{0}")]
     Output(String),
+    /// SIGINT or SIGTERM: a checkpoint of the last accepted step was written.
+    #[error("interrupted by {} at t = {t}, step {step}; resume with: sphch resume {}", crate::interrupt::name(*signal), dir.display())]
+    Interrupted {
+        signal: i32,
+        step: u64,
+        t: f64,
+        dir: PathBuf,
+    },
 }
 
 impl Error {
@@ -30,6 +38,8 @@ impl Error {
             Error::BadInput(_) => EXIT_BAD_INPUT,
             Error::Numerical { .. } => EXIT_NUMERICAL,
             Error::Io { .. } | Error::Output(_) => 1,
+            // The shell's convention for a process ended by a signal: 130 (SIGINT), 143 (SIGTERM).
+            Error::Interrupted { signal, .. } => 128 + signal,
         }
     }
 

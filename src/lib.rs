@@ -3,19 +3,22 @@
 //!
 //! Data flows one way:
 //! `config` (scene file) → `scene` (lattice, `neighbors`, `operators`, `model`) →
-//! `integrate` (explicit, semi-implicit + `linsolve`) → `run` (diagnostics, `output`).
+//! `integrate` (explicit, semi-implicit + `linsolve`) → `run` (diagnostics, `output`, `checkpoint`;
+//! `interrupt` turns SIGINT/SIGTERM into a clean stop).
 //! `stability` answers `sphch check`; `analysis` measures patterns; `bench` times the kernels;
 //! `plots` (with `figures`) draws the PNGs.
 
 pub mod accuracy;
 pub mod analysis;
 pub mod bench;
+pub mod checkpoint;
 pub mod config;
 pub mod diagnostics;
 pub mod error;
 pub mod figures;
 pub mod geometry;
 pub mod integrate;
+pub mod interrupt;
 pub mod kernel;
 pub mod linsolve;
 pub mod model;

@@ -35,6 +35,17 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Continue a run from its last checkpoint (DIR/checkpoint.bin) with DIR/config.toml.
+    Resume {
+        /// The run directory.
+        dir: PathBuf,
+        /// A new end time (rewrites time.t_end in DIR/config.toml; the output schedule extends).
+        #[arg(long = "t-end", value_name = "T")]
+        t_end: Option<f64>,
+        /// No progress output.
+        #[arg(long, short)]
+        quiet: bool,
+    },
     /// Report what a scene needs and whether it is well posed, without running it.
     Check {
         config: Option<PathBuf>,
@@ -65,6 +76,11 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if matches!(cli.command, Command::Run { .. } | Command::Resume { .. }) {
+        if let Err(e) = sphch::interrupt::install() {
+            eprintln!("sphch: warning: cannot handle SIGINT/SIGTERM ({e}); an interrupted run will not write a checkpoint");
+        }
+    }
     let result = match cli.command {
         Command::Run {
             config,
@@ -79,6 +95,13 @@ fn main() -> ExitCode {
                     println!("{}", s.dir.display());
                 }
             }),
+        Command::Resume { dir, t_end, quiet } => {
+            run::resume(&dir, &run::ResumeOptions { t_end, quiet }).map(|s| {
+                if quiet {
+                    println!("{}", s.dir.display());
+                }
+            })
+        }
         Command::Check { config, set } => config::load(config.as_deref(), &set)
             .and_then(Scene::build)
             .and_then(|s| stability::check_report(&s))
@@ -111,6 +134,10 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e @ sphch::error::Error::Interrupted { .. }) => {
+            eprintln!("sphch: {e}");
+            ExitCode::from(e.exit_code() as u8)
+        }
         Err(e) => {
             eprintln!("sphch: error: {e}");
             ExitCode::from(e.exit_code() as u8)

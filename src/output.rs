@@ -359,6 +359,22 @@ impl PvdCollection {
         result
     }
 
+    /// Keep the first `n` entries (a resume drops snapshots written after its checkpoint) and
+    /// rewrite the .pvd atomically if that removed any. Errors if there are fewer than `n`.
+    pub fn truncate(&mut self, n: usize) -> Result<(), OutputError> {
+        if self.entries.len() < n {
+            return Err(invalid(
+                &self.path,
+                format!("{} snapshots listed, {n} expected", self.entries.len()),
+            ));
+        }
+        if self.entries.len() > n {
+            self.entries.truncate(n);
+            write_atomic(&self.path, self.render().as_bytes())?;
+        }
+        Ok(())
+    }
+
     /// All entries `(time, relative file)` in insertion order.
     pub fn entries(&self) -> &[(f64, String)] {
         &self.entries
@@ -439,6 +455,29 @@ fn format_value(v: f64) -> String {
     } else {
         format!("{v:?}")
     }
+}
+
+/// Keep the header and the first `rows` complete rows of a CSV (a resume drops rows written after
+/// its checkpoint, and a torn last line), rewriting it atomically if anything goes. Errors, and
+/// changes nothing, if the file has fewer complete rows.
+pub fn truncate_csv_rows(path: &Path, rows: usize) -> Result<(), OutputError> {
+    let text = fs::read_to_string(path).map_err(|e| io_err(path, e))?;
+    // Complete lines end in '\n'; the header is line 0.
+    let ends: Vec<usize> = text.match_indices('\n').map(|(i, _)| i + 1).collect();
+    if ends.len() < rows + 1 {
+        return Err(invalid(
+            path,
+            format!(
+                "{} complete rows, {rows} expected",
+                ends.len().saturating_sub(1)
+            ),
+        ));
+    }
+    let keep = ends[rows];
+    if keep < text.len() {
+        write_atomic(path, &text.as_bytes()[..keep])?;
+    }
+    Ok(())
 }
 
 /// An append-only CSV time series with a fixed header. Each row is written

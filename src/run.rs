@@ -1,12 +1,16 @@
 //! The driver: builds the scene, picks the time stepper, advances to every output time and writes
-//! the run directory (config.toml, timeseries.csv, VTK snapshots and their .pvd collection).
+//! the run directory (config.toml, timeseries.csv, VTK snapshots and their .pvd collection,
+//! checkpoint.bin). `resume` continues a run from its checkpoint; both stop cleanly on SIGINT or
+//! SIGTERM (see `interrupt`).
 
 use crate::bad_input;
-use crate::config::{SceneConfig, SchemeKind};
+use crate::checkpoint::{self, Checkpoint};
+use crate::config::{self, SceneConfig, SchemeKind};
 use crate::diagnostics;
 use crate::error::{Error, Result};
 use crate::integrate::{self, explicit::Explicit, semi_implicit::SemiImplicit, TimeStepper};
-use crate::output::{write_atomic, write_vtu, CsvWriter, PvdCollection};
+use crate::interrupt;
+use crate::output::{truncate_csv_rows, write_atomic, write_vtu, CsvWriter, PvdCollection};
 use crate::scene::Scene;
 use crate::stability;
 use std::io::IsTerminal;
@@ -139,12 +143,137 @@ pub fn run(cfg: SceneConfig, opts: &RunOptions) -> Result<RunSummary> {
     let mut stepper = stepper(&scene, &c)?;
     let dir = choose_dir(cfg, opts)?;
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-    for stale in ["error.txt"] {
+    for stale in ["error.txt", checkpoint::FILE] {
         let _ = std::fs::remove_file(dir.join(stale));
     }
     write_atomic(&dir.join("config.toml"), cfg.to_toml().as_bytes())?;
-    let result = advance(&scene, &mut *stepper, &mut c, &dir, opts, wall);
-    if let Err(e @ Error::Numerical { .. }) = &result {
+    let start = Start {
+        csv: CsvWriter::create(&dir.join("timeseries.csv"), &COLUMNS)?,
+        pvd: PvdCollection::new(pvd_path(&dir, cfg)),
+        counters: Counters::default(),
+        wall_offset: 0.0,
+        resumed: false,
+    };
+    let result = advance(&scene, &mut *stepper, &mut c, &dir, opts.quiet, wall, start);
+    record_failure(&dir, &result)?;
+    result
+}
+
+/// Options of `sphch resume`.
+#[derive(Clone, Debug, Default)]
+pub struct ResumeOptions {
+    /// A new end time: rewrites `time.t_end` in DIR/config.toml; the output schedule keeps its
+    /// intervals and extends to the new end.
+    pub t_end: Option<f64>,
+    pub quiet: bool,
+}
+
+/// Continue the run in `dir` from its checkpoint, with `dir/config.toml`. Rows and snapshots
+/// written after the checkpoint are dropped first (they are re-reached identically), so the time
+/// series and the .pvd hold every time once. Every check comes before the first write.
+pub fn resume(dir: &Path, opts: &ResumeOptions) -> Result<RunSummary> {
+    let wall = Instant::now();
+    let config_path = dir.join("config.toml");
+    let text = std::fs::read_to_string(&config_path).map_err(|e| {
+        bad_input!(
+            "{}: cannot read ({e}); `sphch resume` needs a run directory written by `sphch run`",
+            config_path.display()
+        )
+    })?;
+    let mut cfg = config::parse(&text, &config_path.display().to_string(), &[])?;
+    let ck = checkpoint::read(dir)?;
+    let rewrite_config = match opts.t_end {
+        Some(t) => {
+            if !(t.is_finite() && t > ck.t) {
+                return Err(bad_input!(
+                    "--t-end {t}: must be a finite time after the checkpoint's t = {}",
+                    ck.t
+                ));
+            }
+            cfg.time.t_end = t;
+            cfg = config::parse(&cfg.to_toml(), "config.toml with --t-end", &[])?;
+            true
+        }
+        None => false,
+    };
+    let t_end = cfg.time.t_end;
+    if ck.t >= t_end - eps(t_end) {
+        return Err(bad_input!(
+            "{}: the run already reached t_end = {t_end}; pass --t-end T to continue it to T",
+            dir.display()
+        ));
+    }
+    let scene = Scene::build(cfg)?;
+    let cfg = &scene.config;
+    if ck.c.len() != scene.len() {
+        return Err(bad_input!(
+            "{}: the checkpoint holds {} particles, config.toml's scene {}",
+            checkpoint::path(dir).display(),
+            ck.c.len(),
+            scene.len()
+        ));
+    }
+    let mut c = ck.c.clone();
+    let mut stepper = stepper(&scene, &c)?;
+    stepper
+        .restore_state(&ck.stepper, &c)
+        .map_err(|e| bad_input!("{}: {e}", checkpoint::path(dir).display()))?;
+    if stepper.time() != ck.t || stepper.steps() != ck.steps {
+        return Err(bad_input!(
+            "{}: the checkpoint is at t = {}, step {}, but config.toml puts that step at t = {} (was time.dt changed?)",
+            checkpoint::path(dir).display(),
+            ck.t,
+            ck.steps,
+            stepper.time()
+        ));
+    }
+    let pvd_file = pvd_path(dir, cfg);
+    let mut pvd = if ck.snapshots == 0 && !pvd_file.exists() {
+        PvdCollection::new(pvd_file)
+    } else {
+        PvdCollection::load(&pvd_file)?
+    };
+    if pvd.entries().len() < ck.snapshots as usize {
+        return Err(bad_input!(
+            "{}: lists {} snapshots, the checkpoint {}; the directory was changed after the run",
+            pvd.path().display(),
+            pvd.entries().len(),
+            ck.snapshots
+        ));
+    }
+    // The writes: the time series first (it refuses, unchanged, if it lacks rows).
+    let csv_path = dir.join("timeseries.csv");
+    truncate_csv_rows(&csv_path, ck.rows as usize)
+        .map_err(|e| bad_input!("{e}; the time series does not match the checkpoint"))?;
+    pvd.truncate(ck.snapshots as usize)?;
+    if rewrite_config {
+        write_atomic(&config_path, cfg.to_toml().as_bytes())?;
+    }
+    let _ = std::fs::remove_file(dir.join("error.txt"));
+    let start = Start {
+        csv: CsvWriter::append(&csv_path, &COLUMNS)?,
+        pvd,
+        counters: Counters {
+            rejected: ck.rejected,
+            iterations: ck.iterations,
+            last_dt: ck.last_dt,
+            rows: ck.rows,
+        },
+        wall_offset: ck.wall_s,
+        resumed: true,
+    };
+    let result = advance(&scene, &mut *stepper, &mut c, dir, opts.quiet, wall, start);
+    record_failure(dir, &result)?;
+    result
+}
+
+fn pvd_path(dir: &Path, cfg: &SceneConfig) -> PathBuf {
+    dir.join(format!("{}.pvd", cfg.name))
+}
+
+/// After a numerical failure, `DIR/error.txt` says where and why, and what to try.
+fn record_failure(dir: &Path, result: &Result<RunSummary>) -> Result<()> {
+    if let Err(e @ Error::Numerical { .. }) = result {
         let text = format!(
             "{e}\n\nThe time series holds every row up to the last good output time and the last snapshot is good.\n\
              Suggestion: a smaller time.dt (explicit), a tighter time.tol or larger time.stabilization (semi-implicit),\n\
@@ -152,44 +281,143 @@ pub fn run(cfg: SceneConfig, opts: &RunOptions) -> Result<RunSummary> {
         );
         write_atomic(&dir.join("error.txt"), text.as_bytes())?;
     }
-    result
+    Ok(())
 }
 
+/// Tolerance for "at an output time", as the schedule's stepping loop uses it.
+fn eps(t: f64) -> f64 {
+    1e-9 * t.max(1.0)
+}
+
+/// The driver's running totals, as they go into the CSV and the checkpoint.
+#[derive(Clone, Copy, Debug, Default)]
+struct Counters {
+    rejected: u64,
+    iterations: u64,
+    last_dt: f64,
+    /// Data rows written to timeseries.csv.
+    rows: u64,
+}
+
+/// Where `advance` starts: the outputs opened for writing and what a checkpoint carried over.
+struct Start {
+    csv: CsvWriter,
+    pvd: PvdCollection,
+    counters: Counters,
+    /// Wall time of the earlier segments of this run.
+    wall_offset: f64,
+    /// Skip the output times the checkpoint is past, and the checkpoint at the start.
+    resumed: bool,
+}
+
+fn save_checkpoint(
+    dir: &Path,
+    stepper: &dyn TimeStepper,
+    c: &[f64],
+    n: &Counters,
+    wall_s: f64,
+    snapshots: usize,
+) -> Result<()> {
+    checkpoint::write(
+        dir,
+        &Checkpoint {
+            t: stepper.time(),
+            steps: stepper.steps(),
+            rejected: n.rejected,
+            iterations: n.iterations,
+            last_dt: n.last_dt,
+            wall_s,
+            rows: n.rows,
+            snapshots: snapshots as u64,
+            c: c.to_vec(),
+            stepper: stepper.save_state(),
+        },
+    )
+}
+
+/// Step through the output schedule from the stepper's time. Checkpoints go at output times
+/// (after their row and snapshot), so writing them never changes the steps taken.
 fn advance(
     scene: &Scene,
     stepper: &mut dyn TimeStepper,
     c: &mut [f64],
     dir: &Path,
-    opts: &RunOptions,
+    quiet: bool,
     wall: Instant,
+    start: Start,
 ) -> Result<RunSummary> {
     let cfg = &scene.config;
     let n = scene.len();
     let (mut lc, mut mu) = (vec![0.0; n], vec![0.0; n]);
-    let mut csv = CsvWriter::create(&dir.join("timeseries.csv"), &COLUMNS)?;
-    let mut pvd = PvdCollection::new(dir.join(format!("{}.pvd", cfg.name)));
+    let Start {
+        mut csv,
+        mut pvd,
+        counters: mut k,
+        wall_offset,
+        resumed,
+    } = start;
+    let wall_s = || wall_offset + wall.elapsed().as_secs_f64();
     let schedule = output_schedule(cfg);
     let t_end = cfg.time.t_end;
-    let progress = Progress::new(opts.quiet, t_end, &stepper.describe());
-    let (mut rejected, mut iterations, mut last_dt) = (0u64, 0u64, 0.0);
+    let t0 = stepper.time();
+    // An event is done once the stepper reached it (the loop condition below).
+    let first = if resumed {
+        schedule
+            .iter()
+            .position(|e| t0 < e.0 - eps(e.0))
+            .unwrap_or(schedule.len())
+    } else {
+        0
+    };
+    let ck_every = cfg.output.checkpoint_every.expect("filled");
+    let mut next_ck = if resumed {
+        ((t0 / ck_every).floor() + 1.0) * ck_every
+    } else {
+        0.0
+    };
+    let what = stepper.describe();
+    let progress = if resumed {
+        Progress::new(
+            quiet,
+            t_end,
+            &format!(
+                "resuming {} at t = {t0}, step {}, {what}",
+                dir.display(),
+                stepper.steps()
+            ),
+        )
+    } else {
+        Progress::new(quiet, t_end, &what)
+    };
     let mut summary = RunSummary {
         dir: dir.to_path_buf(),
-        steps: 0,
-        rejected: 0,
-        t: 0.0,
-        wall_s: 0.0,
+        steps: stepper.steps(),
+        rejected: k.rejected,
+        t: t0,
+        wall_s: wall_offset,
         energy: f64::NAN,
         c_min: 0.0,
         c_max: 0.0,
     };
-    for &(t_out, row, snapshot) in &schedule {
-        let eps = 1e-9 * t_out.max(1.0);
+    for (i, &(t_out, row, snapshot)) in schedule.iter().enumerate().skip(first) {
+        let eps = eps(t_out);
         while stepper.time() < t_out - eps {
+            if let Some(signal) = interrupt::pending() {
+                // The state is that of the last accepted step; every row so far is complete.
+                save_checkpoint(dir, stepper, c, &k, wall_s(), pvd.entries().len())?;
+                progress.clear();
+                return Err(Error::Interrupted {
+                    signal,
+                    step: stepper.steps(),
+                    t: stepper.time(),
+                    dir: dir.to_path_buf(),
+                });
+            }
             let r = stepper.step(c, t_out)?;
-            rejected += r.rejected;
-            iterations += r.solver_iterations;
-            last_dt = r.dt;
-            progress.tick(stepper.time(), r.dt, stepper.steps(), rejected);
+            k.rejected += r.rejected;
+            k.iterations += r.solver_iterations;
+            k.last_dt = r.dt;
+            progress.tick(stepper.time(), r.dt, stepper.steps(), k.rejected);
         }
         let t = if t_out == t_end || (stepper.time() - t_out).abs() <= eps {
             t_out
@@ -209,9 +437,9 @@ fn advance(
         summary = RunSummary {
             dir: dir.to_path_buf(),
             steps: stepper.steps(),
-            rejected,
+            rejected: k.rejected,
             t,
-            wall_s: wall.elapsed().as_secs_f64(),
+            wall_s: wall_s(),
             energy,
             c_min,
             c_max,
@@ -220,22 +448,27 @@ fn advance(
             csv.row(&[
                 stepper.steps() as f64,
                 t,
-                last_dt,
+                k.last_dt,
                 energy,
                 diagnostics::mass(scene, c),
                 diagnostics::interface_length(scene, c, cfg.output.interface_level),
                 c_min,
                 c_max,
                 summary.wall_s,
-                rejected as f64,
-                iterations as f64,
+                k.rejected as f64,
+                k.iterations as f64,
             ])?;
+            k.rows += 1;
         }
         if snapshot {
             integrate::chemical_potential(scene, c, &mut lc, &mut mu);
             let file = format!("{}_{:06}.vtu", cfg.name, pvd.entries().len());
             write_vtu(&dir.join(&file), &scene.positions, &[("c", c), ("mu", &mu)])?;
             pvd.add(t, &file)?;
+        }
+        if t >= next_ck - eps || i + 1 == schedule.len() {
+            save_checkpoint(dir, stepper, c, &k, wall_s(), pvd.entries().len())?;
+            next_ck = ((t / ck_every).floor() + 1.0) * ck_every;
         }
     }
     progress.finish(&summary);
@@ -295,6 +528,13 @@ impl Progress {
                 };
                 eprintln!("sphch: t = {t:.4e} of {}, dt = {dt:.3e}, steps {steps}, rejected {rejected}, ~{left:.0} s left", self.t_end);
             }
+        }
+    }
+
+    /// Remove the bar before a final message (interruption).
+    fn clear(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
         }
     }
 
