@@ -6,15 +6,26 @@ use rayon::prelude::*;
 
 /// The discrete free energy whose variational derivative is μ:
 /// `E = Σ_i V_i f0(c_i) − (κ/2) Σ_i V_i c_i (L c)_i`; `lc` is scratch.
+/// Summed over fixed chunks in parallel and then in chunk order: a plain parallel sum splits where
+/// work stealing happens to, so two identical runs (or a resumed one) would differ in the last bit.
 pub fn energy(scene: &Scene, c: &[f64], lc: &mut [f64]) -> f64 {
     scene.laplacian.apply(c, lc);
     let fe = &*scene.free_energy;
     let half_kappa = 0.5 * scene.kappa;
-    c.par_iter()
-        .zip(lc.par_iter())
-        .zip(scene.volume.par_iter())
-        .map(|((&c, &lc), &v)| v * (fe.f(c) - half_kappa * c * lc))
-        .sum()
+    const CHUNK: usize = 4096;
+    let partial: Vec<f64> = c
+        .par_chunks(CHUNK)
+        .zip(lc.par_chunks(CHUNK))
+        .zip(scene.volume.par_chunks(CHUNK))
+        .map(|((c, lc), v)| {
+            c.iter()
+                .zip(lc)
+                .zip(v)
+                .map(|((&c, &lc), &v)| v * (fe.f(c) - half_kappa * c * lc))
+                .sum::<f64>()
+        })
+        .collect();
+    partial.iter().sum()
 }
 
 /// `Σ_i V_i c_i`, summed in a fixed order so repeated runs agree bitwise.
