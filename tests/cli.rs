@@ -148,13 +148,169 @@ fn bad_input_is_refused_before_anything_is_written() {
     );
     refused(&["domain.boundary=[\"periodic\",\"wall\"]"], "free_surface");
     refused(&["domain.particles=[100000,100000]"], "GB");
+    // c0 ± amplitude must stay inside (0, 1) under the logarithmic free energy.
+    refused(&["initial.amplitude=0.45"], "initial.amplitude");
+    refused(&["initial.c0=0.02", "initial.amplitude=0.03"], "(0, 1)");
+    // Schedules that would not fit: refused before the schedule is built.
+    refused(&["output.every=1e-300"], "output.every");
+    refused(&["output.vtk_every=1e-9"], "output.vtk_every");
+    refused(&["output.checkpoint_every=0"], "output.checkpoint_every");
+}
+
+/// TOML allows nan and inf; no key takes them (bar `time.dt_max = inf`, no limit). Every numeric
+/// key, also those the scheme ignores and array entries, is refused naming the key.
+#[test]
+fn nan_and_inf_are_refused_in_every_numeric_key() {
+    let keys = [
+        "domain.spacing",
+        "kernel.support_radius",
+        "model.omega",
+        "model.kbt",
+        "model.kappa",
+        "model.mobility",
+        "initial.c0",
+        "initial.amplitude",
+        "time.dt",
+        "time.t_end",
+        "time.tol",
+        "time.dt_min",
+        "time.dt_initial",
+        "time.stabilization",
+        "solver.tol",
+        "output.every",
+        "output.vtk_every",
+        "output.interface_level",
+        "output.checkpoint_every",
+    ];
+    for key in keys {
+        for v in ["nan", "inf", "-inf"] {
+            refused(&[&format!("{key}={v}")], &format!("key `{key}`"));
+        }
+    }
+    refused(&["kernel.smoothing_length=nan"], "kernel.smoothing_length");
+    refused(&["output.vtk_times=[0.01, nan]"], "output.vtk_times[1]");
+    refused(&["time.dt_max=nan"], "time.dt_max");
+    refused(&["time.dt_max=-inf"], "time.dt_max");
+    // Explicit scheme: the adaptive keys are unused, and still refused when not finite.
+    refused(
+        &[
+            "time.scheme=explicit",
+            "time.adaptive=false",
+            "time.dt=0.001",
+            "time.tol=nan",
+        ],
+        "key `time.tol`",
+    );
+    // In a scene file the same holds.
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("s.toml");
+    std::fs::write(
+        &scene,
+        sphch::config::VALIDATION_SCENE.replace("mobility = 1.0", "mobility = nan"),
+    )
+    .unwrap();
+    let out = dir.path().join("never");
+    let r = sphch()
+        .args(["run", "--quiet", "--out"])
+        .arg(&out)
+        .arg(&scene)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("model.mobility") && err.contains("s.toml"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}
+
+/// An explicit step far above the stability limit (forced; 0.25 is above even the biharmonic
+/// limit 0.077, so the noise grows fourfold per step) blows up: exit 3, error.txt says
+/// where, why and what to try, and everything written before is good (no NaN anywhere).
+#[test]
+fn a_numerical_failure_leaves_a_coherent_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("blowup");
+    let r = sphch()
+        .args(["run", "--quiet", "--force", "--out"])
+        .arg(&out)
+        .args([
+            "--set",
+            "domain.particles=[24,24]",
+            "--set",
+            "time.scheme=explicit",
+            "--set",
+            "time.adaptive=false",
+            "--set",
+            "time.dt=0.25",
+            "--set",
+            "time.t_end=20.0",
+            "--set",
+            "output.every=0.25",
+            "--set",
+            "output.vtk_times=[0.25, 0.5, 10.0]",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(3), "{err}");
+    let report = std::fs::read_to_string(out.join("error.txt")).unwrap();
+    for needle in [
+        "numerical failure at step ",
+        ", t = ",
+        "Suggestion:",
+        "time.dt",
+    ] {
+        assert!(
+            report.contains(needle),
+            "error.txt lacks `{needle}`: {report}"
+        );
+    }
+    assert!(
+        report.contains("NaN") || report.contains("left (0, 1)"),
+        "cause: {report}"
+    );
+    let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert!(!rows.is_empty() && rows.len() < 200, "{} rows", rows.len());
+    for row in &rows {
+        let fields: Vec<f64> = row.split(',').map(|f| f.parse().unwrap()).collect();
+        assert_eq!(fields.len(), 11, "{row}");
+        assert!(fields.iter().all(|v| v.is_finite()), "{row}");
+        assert!(fields[6] > 0.0 && fields[7] < 1.0, "c inside (0, 1): {row}");
+    }
+    let pvd = PvdCollection::load(&out.join("validation.pvd")).unwrap();
+    assert!(!pvd.entries().is_empty());
+    for (_, file) in pvd.entries() {
+        let (_, data) = read_vtu(&out.join(file)).unwrap();
+        assert!(
+            data.iter().all(|(_, v)| v.iter().all(|x| x.is_finite())),
+            "{file} holds a non-finite value"
+        );
+    }
+    // The last checkpoint is good too: resuming fails the same way, at the same step.
+    let again = sphch()
+        .args(["resume", "--quiet"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(again.status.code(), Some(3));
+    let report2 = std::fs::read_to_string(out.join("error.txt")).unwrap();
+    assert_eq!(report.lines().next(), report2.lines().next());
 }
 
 #[test]
 fn malformed_initial_files_name_the_line() {
     let dir = tempfile::tempdir().unwrap();
-    let cases: [(&str, &str); 7] = [
+    let cases: [(&str, &str); 12] = [
         ("MISSING", "cannot read"),
+        ("", "empty file"),
+        // A file cut off in the middle of a row.
+        ("x,y,c\n0.5,0.5,0.4\n1.5,0.5", "line 3: 2 columns"),
+        ("x,y,c\n0.5,0.5,nan\n", "not a finite number"),
+        ("x,y,c\n0.5,inf,0.4\n", "not a finite number"),
+        ("x,y,c\n0.5,0.5,0.0\n", "outside (0, 1)"),
         ("x,y,c\n0.5,0.5,0.4\n0.5,0.5,0.4\n", "line 3"),
         ("x,y,c\n0.5,0.5,abc\n", "line 2"),
         ("x,y,c\n0.5,0.5,1.4\n", "outside (0, 1)"),
