@@ -590,6 +590,11 @@ impl CsvWriter {
         self.file.flush().map_err(|e| io_err(&self.path, e))
     }
 
+    /// Make the rows written so far durable (fsync), e.g. before a checkpoint that counts them.
+    pub fn sync(&mut self) -> Result<(), OutputError> {
+        self.file.sync_data().map_err(|e| io_err(&self.path, e))
+    }
+
     /// Number of columns.
     pub fn num_columns(&self) -> usize {
         self.ncols

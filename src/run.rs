@@ -404,6 +404,7 @@ fn advance(
         while stepper.time() < t_out - eps {
             if let Some(signal) = interrupt::pending() {
                 // The state is that of the last accepted step; every row so far is complete.
+                csv.sync()?;
                 save_checkpoint(dir, stepper, c, &k, wall_s(), pvd.entries().len())?;
                 progress.clear();
                 return Err(Error::Interrupted {
@@ -467,6 +468,8 @@ fn advance(
             pvd.add(t, &file)?;
         }
         if t >= next_ck - eps || i + 1 == schedule.len() {
+            // The rows the checkpoint counts are on disk before it is.
+            csv.sync()?;
             save_checkpoint(dir, stepper, c, &k, wall_s(), pvd.entries().len())?;
             next_ck = ((t / ck_every).floor() + 1.0) * ck_every;
         }
