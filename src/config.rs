@@ -354,7 +354,7 @@ fn refuse_non_finite(table: &toml::Table, prefix: &str) -> Result<()> {
 fn refuse_non_finite_value(v: &toml::Value, key: &str) -> Result<()> {
     match v {
         toml::Value::Float(f)
-            if !f.is_finite() && !(key == "time.dt_max" && *f == f64::INFINITY) =>
+            if !(f.is_finite() || (key == "time.dt_max" && *f == f64::INFINITY)) =>
         {
             Err(bad_input!("key `{key}` = {f}: must be a finite number"))
         }

@@ -922,4 +922,38 @@ mod tests {
         w.row(&[1.0, 2.0]).unwrap();
         assert_eq!(fs::read_to_string(&path).unwrap(), "a,b\n1,2\n");
     }
+
+    #[test]
+    fn truncation_keeps_exactly_the_counted_rows_and_entries() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("ts.csv");
+        fs::write(&path, "a,b\n1,2\n3,4\n5,6\n7,").unwrap();
+        truncate_csv_rows(&path, 3).unwrap();
+        assert_eq!(fs::read_to_string(&path).unwrap(), "a,b\n1,2\n3,4\n5,6\n");
+        truncate_csv_rows(&path, 1).unwrap();
+        assert_eq!(fs::read_to_string(&path).unwrap(), "a,b\n1,2\n");
+        assert!(
+            truncate_csv_rows(&path, 2).is_err(),
+            "fewer rows than asked"
+        );
+        assert_eq!(fs::read_to_string(&path).unwrap(), "a,b\n1,2\n");
+        truncate_csv_rows(&path, 0).unwrap();
+        assert_eq!(fs::read_to_string(&path).unwrap(), "a,b\n");
+
+        let pvd_path = dir.path().join("s.pvd");
+        let mut pvd = PvdCollection::new(pvd_path.clone());
+        for (k, t) in [0.0, 0.5, 1.0].iter().enumerate() {
+            pvd.add(*t, &format!("s_{k}.vtu")).unwrap();
+        }
+        let mut again = PvdCollection::load(&pvd_path).unwrap();
+        again.truncate(2).unwrap();
+        assert!(again.truncate(3).is_err());
+        let times: Vec<f64> = PvdCollection::load(&pvd_path)
+            .unwrap()
+            .entries()
+            .iter()
+            .map(|e| e.0)
+            .collect();
+        assert_eq!(times, vec![0.0, 0.5]);
+    }
 }
