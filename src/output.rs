@@ -359,6 +359,22 @@ impl PvdCollection {
         result
     }
 
+    /// Keep the first `n` entries (a resume drops snapshots written after its checkpoint) and
+    /// rewrite the .pvd atomically if that removed any. Errors if there are fewer than `n`.
+    pub fn truncate(&mut self, n: usize) -> Result<(), OutputError> {
+        if self.entries.len() < n {
+            return Err(invalid(
+                &self.path,
+                format!("{} snapshots listed, {n} expected", self.entries.len()),
+            ));
+        }
+        if self.entries.len() > n {
+            self.entries.truncate(n);
+            write_atomic(&self.path, self.render().as_bytes())?;
+        }
+        Ok(())
+    }
+
     /// All entries `(time, relative file)` in insertion order.
     pub fn entries(&self) -> &[(f64, String)] {
         &self.entries
@@ -439,6 +455,29 @@ fn format_value(v: f64) -> String {
     } else {
         format!("{v:?}")
     }
+}
+
+/// Keep the header and the first `rows` complete rows of a CSV (a resume drops rows written after
+/// its checkpoint, and a torn last line), rewriting it atomically if anything goes. Errors, and
+/// changes nothing, if the file has fewer complete rows.
+pub fn truncate_csv_rows(path: &Path, rows: usize) -> Result<(), OutputError> {
+    let text = fs::read_to_string(path).map_err(|e| io_err(path, e))?;
+    // Complete lines end in '\n'; the header is line 0.
+    let ends: Vec<usize> = text.match_indices('\n').map(|(i, _)| i + 1).collect();
+    if ends.len() < rows + 1 {
+        return Err(invalid(
+            path,
+            format!(
+                "{} complete rows, {rows} expected",
+                ends.len().saturating_sub(1)
+            ),
+        ));
+    }
+    let keep = ends[rows];
+    if keep < text.len() {
+        write_atomic(path, &text.as_bytes()[..keep])?;
+    }
+    Ok(())
 }
 
 /// An append-only CSV time series with a fixed header. Each row is written
@@ -549,6 +588,11 @@ impl CsvWriter {
             .write_all(line.as_bytes())
             .map_err(|e| io_err(&self.path, e))?;
         self.file.flush().map_err(|e| io_err(&self.path, e))
+    }
+
+    /// Make the rows written so far durable (fsync), e.g. before a checkpoint that counts them.
+    pub fn sync(&mut self) -> Result<(), OutputError> {
+        self.file.sync_data().map_err(|e| io_err(&self.path, e))
     }
 
     /// Number of columns.
@@ -877,5 +921,39 @@ mod tests {
         let mut w = CsvWriter::append(&path, &["a", "b"]).unwrap();
         w.row(&[1.0, 2.0]).unwrap();
         assert_eq!(fs::read_to_string(&path).unwrap(), "a,b\n1,2\n");
+    }
+
+    #[test]
+    fn truncation_keeps_exactly_the_counted_rows_and_entries() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("ts.csv");
+        fs::write(&path, "a,b\n1,2\n3,4\n5,6\n7,").unwrap();
+        truncate_csv_rows(&path, 3).unwrap();
+        assert_eq!(fs::read_to_string(&path).unwrap(), "a,b\n1,2\n3,4\n5,6\n");
+        truncate_csv_rows(&path, 1).unwrap();
+        assert_eq!(fs::read_to_string(&path).unwrap(), "a,b\n1,2\n");
+        assert!(
+            truncate_csv_rows(&path, 2).is_err(),
+            "fewer rows than asked"
+        );
+        assert_eq!(fs::read_to_string(&path).unwrap(), "a,b\n1,2\n");
+        truncate_csv_rows(&path, 0).unwrap();
+        assert_eq!(fs::read_to_string(&path).unwrap(), "a,b\n");
+
+        let pvd_path = dir.path().join("s.pvd");
+        let mut pvd = PvdCollection::new(pvd_path.clone());
+        for (k, t) in [0.0, 0.5, 1.0].iter().enumerate() {
+            pvd.add(*t, &format!("s_{k}.vtu")).unwrap();
+        }
+        let mut again = PvdCollection::load(&pvd_path).unwrap();
+        again.truncate(2).unwrap();
+        assert!(again.truncate(3).is_err());
+        let times: Vec<f64> = PvdCollection::load(&pvd_path)
+            .unwrap()
+            .entries()
+            .iter()
+            .map(|e| e.0)
+            .collect();
+        assert_eq!(times, vec![0.0, 0.5]);
     }
 }
