@@ -117,43 +117,12 @@ impl LinearSolver for FftSolver<'_> {
         for (xi, b) in x.iter_mut().zip(&self.buf) {
             *xi = b.re;
         }
-        let mut stats = SolveStats {
-            iterations: 0,
-            residual: f64::NAN,
-        };
-        if self.audit.take() {
-            stats.residual = residual(self.laplacian, self.coefficients, rhs, x, &mut self.work);
-            if !(stats.residual < 1e-10) {
-                return Err(format!(
-                    "FFT solve residual {:.3e} exceeds 1e-10",
-                    stats.residual
-                ));
-            }
-        }
-        Ok(stats)
+        let ab = self.coefficients;
+        self.audit
+            .stats(self.laplacian, ab, rhs, x, &mut self.work, "FFT")
     }
 
     fn name(&self) -> &'static str {
         "fft"
     }
-}
-
-/// `‖(I − a L + b L²) x − r‖ / ‖r‖` through the operator itself.
-pub fn residual(
-    l: &Laplacian,
-    (a, b): (f64, f64),
-    rhs: &[f64],
-    x: &[f64],
-    work: &mut [Vec<f64>; 2],
-) -> f64 {
-    let [lx, llx] = work;
-    l.apply(x, lx);
-    l.apply(lx, llx);
-    let (mut num, mut den) = (0.0, 0.0);
-    for i in 0..x.len() {
-        let r = x[i] - a * lx[i] + b * llx[i] - rhs[i];
-        num += r * r;
-        den += rhs[i] * rhs[i];
-    }
-    (num / den.max(f64::MIN_POSITIVE)).sqrt()
 }

@@ -10,7 +10,6 @@
 //! solver) unless every row of L equals the first one of its line shifted along the periodic
 //! axis, mirror-symmetric along it (real mode matrices), and each mode matrix is symmetric.
 
-use super::fft::residual;
 use super::{Audit, LinearSolver, SolveStats};
 use crate::operators::Laplacian;
 use rayon::prelude::*;
@@ -339,20 +338,9 @@ impl LinearSolver for FourierBanded<'_> {
                 x[self.index(p, f)] = self.lines[f * np + p].re * scale;
             }
         }
-        let mut stats = SolveStats {
-            iterations: 0,
-            residual: f64::NAN,
-        };
-        if self.audit.take() {
-            stats.residual = residual(self.laplacian, *factor_ab, rhs, x, &mut self.work);
-            if !(stats.residual < 1e-10) {
-                return Err(format!(
-                    "Fourier-banded solve residual {:.3e} exceeds 1e-10",
-                    stats.residual
-                ));
-            }
-        }
-        Ok(stats)
+        let ab = *factor_ab;
+        self.audit
+            .stats(self.laplacian, ab, rhs, x, &mut self.work, "Fourier-banded")
     }
 
     fn name(&self) -> &'static str {

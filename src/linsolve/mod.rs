@@ -6,6 +6,8 @@ pub mod fft;
 pub mod fourier_banded;
 pub mod sparse;
 
+use crate::operators::Laplacian;
+
 /// What one solve cost and how well it did.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct SolveStats {
@@ -38,12 +40,54 @@ impl Audit {
 
     /// A new system was prepared.
     pub fn prepared(&mut self) {
-        self.due = self.prepares < Self::FIRST || self.prepares % Self::EVERY == 0;
+        self.due = self.prepares < Self::FIRST || self.prepares.is_multiple_of(Self::EVERY);
         self.prepares += 1;
     }
 
-    /// Whether this solve is checked (at most once per prepare).
-    pub fn take(&mut self) -> bool {
-        std::mem::take(&mut self.due)
+    /// The stats of a direct solve of `(I − a L + b L²) x = rhs`, with the residual measured
+    /// through `l` (and an error naming `solver` if it exceeds 1e-10) when this solve is checked.
+    pub fn stats(
+        &mut self,
+        l: &Laplacian,
+        ab: (f64, f64),
+        rhs: &[f64],
+        x: &[f64],
+        work: &mut [Vec<f64>; 2],
+        solver: &str,
+    ) -> Result<SolveStats, String> {
+        let mut stats = SolveStats {
+            iterations: 0,
+            residual: f64::NAN,
+        };
+        if std::mem::take(&mut self.due) {
+            stats.residual = residual(l, ab, rhs, x, work);
+            if stats.residual.is_nan() || stats.residual >= 1e-10 {
+                return Err(format!(
+                    "{solver} solve residual {:.3e} exceeds 1e-10",
+                    stats.residual
+                ));
+            }
+        }
+        Ok(stats)
     }
+}
+
+/// `‖(I − a L + b L²) x − r‖ / ‖r‖` through the operator itself.
+pub fn residual(
+    l: &Laplacian,
+    (a, b): (f64, f64),
+    rhs: &[f64],
+    x: &[f64],
+    work: &mut [Vec<f64>; 2],
+) -> f64 {
+    let [lx, llx] = work;
+    l.apply(x, lx);
+    l.apply(lx, llx);
+    let (mut num, mut den) = (0.0, 0.0);
+    for i in 0..x.len() {
+        let r = x[i] - a * lx[i] + b * llx[i] - rhs[i];
+        num += r * r;
+        den += rhs[i] * rhs[i];
+    }
+    (num / den.max(f64::MIN_POSITIVE)).sqrt()
 }
