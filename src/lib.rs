@@ -4,11 +4,13 @@
 //! Data flows one way:
 //! `config` (scene file) → `scene` (lattice, `neighbors`, `operators`, `model`) →
 //! `integrate` (explicit, semi-implicit + `linsolve`) → `run` (diagnostics, `output`).
-//! `stability` answers `sphch check`; `analysis` measures patterns; `bench` times the kernels;
+//! `stability` answers `sphch check`; `analysis` measures patterns and `analyze` fits the
+//! coarsening law (`sphch analyze`); `bench` times the kernels;
 //! `plots` (with `figures`) draws the PNGs.
 
 pub mod accuracy;
 pub mod analysis;
+pub mod analyze;
 pub mod bench;
 pub mod config;
 pub mod diagnostics;

@@ -55,6 +55,9 @@ enum Command {
     },
     /// PNG figures from a run directory (concentration series, interface length) or a study (accuracy).
     Figures { dir: PathBuf },
+    /// Coarsening law of a run: interface size by Canny edges, contour and structure factor per
+    /// snapshot, power-law fit; writes DIR/coarsening.{csv,json,png}.
+    Analyze { dir: PathBuf },
     /// Time the kernels side by side and print a Markdown report.
     Bench {
         /// Fewer repetitions and no 10⁶-particle case.
@@ -105,6 +108,16 @@ fn main() -> ExitCode {
         Command::Figures { dir } => sphch::plots::figures(&dir).map(|files| {
             for f in files {
                 println!("{}", f.display());
+            }
+        }),
+        Command::Analyze { dir } => sphch::analyze::analyze(&dir).map(|a| {
+            let f = &a.fit;
+            println!(
+                "exponent {:.4} (95 % CI {:.4} .. {:.4}) over t = {} .. {} ({:.2} decades, {} snapshots)",
+                f.canny.exponent, f.canny.ci95.0, f.canny.ci95.1, f.t_min, f.t_max, f.decades, f.canny.n
+            );
+            for p in a.files {
+                println!("{}", p.display());
             }
         }),
         Command::Bench { quick } => sphch::bench::run(quick).map(|r| print!("{r}")),
