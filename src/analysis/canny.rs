@@ -340,7 +340,7 @@ mod tests {
     }
 
     #[test]
-    fn bilinear_interpolation_would_be_caught() {
+    fn no_disc_overcounts_as_bilinear_interpolation_would() {
         // Guard for the cubic interpolation in non-maximum suppression: with bilinear values the
         // same discs over-count by ~10 %.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
