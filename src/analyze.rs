@@ -15,23 +15,28 @@
 //!
 //! * `coarsening.csv`: columns `t,omega_canny,omega_contour,length_sk`;
 //! * `coarsening.json`: `exponent`, `exponent_ci` (95 %), `t_min`, `t_max`, `method`, and more;
-//! * `coarsening.png`: Ω_canny and Ω_contour against t on log–log axes, the fit and t^(−1/3).
+//! * `coarsening.png`: Ω_canny and Ω_contour against t on log–log axes, the fit and t^(−1/3);
+//! * `coarsening_slope.png`: the effective exponent d ln Ω / d ln t over sliding half-decade
+//!   windows against t, with −1/3 (also in the json as `local_exponents`): a straight power law
+//!   is a flat line here, so this shows whether, and where, the fitted range is one.
 
 use crate::analysis::canny::{canny_omega, CannyParams};
-use crate::analysis::coarsening::{fit_coarsening, CoarseningFit, Measures};
+use crate::analysis::coarsening::{fit_coarsening, local_exponents, CoarseningFit, Measures};
 use crate::analysis::fit::PowerLawFit;
 use crate::analysis::interface::contour_length;
 use crate::analysis::structure::structure_factor;
 use crate::bad_input;
 use crate::config::{self, BoundaryKind, SceneConfig};
 use crate::error::{Error, Result};
-use crate::figures::{loglog_png, LogLogSeries, PowerLaw};
+use crate::figures::{lines_png, loglog_png, LogLogSeries, PowerLaw};
 use crate::output::{read_vtu, write_atomic, PvdCollection};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 /// Largest admitted structure length, as a fraction of the shorter box side.
 pub const BOX_FRACTION: f64 = 0.25;
+/// Width of the sliding windows of the effective exponents, in decades of t.
+pub const LOCAL_WINDOW_DECADES: f64 = 0.5;
 /// Iso-level of the contour length.
 pub const CONTOUR_LEVEL: f64 = 0.5;
 
@@ -167,18 +172,26 @@ pub fn analyze(dir: &Path) -> Result<Analysis> {
     }
     write_atomic(&csv_path, csv.as_bytes())?;
     let json_path = dir.join("coarsening.json");
+    let local = local_exponents(&measures, fit.first, LOCAL_WINDOW_DECADES, |x| {
+        x.omega_canny
+    });
+    let local_contour = local_exponents(&measures, fit.first, LOCAL_WINDOW_DECADES, |x| {
+        x.omega_contour
+    });
     write_atomic(
         &json_path,
-        json(&cfg, &params, &fit, box_length, measures.len()).as_bytes(),
+        json(&cfg, &params, &fit, box_length, measures.len(), &local).as_bytes(),
     )?;
     let png_path = dir.join("coarsening.png");
     figure(&png_path, &cfg.name, &measures, &fit)?;
+    let slope_path = dir.join("coarsening_slope.png");
+    slope_figure(&slope_path, &cfg.name, &local, &local_contour, &fit)?;
     Ok(Analysis {
         measures,
         fit,
         params,
         box_length,
-        files: vec![csv_path, json_path, png_path],
+        files: vec![csv_path, json_path, png_path, slope_path],
     })
 }
 
@@ -249,6 +262,7 @@ fn json(
     fit: &CoarseningFit,
     box_length: f64,
     snapshots: usize,
+    local: &[(f64, f64)],
 ) -> String {
     let c = &fit.canny;
     let mut warnings = Vec::new();
@@ -266,6 +280,7 @@ fn json(
          \"range_rule\": {},\n  \"canny\": {{\"sigma\": {}, \"low\": {}, \"high\": {}}},\n  \
          \"box_length\": {},\n  \"length_limit\": {},\n  \"contour_fit\": {},\n  \
          \"length_sk_fit\": {},\n  \"run\": {{\"name\": {}, \"particles\": [{}], \"support_radius\": {}}},\n  \
+         \"local_exponents\": {{\"window_decades\": {}, \"t_and_exponent\": [{}]}},\n  \
          \"warnings\": [{}]\n}}\n",
         json_num(c.exponent),
         json_num(c.ci95.0),
@@ -295,6 +310,12 @@ fn json(
             .collect::<Vec<_>>()
             .join(", "),
         json_num(cfg.kernel.support_in_spacings()),
+        json_num(LOCAL_WINDOW_DECADES),
+        local
+            .iter()
+            .map(|(t, a)| format!("[{}, {}]", json_num(*t), json_num(*a)))
+            .collect::<Vec<_>>()
+            .join(", "),
         warnings.join(", ")
     )
 }
@@ -343,6 +364,50 @@ fn figure(path: &Path, name: &str, m: &[Measures], fit: &CoarseningFit) -> Resul
             slope: -1.0 / 3.0,
             through: (mid, 1.15 * fit.canny.eval(mid)),
         }],
+    )
+    .map_err(Error::Output)
+}
+
+fn slope_figure(
+    path: &Path,
+    name: &str,
+    canny: &[(f64, f64)],
+    contour: &[(f64, f64)],
+    fit: &CoarseningFit,
+) -> Result<()> {
+    let log =
+        |v: &[(f64, f64)]| -> Vec<(f64, f64)> { v.iter().map(|p| (p.0.log10(), p.1)).collect() };
+    let (a, b) = (fit.t_min.log10(), fit.t_max.log10());
+    let reference = vec![(a, -1.0 / 3.0), (b, -1.0 / 3.0)];
+    let fitted = vec![(a, fit.canny.exponent), (b, fit.canny.exponent)];
+    let fit_label = format!("fit over t = {} .. {}", fit.t_min, fit.t_max);
+    lines_png(
+        path,
+        &format!("{name}: effective exponent over half-decade windows"),
+        "log10 t (window centre)",
+        "d ln Ω / d ln t",
+        &[
+            LogLogSeries {
+                label: "Ω Canny",
+                points: &log(canny),
+                line: true,
+            },
+            LogLogSeries {
+                label: "Ω contour c = 0.5",
+                points: &log(contour),
+                line: true,
+            },
+            LogLogSeries {
+                label: &fit_label,
+                points: &fitted,
+                line: true,
+            },
+            LogLogSeries {
+                label: "-1/3",
+                points: &reference,
+                line: true,
+            },
+        ],
     )
     .map_err(Error::Output)
 }

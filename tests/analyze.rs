@@ -37,10 +37,15 @@ fn synthetic_run(dir: &Path, snapshots: &[(f64, usize)]) {
 }
 
 fn outputs(dir: &Path) -> Vec<bool> {
-    ["coarsening.csv", "coarsening.json", "coarsening.png"]
-        .iter()
-        .map(|f| dir.join(f).exists())
-        .collect()
+    [
+        "coarsening.csv",
+        "coarsening.json",
+        "coarsening.png",
+        "coarsening_slope.png",
+    ]
+    .iter()
+    .map(|f| dir.join(f).exists())
+    .collect()
 }
 
 #[test]
@@ -64,7 +69,7 @@ fn analyze_writes_csv_json_and_png() {
     assert!(r.status.success(), "{err}");
     let out = String::from_utf8_lossy(&r.stdout);
     assert!(out.contains("exponent"), "{out}");
-    assert_eq!(outputs(&dir), [true, true, true]);
+    assert_eq!(outputs(&dir), [true; 4]);
 
     let csv = std::fs::read_to_string(dir.join("coarsening.csv")).unwrap();
     let mut lines = csv.lines();
@@ -93,6 +98,7 @@ fn analyze_writes_csv_json_and_png() {
         "\"t_max\"",
         "\"method\"",
         "\"range_rule\"",
+        "\"local_exponents\"",
     ] {
         assert!(json.contains(key), "{key} in {json}");
     }
@@ -113,7 +119,7 @@ fn refused(dir: &Path, needle: &str) {
     let err = String::from_utf8_lossy(&r.stderr);
     assert_eq!(r.status.code(), Some(2), "{err}");
     assert!(err.contains(needle), "message names {needle}: {err}");
-    assert_eq!(outputs(dir), [false, false, false], "nothing written");
+    assert_eq!(outputs(dir), [false; 4], "nothing written");
 }
 
 #[test]

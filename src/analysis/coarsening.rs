@@ -125,6 +125,38 @@ pub fn fit_coarsening(m: &[Measures], length_limit: f64) -> Result<CoarseningFit
     })
 }
 
+/// Effective exponents d ln y / d ln t: least-squares slopes over sliding windows of
+/// `window_decades` in t, one window starting at each snapshot from `from` on (indices into `m`,
+/// sorted by t), for the measure `f`. Returns `(√(t_lo·t_hi), slope)` for every window with at least
+/// three usable points (t > 0, y > 0) that fits inside the data.
+pub fn local_exponents(
+    m: &[Measures],
+    from: usize,
+    window_decades: f64,
+    f: impl Fn(&Measures) -> f64,
+) -> Vec<(f64, f64)> {
+    let ratio = 10f64.powf(window_decades);
+    let t_last = m.last().map_or(0.0, |x| x.t);
+    let mut out = Vec::new();
+    for i in from..m.len() {
+        let t0 = m[i].t;
+        if t0 <= 0.0 || t0 * ratio > t_last * (1.0 + 1e-9) {
+            continue;
+        }
+        let pts: Vec<(f64, f64)> = m[i..]
+            .iter()
+            .take_while(|x| x.t <= t0 * ratio * (1.0 + 1e-9))
+            .map(|x| (x.t, f(x)))
+            .filter(|p| p.1 > 0.0 && p.1.is_finite())
+            .collect();
+        if let Some(fit) = fit_power_law(&pts) {
+            let t1 = pts.last().map_or(t0, |p| p.0);
+            out.push(((pts[0].0 * t1).sqrt(), fit.exponent));
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -178,6 +210,36 @@ mod tests {
         m[k].omega_canny *= 1.5;
         let f = fit_coarsening(&m, 40.0).unwrap();
         assert_eq!(f.first, k);
+    }
+
+    #[test]
+    fn local_exponents_follow_a_changing_slope() {
+        // y = t^(-1/2) up to t = 100, then t^(-1/4) (continuous): windows inside each part see it.
+        let m: Vec<Measures> = (0..41)
+            .map(|i| {
+                let t = 10f64.powf(i as f64 / 10.0);
+                let y = if t <= 100.0 {
+                    t.powf(-0.5)
+                } else {
+                    0.1 * (t / 100.0).powf(-0.25)
+                };
+                Measures {
+                    t,
+                    omega_canny: y,
+                    omega_contour: y,
+                    length_sk: 1.0,
+                }
+            })
+            .collect();
+        let loc = local_exponents(&m, 0, 0.5, |x| x.omega_canny);
+        assert_eq!(
+            loc.len(),
+            36,
+            "windows of 6 points starting at t = 1 .. 10^3.5"
+        );
+        assert!((loc[0].0 - 10f64.powf(0.25)).abs() < 1e-9);
+        assert!((loc[0].1 + 0.5).abs() < 1e-9);
+        assert!((loc[35].1 + 0.25).abs() < 1e-9);
     }
 
     #[test]
