@@ -201,7 +201,7 @@ pub fn method_text(params: &CannyParams) -> String {
         "Canny edge detection on the lattice image of c: Gaussian smoothing sigma = {} spacing, \
          central-difference gradient, non-maximum suppression along the gradient at unit distance \
          (cubic interpolation), hysteresis thresholds low = {} and high = {} in c per spacing \
-         (absolute, set against the equilibrium interface, peak gradient ~0.2), 8-connected, \
+         (absolute, set against the equilibrium interface, peak gradient ~0.25), 8-connected, \
          periodic axes wrapped; Omega = edge pixels x spacing. Least-squares fit of ln Omega = a ln t + b \
          over the range rule, 95% interval from Student t with n-2 degrees of freedom.",
         params.sigma, params.low, params.high

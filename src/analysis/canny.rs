@@ -31,7 +31,7 @@
 //! in the initial 5e-4 noise and in the weak early spinodal modulation, since it rescales every
 //! image to full contrast; and its threshold would drift as interfaces sharpen.
 //! The defaults ([`CannyParams::default`]) are set against the equilibrium interface of the paper's
-//! model (kBT = 0.21, κ = 2, default kernel), whose smoothed peak gradient is about 0.2 per spacing:
+//! model (kBT = 0.21, κ = 2, default kernel), whose smoothed peak gradient is about 0.25 per spacing:
 //! see the field documentation.
 
 use std::collections::VecDeque;
@@ -53,9 +53,10 @@ impl Default for CannyParams {
     ///
     /// σ = 1 removes pixel-scale roughness without merging interfaces: domains are ≳ 10 spacings
     /// across from the first spinodal wavelength on. The equilibrium interface of the paper's model
-    /// has a peak gradient of about 0.2 per spacing after this smoothing (a tanh profile of
-    /// half-width ≈ 2.3 spacings between 0.01 and 0.99), so `high` = 0.06 accepts an interface
-    /// once its contrast is about a third of the equilibrium one, and `low` = 0.03 continues it
+    /// has a peak gradient of 0.24–0.25 per spacing after this smoothing (quartiles of the ridge
+    /// values on the t = 30 000 snapshot of the validation scene; 0.14–0.21 at t = 79, while
+    /// interfaces still sharpen), so `high` = 0.06 accepts an interface once its contrast is about
+    /// a quarter of the equilibrium one, and `low` = 0.03 continues it
     /// through locally weaker stretches (necks, junctions). Uniform noise of amplitude 5e-4 (the
     /// initial condition) has gradients below 1e-3: two orders of magnitude below `low`.
     fn default() -> Self {
