@@ -333,7 +333,7 @@ fn figure(path: &Path, name: &str, m: &[Measures], fit: &CoarseningFit) -> Resul
         .collect();
     let c = &fit.canny;
     let label = format!(
-        "fit t^a, a = {:.3} [{:.3}, {:.3}], t = {:.3} .. {:.3}",
+        "fit t^a, a = {:.3} [{:.3}, {:.3}], t = {} .. {}",
         c.exponent, c.ci95.0, c.ci95.1, fit.t_min, fit.t_max
     );
     let mid = (fit.t_min * fit.t_max).sqrt();

@@ -149,3 +149,33 @@ fn bad_run_directories_are_refused_with_nothing_written() {
     std::fs::remove_file(gone.join("validation_000002.vtu")).unwrap();
     refused(&gone, "validation_000002.vtu");
 }
+
+/// The coarsening study behind `results/coarsening/` (256 × 256 to t = 20 000, about 5 min on an
+/// idle 2-core machine): run `configs/coarsening.toml`, analyze it, and check the recorded
+/// finding, a fitted exponent between −0.36 and −0.25 over at least two decades.
+#[test]
+#[ignore]
+fn coarsening_study_256() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let root = env!("CARGO_MANIFEST_DIR");
+    let r = sphch()
+        .args(["run", "--quiet", "--out"])
+        .arg(&dir)
+        .arg(Path::new(root).join("configs/coarsening.toml"))
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let r = sphch().arg("analyze").arg(&dir).output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let json = std::fs::read_to_string(dir.join("coarsening.json")).unwrap();
+    let num = |key: &str| -> f64 {
+        let at = json.find(&format!("\"{key}\": ")).expect(key) + key.len() + 4;
+        let end = json[at..].find([',', '\n']).unwrap();
+        json[at..at + end].trim().parse().unwrap()
+    };
+    let (a, decades) = (num("exponent"), num("decades"));
+    println!("exponent {a}, decades {decades}");
+    assert!((-0.36..=-0.25).contains(&a), "exponent {a}");
+    assert!(decades >= 2.0, "decades {decades}");
+}
