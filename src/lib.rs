@@ -5,11 +5,13 @@
 //! `config` (scene file) → `scene` (lattice, `neighbors`, `operators`, `model`) →
 //! `integrate` (explicit, semi-implicit + `linsolve`) → `run` (diagnostics, `output`, `checkpoint`;
 //! `interrupt` turns SIGINT/SIGTERM into a clean stop).
-//! `stability` answers `sphch check`; `compare` sets two runs' snapshots side by side; `analysis` measures patterns; `bench` times the kernels;
+//! `stability` answers `sphch check`; `compare` sets two runs' snapshots side by side; `analysis`
+//! measures patterns and `analyze` fits the coarsening law (`sphch analyze`); `bench` times the kernels;
 //! `plots` (with `figures`) draws the PNGs.
 
 pub mod accuracy;
 pub mod analysis;
+pub mod analyze;
 pub mod bench;
 pub mod checkpoint;
 pub mod compare;
