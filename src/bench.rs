@@ -87,7 +87,7 @@ pub fn run(quick: bool) -> Result<String> {
         for (path, t) in [
             ("serial CSR loop", serial),
             ("parallel CSR", csr),
-            ("periodic stencil", fast),
+            ("row stencils (x-periodic lattice)", fast),
         ] {
             let _ = writeln!(
                 r,
