@@ -32,6 +32,8 @@ pub struct FourierBanded<'a> {
     modes: usize,
     /// Mode Laplacians, banded: `lm[(m·nf + f)·(2w+1) + (d + w)] = L_m(f, f + d)`.
     lm: Vec<f64>,
+    /// Their squares' lower bands, half-bandwidth q = 2w: `lm2[(m·nf + i)·(q+1) + k] = L_m²(i, i − k)`.
+    lm2: Vec<f64>,
     /// Banded Cholesky factors of the mode systems for the last few (a, b), most recent last
     /// (SBDF2's half steps repeat theirs while Δt stays on one ladder value); half-bandwidth
     /// q = 2w: `factor[(m·nf + i)·(q+1) + k] = G_m(i, i − k)`.
@@ -175,6 +177,14 @@ impl<'a> FourierBanded<'a> {
             periodic_axis,
             w,
             modes,
+            lm2: {
+                let q = 2 * w;
+                let mut lm2 = vec![0.0; modes * nf * (q + 1)];
+                lm2.par_chunks_mut(nf * (q + 1))
+                    .zip(lm.par_chunks(nf * band))
+                    .for_each(|(out, l)| Self::square_lower_band(l, nf, w, out));
+                lm2
+            },
             lm,
             factors: Vec::with_capacity(CACHED),
             fwd,
@@ -196,44 +206,53 @@ impl<'a> FourierBanded<'a> {
         }
     }
 
-    /// Mode system `I − a L_m + b L_m²` into `a_m` (banded, half-bandwidth q = 2w, full rows
-    /// `a_m[i·(2q+1) + q + e] = A(i, i + e)`), then its Cholesky factor into `g`.
+    /// The lower band of `L_m²` (half-bandwidth q = 2w) of one mode, from its band `lm`:
+    /// `out[i·(q+1) + k] = L²(i, i − k)`.
+    fn square_lower_band(lm: &[f64], nf: usize, w: usize, out: &mut [f64]) {
+        let band = 2 * w + 1;
+        let q = 2 * w;
+        out.iter_mut().for_each(|v| *v = 0.0);
+        for i in 0..nf {
+            // L²(i, j) = Σ_k L(i, k) L(k, j) with k = i + d − w, j = k + e − w.
+            for d in 0..band {
+                let Some(k) = (i + d).checked_sub(w).filter(|&k| k < nf) else {
+                    continue;
+                };
+                let lik = lm[i * band + d];
+                for e in 0..band {
+                    let Some(j) = (k + e).checked_sub(w).filter(|&j| j < nf && j <= i) else {
+                        continue;
+                    };
+                    out[i * (q + 1) + (i - j)] += lik * lm[k * band + e];
+                }
+            }
+        }
+    }
+
+    /// Banded Cholesky factor of `I − a L_m + b L_m²` into `g`: `G(i, j)` for i − q ≤ j ≤ i,
+    /// stored as `g[i·(q+1) + (i − j)]`.
     fn factorise_mode(
         lm: &[f64],
+        lm2: &[f64],
         nf: usize,
         w: usize,
         (a, b): (f64, f64),
-        a_m: &mut [f64],
         g: &mut [f64],
     ) -> Result<(), String> {
         let band = 2 * w + 1;
         let q = 2 * w;
-        let wide = 2 * q + 1;
-        a_m.iter_mut().for_each(|v| *v = 0.0);
-        for i in 0..nf {
-            let row = &mut a_m[i * wide..(i + 1) * wide];
-            let li = &lm[i * band..(i + 1) * band];
-            // (L²)(i, k + e) = Σ_k L(i, k) L(k, k + e), k = i + d
-            for (d, &lik) in li.iter().enumerate() {
-                let Some(k) = (i + d).checked_sub(w).filter(|&k| k < nf) else {
-                    continue;
-                };
-                let lk = &lm[k * band..(k + 1) * band];
-                for (e, &lkj) in lk.iter().enumerate() {
-                    if (k + e) >= w && k + e - w < nf {
-                        row[d + e] += b * lik * lkj;
-                    }
-                }
-                row[d + w] -= a * lik;
-            }
-            row[q] += 1.0;
-        }
-        // Banded Cholesky: G(i, j) for i − q ≤ j ≤ i, stored as g[i·(q+1) + (i − j)].
+        let entry = |i: usize, k: usize| {
+            let l = if k <= w { lm[i * band + w - k] } else { 0.0 };
+            let identity = if k == 0 { 1.0 } else { 0.0 };
+            identity - a * l + b * lm2[i * (q + 1) + k]
+        };
         for j in 0..nf {
             for i in j..(j + q + 1).min(nf) {
-                let mut s = a_m[i * wide + (j + q - i)];
+                let mut s = entry(i, i - j);
+                let gi = &g[i * (q + 1)..(i + 1) * (q + 1)];
+                let gj = &g[j * (q + 1)..(j + 1) * (q + 1)];
                 for k in i.saturating_sub(q)..j {
-                    s -= g[i * (q + 1) + (i - k)] * g[j * (q + 1) + (j - k)];
+                    s -= gi[i - k] * gj[j - k];
                 }
                 if i == j {
                     if !(s > 0.0) {
@@ -284,17 +303,15 @@ impl LinearSolver for FourierBanded<'_> {
         } else {
             vec![0.0; modes * nf * (q + 1)]
         };
-        let lm = &self.lm;
+        let (lm, lm2) = (&self.lm, &self.lm2);
         factor
             .par_chunks_mut(nf * (q + 1))
             .enumerate()
-            .map_init(
-                || vec![0.0; nf * (2 * q + 1)],
-                |a_m, (mode, g)| {
-                    let l = &lm[mode * nf * band..(mode + 1) * nf * band];
-                    Self::factorise_mode(l, nf, w, (a, b), a_m, g)
-                },
-            )
+            .map(|(mode, g)| {
+                let l = &lm[mode * nf * band..(mode + 1) * nf * band];
+                let l2 = &lm2[mode * nf * (q + 1)..(mode + 1) * nf * (q + 1)];
+                Self::factorise_mode(l, l2, nf, w, (a, b), g)
+            })
             .collect::<Result<(), String>>()?;
         self.factors.push(((a, b), factor));
         self.audit.prepared();
@@ -317,14 +334,17 @@ impl LinearSolver for FourierBanded<'_> {
         }
         let (factor_ab, factor) = self.factors.last().ok_or("solve before prepare")?;
         let (q, modes) = (2 * self.w, self.modes);
-        self.spec.par_chunks_mut(nf).enumerate().for_each(|(m, x)| {
-            let mode = if m < modes { m } else { np - m };
-            Self::substitute(
-                &factor[mode * nf * (q + 1)..(mode + 1) * nf * (q + 1)],
-                q,
-                x,
-            );
+        // The data are real, so mode np − m is the conjugate of mode m: solve m ≤ np/2 only.
+        let (low, high) = self.spec.split_at_mut(modes * nf);
+        low.par_chunks_mut(nf).enumerate().for_each(|(m, x)| {
+            Self::substitute(&factor[m * nf * (q + 1)..(m + 1) * nf * (q + 1)], q, x);
         });
+        for (k, x) in high.chunks_mut(nf).enumerate() {
+            let mirror = np - (modes + k);
+            for (v, u) in x.iter_mut().zip(&low[mirror * nf..(mirror + 1) * nf]) {
+                *v = u.conj();
+            }
+        }
         for f in 0..nf {
             for m in 0..np {
                 self.lines[f * np + m] = self.spec[m * nf + f];
@@ -373,6 +393,7 @@ mod tests {
         for (counts, boundary, support) in [
             ([24, 30], [Boundary::Periodic, Boundary::FreeSurface], 3.1),
             ([31, 20], [Boundary::FreeSurface, Boundary::Periodic], 3.1),
+            ([25, 30], [Boundary::Periodic, Boundary::FreeSurface], 3.1),
             ([40, 36], [Boundary::Periodic, Boundary::FreeSurface], 9.3),
         ] {
             let l = operator(counts, boundary, support);
