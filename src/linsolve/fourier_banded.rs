@@ -81,79 +81,22 @@ impl<'a> FourierBanded<'a> {
                 (b, a)
             }
         };
-        let w = (0..np * nf)
-            .flat_map(|i| {
-                let f = coords(i).1;
-                m.row(i)
-                    .col_indices()
-                    .iter()
-                    .map(move |&j| coords(j).1.abs_diff(f))
-                    .collect::<Vec<_>>()
-            })
-            .max()
-            .unwrap_or(0);
+        let mut w = 0;
+        for i in 0..np * nf {
+            let f = coords(i).1;
+            for &j in m.row(i).col_indices() {
+                w = w.max(coords(j).1.abs_diff(f));
+            }
+        }
         if 2 * w + 1 > nf {
             return Err(format!(
                 "the kernel reaches {w} spacings across an axis of {nf} particles"
             ));
         }
         let band = 2 * w + 1;
-        // The row of particle (0, f): table[(f·np + dp)·band + d + w] = L((0,f), (dp, f+d)).
-        let mut table = vec![0.0; nf * np * band];
-        let mut scale = 0.0f64;
-        for f in 0..nf {
-            let row = m.row(index(0, f));
-            for (&j, &v) in row.col_indices().iter().zip(row.values()) {
-                let (pj, fj) = coords(j);
-                table[(f * np + pj) * band + (fj + w - f)] = v;
-                scale = scale.max(v.abs());
-            }
-        }
-        let tol = 1e-12 * scale.max(f64::MIN_POSITIVE);
-        // Translation invariance along the periodic axis, and mirror symmetry (real modes).
-        for i in 0..np * nf {
-            let (p, f) = coords(i);
-            let row = m.row(i);
-            let mut sum = 0.0;
-            for (&j, &v) in row.col_indices().iter().zip(row.values()) {
-                let (pj, fj) = coords(j);
-                let dp = (pj + np - p) % np;
-                let t = table[(f * np + dp) * band + (fj + w - f)];
-                let mirrored = table[(f * np + (np - dp) % np) * band + (fj + w - f)];
-                if (v - t).abs() > tol || (v - mirrored).abs() > tol {
-                    return Err(format!(
-                        "the operator is not translation- and mirror-invariant along axis {periodic_axis} (row {i})"
-                    ));
-                }
-                sum += v.abs();
-            }
-            let expected: f64 = table[f * np * band..(f + 1) * np * band]
-                .iter()
-                .map(|v| v.abs())
-                .sum();
-            if (sum - expected).abs() > tol * band as f64 * np as f64 {
-                return Err(format!(
-                    "row {i} of the operator has entries its line's first row lacks"
-                ));
-            }
-        }
+        let (table, tol) = Self::line_table(m, &coords, &index, [np, nf], w)?;
         let modes = np / 2 + 1;
-        let mut lm = vec![0.0; modes * nf * band];
-        lm.par_chunks_mut(nf * band)
-            .enumerate()
-            .for_each(|(mode, lm)| {
-                let cos: Vec<f64> = (0..np)
-                    .map(|dp| (2.0 * PI * (mode * dp) as f64 / np as f64).cos())
-                    .collect();
-                for f in 0..nf {
-                    for dp in 0..np {
-                        let t = &table[(f * np + dp) * band..(f * np + dp + 1) * band];
-                        for (out, &v) in lm[f * band..(f + 1) * band].iter_mut().zip(t) {
-                            *out += v * cos[dp];
-                        }
-                    }
-                }
-            });
+        let lm = Self::mode_bands(&table, [np, nf], w, modes);
         for mode in 0..modes {
             for f in 0..nf {
                 for d in 1..=w.min(nf - 1 - f) {
@@ -196,6 +139,79 @@ impl<'a> FourierBanded<'a> {
             audit: Audit::default(),
             work: [vec![0.0; n], vec![0.0; n]],
         })
+    }
+
+    /// The row of particle (0, f) of each line, `table[(f·np + dp)·band + d + w] = L((0,f), (dp, f+d))`,
+    /// after checking that every row of the line is it shifted by p (translation invariance) and
+    /// that it is even in dp (so the modes are real). Returns the table and the tolerance used.
+    fn line_table(
+        m: &nalgebra_sparse::CsrMatrix<f64>,
+        coords: &dyn Fn(usize) -> (usize, usize),
+        index: &dyn Fn(usize, usize) -> usize,
+        [np, nf]: [usize; 2],
+        w: usize,
+    ) -> Result<(Vec<f64>, f64), String> {
+        let band = 2 * w + 1;
+        let mut table = vec![0.0; nf * np * band];
+        let mut scale = 0.0f64;
+        for f in 0..nf {
+            let row = m.row(index(0, f));
+            for (&j, &v) in row.col_indices().iter().zip(row.values()) {
+                let (pj, fj) = coords(j);
+                table[(f * np + pj) * band + (fj + w - f)] = v;
+                scale = scale.max(v.abs());
+            }
+        }
+        let tol = 1e-12 * scale.max(f64::MIN_POSITIVE);
+        for i in 0..np * nf {
+            let (p, f) = coords(i);
+            let row = m.row(i);
+            let mut sum = 0.0;
+            for (&j, &v) in row.col_indices().iter().zip(row.values()) {
+                let (pj, fj) = coords(j);
+                let dp = (pj + np - p) % np;
+                let t = table[(f * np + dp) * band + (fj + w - f)];
+                let mirrored = table[(f * np + (np - dp) % np) * band + (fj + w - f)];
+                if (v - t).abs() > tol || (v - mirrored).abs() > tol {
+                    return Err(format!(
+                        "the operator is not translation- and mirror-invariant along the periodic axis (row {i})"
+                    ));
+                }
+                sum += v.abs();
+            }
+            let expected: f64 = table[f * np * band..(f + 1) * np * band]
+                .iter()
+                .map(|v| v.abs())
+                .sum();
+            if (sum - expected).abs() > tol * band as f64 * np as f64 {
+                return Err(format!(
+                    "row {i} of the operator lacks entries its line's first row has"
+                ));
+            }
+        }
+        Ok((table, tol))
+    }
+
+    /// Each mode's band across the bounded axis, `L_m(f, f+d) = Σ_dp table(f, dp, d) cos(2π m dp / np)`.
+    fn mode_bands(table: &[f64], [np, nf]: [usize; 2], w: usize, modes: usize) -> Vec<f64> {
+        let band = 2 * w + 1;
+        let mut lm = vec![0.0; modes * nf * band];
+        lm.par_chunks_mut(nf * band)
+            .enumerate()
+            .for_each(|(mode, lm)| {
+                let cos: Vec<f64> = (0..np)
+                    .map(|dp| (2.0 * PI * (mode * dp) as f64 / np as f64).cos())
+                    .collect();
+                for f in 0..nf {
+                    for dp in 0..np {
+                        let t = &table[(f * np + dp) * band..(f * np + dp + 1) * band];
+                        for (out, &v) in lm[f * band..(f + 1) * band].iter_mut().zip(t) {
+                            *out += v * cos[dp];
+                        }
+                    }
+                }
+            });
+        lm
     }
 
     fn index(&self, p: usize, f: usize) -> usize {
