@@ -568,13 +568,7 @@ impl SceneConfig {
             InitialKind::UniformNoise => {
                 let ctx = "for initial.kind = \"uniform_noise\"";
                 let c0 = finite(require(i.c0, "initial.c0", ctx)?, "initial.c0")?;
-                let amp = finite(
-                    require(i.amplitude, "initial.amplitude", ctx)?,
-                    "initial.amplitude",
-                )?;
-                if amp < 0.0 {
-                    return Err(bad_input!("key `initial.amplitude` = {amp}: must be >= 0"));
-                }
+                let amp = self.amplitude(ctx)?;
                 if log && !(c0 > 0.0 && c0 < 1.0) {
                     return Err(bad_input!(
                         "key `initial.c0` = {c0}: must lie in (0, 1) for a logarithmic free energy"
@@ -735,6 +729,16 @@ impl SceneConfig {
         Ok(())
     }
 
+    /// `initial.amplitude`, required and >= 0 for the noisy initial kinds.
+    fn amplitude(&self, ctx: &str) -> Result<f64> {
+        let key = "initial.amplitude";
+        let amp = finite(require(self.initial.amplitude, key, ctx)?, key)?;
+        if amp < 0.0 {
+            return Err(bad_input!("key `{key}` = {amp}: must be >= 0"));
+        }
+        Ok(amp)
+    }
+
     /// `initial.kind = "layers"`: bands that tile the height in increasing `y_max`, each c0 ±
     /// amplitude inside (0, 1) under a logarithmic free energy.
     fn validate_layers(&self, log: bool) -> Result<()> {
@@ -746,13 +750,7 @@ impl SceneConfig {
             &format!("{ctx} (each layer has its own c0)"),
         )?;
         forbid(i.path.as_ref(), "initial.path", ctx)?;
-        let amp = finite(
-            require(i.amplitude, "initial.amplitude", ctx)?,
-            "initial.amplitude",
-        )?;
-        if amp < 0.0 {
-            return Err(bad_input!("key `initial.amplitude` = {amp}: must be >= 0"));
-        }
+        let amp = self.amplitude(ctx)?;
         if i.layers.is_empty() {
             return Err(bad_input!(
                 "key `initial.layers` is required {ctx}: give bands from the bottom up, e.g. [{{ y_max = 150.0, c0 = 0.4 }}, {{ c0 = 0.01 }}]"
