@@ -146,7 +146,7 @@ fn deep_quench_separates_by_t_500() {
     );
 }
 
-/// The full-size deep quench, adaptive order 2 (about a minute here).
+/// The full-size deep quench, adaptive order 2 (439 s here, on a machine shared with two builds).
 #[test]
 #[ignore]
 fn deep_quench_separates_by_t_500_full_box() {

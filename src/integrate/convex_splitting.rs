@@ -43,6 +43,7 @@ use crate::error::{Error, Result};
 use crate::linsolve::pcg::{project, HmOneCg, HmOneSystem};
 use crate::linsolve::LinearSolver;
 use crate::scene::Scene;
+use std::f64::consts::PI;
 
 /// Fraction of the distance to 0 and 1 a damped Newton step may go.
 const TO_BOUNDARY: f64 = 0.99;
@@ -51,11 +52,20 @@ const TO_BOUNDARY: f64 = 0.99;
 /// 1e-1 18.7 s, 1e-2 17.8 s, 3e-3 19.0 s, 1e-4 21.9 s, 1e-6 29.3 s (shared 2-core machine).
 const CG_FORCING: f64 = 1e-2;
 const CG_FORCING_SPREAD: f64 = 1e-4;
+/// Once the last update was so small that the next one should already meet `newton_tol`
+/// (quadratic convergence), its Krylov solve only has to measure it: a loose one suffices.
+const VERIFY_FORCING: f64 = 0.1;
 const MAX_NEWTON: u32 = 60;
 /// Largest |δc_i| / (c_i(1−c_i)) for which the full Newton step is taken without a line search.
 const STRAIGHT: f64 = 0.25;
-/// f_vex'' max/min ratio at cⁿ above which the preconditioner is diagonally scaled (FFT path).
+/// f_vex'' max/min ratio at cⁿ above which the preconditioner has Jacobi rows (FFT path).
 const SCALE_SPREAD: f64 = 1e3;
+/// Jacobi rows: f_vex'' above this fraction of 1/(τ λ_min) (and above κ λ_max). Measured on
+/// kBT = 0.05 from t = 22, just after separation (f_vex'' up to 5·10⁷, 100 × 100, adaptive
+/// order 2), 40 s of run: 0.01 and 0.03 reach t = 30 (71 000 and 73 000 CG iterations), 0.1
+/// t = 28, 0.3 t = 25; with diagonal scaling instead of Jacobi rows, t = 22.8 after 120 s (CG
+/// 300–2000 per Newton iteration, against 25–45 now).
+const JACOBI_FRACTION: f64 = 0.03;
 /// The largest change of logit(c) = ln(c/(1−c)) per Newton iteration at one particle (FFT path).
 const LOGIT_STEP: f64 = 8.0;
 /// Preconditioner constants d̄ are rounded to this ladder (2^(k/4)) so that a direct solver's
@@ -83,7 +93,7 @@ struct Work {
     delta: Vec<f64>,
     delta_t: Vec<f64>,
     ldelta: Vec<f64>,
-    winv: Vec<f64>,
+    jacobi: Vec<f64>,
     b: Vec<f64>,
     s: Vec<f64>,
     ds: Vec<f64>,
@@ -109,7 +119,7 @@ impl Work {
             delta: z(),
             delta_t: z(),
             ldelta: z(),
-            winv: z(),
+            jacobi: z(),
             b: z(),
             s: z(),
             ds: z(),
@@ -139,7 +149,7 @@ pub struct ConvexSplitting<'a> {
     /// Douglas–Dupont A (order 2).
     dd: f64,
     total_volume: f64,
-    /// Whether the solver applies K⁺ exactly, so that the diagonally scaled preconditioner can be used.
+    /// Whether the solver applies K⁺ exactly, so that the curved update and Jacobi rows can be used.
     scaled: bool,
     controller: Option<Controller>,
     fixed_dt: f64,
@@ -259,9 +269,9 @@ impl<'a> ConvexSplitting<'a> {
         for i in 0..n {
             w.e[i] = (r - k) * h.d[i];
         }
-        // The preconditioner's constant d̄, on a ladder. Unscaled: the V-weighted mean of f_vex''
-        // at cⁿ. Scaled: between the smallest f_vex'' and the operator's κ'|λ|max (≈ 4κ'),
-        // where the interfaces' and the bulk phases' mismatch balance.
+        // The preconditioner's constant d̄, on a ladder. Otherwise: the V-weighted mean of f_vex''
+        // at cⁿ. With Jacobi rows (f_vex'' spanning decades): between the smallest f_vex'' and
+        // the operator's κ'|λ|max (≈ 4κ'), for the interfaces.
         let (mut dm, mut dmin) = (0.0, f64::INFINITY);
         for i in 0..n {
             let d = fe.vex_d2f(h.c[i]);
@@ -272,8 +282,7 @@ impl<'a> ConvexSplitting<'a> {
         for i in 0..n {
             dmax = dmax.max(fe.vex_d2f(h.c[i]));
         }
-        // Diagonal scaling only where f_vex'' spans decades (deep quenches): it over-weights the
-        // K⁺/τ part of the scaled rows, which costs iterations at small τ.
+        // Jacobi rows only where f_vex'' spans decades (deep quenches); elsewhere A₀ is close.
         let spread = scaled && dmax > SCALE_SPREAD * dmin;
         let dbar = if spread {
             (dmin * (dmin + 4.0 * kappa)).sqrt()
@@ -282,8 +291,22 @@ impl<'a> ConvexSplitting<'a> {
         };
         let dbar = 2f64.powf((dbar.log2() * DBAR_LADDER).round() / DBAR_LADDER);
         solver.prepare(tau * dbar, tau * kappa)?;
+        // Jacobi rows where f_vex'' dominates A's off-diagonal part K⁺/τ + κK: above all of
+        // κK's largest symbol, and above a fraction of K⁺/τ's (a vector on a bulk patch meets
+        // far less of K⁺ than its longest mode).
+        let nu = {
+            let l = &scene.lattice;
+            let len = (0..l.dim()).map(|a| l.box_length(a)).fold(0.0, f64::max);
+            let lam1 = scene.stencil.symbol([2.0 * PI / len, 0.0, 0.0]).abs();
+            let lmax = scene
+                .stencil
+                .symbol([PI / l.spacing, PI / l.spacing, 0.0])
+                .abs();
+            (JACOBI_FRACTION / (tau * lam1)).max(kappa * lmax)
+        };
         let mut cost = SolveCost::default();
         let mut stalls = 0;
+        let mut last_err = f64::INFINITY;
         loop {
             if cost.newton >= MAX_NEWTON as u64 {
                 return Err(format!(
@@ -299,7 +322,11 @@ impl<'a> ConvexSplitting<'a> {
             } else {
                 CG_FORCING
             };
-            let forcing = (base * 0.1f64.powi(((cost.newton - 1) / 6) as i32)).max(1e-10);
+            let forcing = if last_err * last_err <= newton_tol {
+                VERIFY_FORCING
+            } else {
+                (base * 0.1f64.powi(((cost.newton - 1) / 6) as i32)).max(1e-10)
+            };
             // μ(x) and the gradient of Φ: rhs = −(e/τ + P μ).
             lap.apply_serial(&w.x, &mut w.lx);
             for i in 0..n {
@@ -307,10 +334,10 @@ impl<'a> ConvexSplitting<'a> {
                 w.mu[i] = fe.vex_df(x) + w.g[i] - kappa * w.lx[i];
                 w.rhs[i] = -(w.e[i] / tau + w.mu[i]);
                 w.dvex[i] = fe.vex_d2f(x);
-                w.winv[i] = if spread {
-                    1.0 / (w.dvex[i] / dbar).max(1.0).sqrt()
+                w.jacobi[i] = if w.dvex[i] > nu {
+                    1.0 / (w.dvex[i] + nu)
                 } else {
-                    1.0
+                    0.0
                 };
             }
             project(v, total_volume, &mut w.rhs);
@@ -323,10 +350,10 @@ impl<'a> ConvexSplitting<'a> {
                 kappa,
             };
             let cg = if scaled {
-                w.cg.solve_scaled(
+                w.cg.solve_split(
                     &sys,
                     solver,
-                    &w.winv,
+                    spread.then_some(&w.jacobi[..]),
                     &w.rhs,
                     forcing,
                     max_cg,
@@ -422,6 +449,7 @@ impl<'a> ConvexSplitting<'a> {
             if w.x.iter().any(|&x| !(x > 0.0 && x < 1.0)) {
                 return Err("Newton left (0, 1) despite damping".into());
             }
+            last_err = err;
             if err <= newton_tol {
                 break;
             }

@@ -26,6 +26,9 @@
 use super::LinearSolver;
 use crate::operators::Laplacian;
 
+/// Iterations without halving the residual after which CG stops (round-off floor).
+const STAGNATION: u64 = 40;
+
 pub struct HmOneCg {
     r: Vec<f64>,
     z: Vec<f64>,
@@ -34,6 +37,8 @@ pub struct HmOneCg {
     pt: Vec<f64>,
     q: Vec<f64>,
     w: Vec<f64>,
+    /// The residual on the rows the split preconditioner gives to A₀⁻¹.
+    sr: Vec<f64>,
 }
 
 /// The system: `A δ = rhs` with `A = K⁺/τ + P (D + κ K) P`.
@@ -83,6 +88,7 @@ impl HmOneCg {
             pt: vec![0.0; n],
             q: vec![0.0; n],
             w: vec![0.0; n],
+            sr: vec![0.0; n],
         }
     }
 
@@ -105,17 +111,54 @@ impl HmOneCg {
         Ok(())
     }
 
-    /// Like `solve`, for a solver that applies K⁺ exactly (`LinearSolver::pseudo_inverse`), with
-    /// the preconditioner scaled by a diagonal: `B = P W⁻¹ P A₀⁻¹ P W⁻¹ P`, W = diag(`1/winv`).
-    /// With W_i = √max(D_i/d̄, 1) the preconditioner's diagonal follows D where D ≫ d̄ (the bulk
-    /// phases of a deep quench, D up to 10⁷) and is A₀ where D ≲ d̄ (interfaces). B is
-    /// V-self-adjoint and positive definite on mean-free vectors, so this is still PCG.
-    #[allow(clippy::too_many_arguments)]
-    pub(crate) fn solve_scaled(
+    /// `z = B r`: Jacobi on the rows where `jacobi` ≠ 0, A₀⁻¹ of the rest of r on the others;
+    /// A₀⁻¹ alone without `jacobi`.
+    fn split_precondition(
         &mut self,
         sys: &HmOneSystem,
         pre: &mut dyn LinearSolver,
-        winv: &[f64],
+        jacobi: Option<&[f64]>,
+    ) -> Result<(), String> {
+        let (v, total, tau) = (sys.volume, sys.total_volume, sys.tau);
+        match jacobi {
+            None => self.sr.copy_from_slice(&self.r),
+            Some(s) => {
+                for i in 0..self.r.len() {
+                    self.sr[i] = if s[i] > 0.0 { 0.0 } else { self.r[i] };
+                }
+                project(v, total, &mut self.sr);
+            }
+        }
+        // A₀⁻¹ sr = τ J₀⁻¹ K sr.
+        sys.laplacian.apply_serial(&self.sr, &mut self.w);
+        self.w.iter_mut().for_each(|w| *w *= -tau);
+        pre.solve(&self.w, &mut self.z)?;
+        if let Some(s) = jacobi {
+            for i in 0..self.r.len() {
+                if s[i] > 0.0 {
+                    self.z[i] = s[i] * self.r[i];
+                }
+            }
+        }
+        project(v, total, &mut self.z);
+        Ok(())
+    }
+
+    /// Like `solve`, for a solver that applies K⁺ exactly (`LinearSolver::pseudo_inverse`), with
+    /// a preconditioner that can also see a variable D: `jacobi` is 1/(D_i + ν) on the rows R
+    /// where D_i > ν (ν the size of the off-diagonal part), 0 elsewhere, and
+    /// `B = P (S_R + χ_I A₀⁻¹ χ_I) P` (`split_precondition`, χ_I the other rows). In the bulk
+    /// phases of a deep quench (D up to 10⁸) A is nearly diagonal, and Jacobi solves those rows,
+    /// where A₀⁻¹ would over-correct by D/d̄; A₀⁻¹ solves the interfaces. B is V-self-adjoint
+    /// and positive definite on mean-free vectors for any R, so this is still PCG. CG also stops
+    /// when the residual has not halved in `STAGNATION` iterations (round-off floor); Newton
+    /// judges the update it gets.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn solve_split(
+        &mut self,
+        sys: &HmOneSystem,
+        pre: &mut dyn LinearSolver,
+        jacobi: Option<&[f64]>,
         rhs: &[f64],
         tol: f64,
         max_iterations: usize,
@@ -125,31 +168,10 @@ impl HmOneCg {
         let n = rhs.len();
         let v = sys.volume;
         let total = sys.total_volume;
-        let tau = sys.tau;
         delta.iter_mut().for_each(|x| *x = 0.0);
         delta_t.iter_mut().for_each(|x| *x = 0.0);
         self.r.copy_from_slice(rhs);
-        // z = B r, with zt as scratch.
-        let precondition = |r: &[f64],
-                            z: &mut [f64],
-                            zt: &mut [f64],
-                            w: &mut [f64],
-                            pre: &mut dyn LinearSolver|
-         -> Result<(), String> {
-            for i in 0..n {
-                zt[i] = winv[i] * r[i];
-            }
-            project(v, total, zt);
-            sys.laplacian.apply_serial(zt, w);
-            w.iter_mut().for_each(|w| *w *= -tau);
-            pre.solve(w, zt)?;
-            for i in 0..n {
-                z[i] = winv[i] * zt[i];
-            }
-            project(v, total, z);
-            Ok(())
-        };
-        precondition(&self.r, &mut self.z, &mut self.zt, &mut self.w, pre)?;
+        self.split_precondition(sys, pre, jacobi)?;
         self.p.copy_from_slice(&self.z);
         let mut rz = vdot(v, &self.r, &self.z);
         let rz0 = rz;
@@ -164,8 +186,12 @@ impl HmOneCg {
         if rz0 <= 0.0 {
             return Ok(stats);
         }
-        let inv_tau = 1.0 / tau;
+        let inv_tau = 1.0 / sys.tau;
+        let (mut best, mut best_at) = (1.0f64, 0u64);
         for _ in 0..max_iterations {
+            if stats.iterations > best_at + STAGNATION {
+                break;
+            }
             if !pre.pseudo_inverse(&self.p, &mut self.pt) {
                 return Err(format!("the {} solver cannot apply (−L)⁺", pre.name()));
             }
@@ -190,12 +216,15 @@ impl HmOneCg {
                 self.r[i] -= alpha * self.q[i];
             }
             stats.iterations += 1;
-            precondition(&self.r, &mut self.z, &mut self.zt, &mut self.w, pre)?;
+            self.split_precondition(sys, pre, jacobi)?;
             let rz_new = vdot(v, &self.r, &self.z);
             stats.relative = (rz_new.max(0.0) / rz0).sqrt();
             if stats.relative <= tol {
                 stats.converged = true;
                 break;
+            }
+            if stats.relative < 0.5 * best {
+                (best, best_at) = (stats.relative, stats.iterations);
             }
             let beta = rz_new / rz;
             rz = rz_new;
