@@ -324,6 +324,88 @@ impl Laplacian {
     }
 }
 
+/// The variable-mobility operator of the seed's Eq. 17, `(L_M μ)_i ≈ ∇·(M∇μ)` at particle i:
+///
+/// `(L_M μ)_i = Σ_j V_j (M_i + M_j) W'(r_ij)/r_ij (μ_i − μ_j) = Σ_j ½(M_i + M_j) w_ij (μ_i − μ_j)`,
+///
+/// i.e. the unit Laplacian's pair weight `w_ij = 2 V_j W'/r` scaled by the arithmetic pair mean
+/// `M̄_ij = ½(M_i + M_j)` (Eq. 17's `(M_i + M_j)` with the factor 2 that Eq. 11 puts in `w_ij`).
+/// For a constant M it is `M L`. `V_i w_ij = 2 V_i V_j W'/r` and `M̄_ij` are symmetric in i, j and
+/// the sum is over differences, so `Σ_i V_i (L_M μ)_i = 0` for every μ: mass is conserved exactly.
+/// The weights live on the unit Laplacian's sparsity pattern and are refreshed in place from a
+/// new M, without touching the neighbour lists.
+pub struct MobilityLaplacian<'a> {
+    base: &'a CsrMatrix<f64>,
+    /// The row of each stored entry, so the refresh runs over entries in parallel.
+    row: Vec<u32>,
+    /// M at each particle, as last refreshed.
+    mobility: Vec<f64>,
+    /// `M̄_ij (−w_ij)` at each off-diagonal entry, 0 on the diagonal.
+    values: Vec<f64>,
+}
+
+impl<'a> MobilityLaplacian<'a> {
+    /// Scratch for the pattern of `base` (the unit Laplacian); weights are zero until `refresh`.
+    pub fn new(base: &'a Laplacian) -> Self {
+        let m = &base.matrix;
+        let offsets = m.row_offsets();
+        let mut row = Vec::with_capacity(m.nnz());
+        for i in 0..m.nrows() {
+            row.extend(std::iter::repeat_n(i as u32, offsets[i + 1] - offsets[i]));
+        }
+        MobilityLaplacian {
+            base: m,
+            row,
+            mobility: vec![0.0; m.nrows()],
+            values: vec![0.0; m.nnz()],
+        }
+    }
+
+    /// Set M_i = `mobility(c_i)` and the pair weights from it, in place.
+    pub fn refresh(&mut self, c: &[f64], mobility: impl Fn(f64) -> f64 + Sync) {
+        self.mobility
+            .par_iter_mut()
+            .zip(c.par_iter())
+            .for_each(|(m, &c)| *m = mobility(c));
+        let m = &self.mobility;
+        self.values
+            .par_iter_mut()
+            .zip(self.base.values().par_iter())
+            .zip(self.base.col_indices().par_iter())
+            .zip(self.row.par_iter())
+            .for_each(|(((v, &a), &j), &i)| {
+                let i = i as usize;
+                *v = if i == j { 0.0 } else { 0.5 * (m[i] + m[j]) * a };
+            });
+    }
+
+    /// M at each particle, as last refreshed.
+    pub fn mobility(&self) -> &[f64] {
+        &self.mobility
+    }
+
+    /// `y = L_M x`, summed over differences `x_j − x_i` (exactly zero on a constant x).
+    pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        let (offsets, cols, vals) = (
+            self.base.row_offsets(),
+            self.base.col_indices(),
+            &self.values[..],
+        );
+        const ROWS: usize = 512;
+        y.par_chunks_mut(ROWS).enumerate().for_each(|(b, chunk)| {
+            for (k, yi) in chunk.iter_mut().enumerate() {
+                let i = b * ROWS + k;
+                let xi = x[i];
+                let mut s = 0.0;
+                for p in offsets[i]..offsets[i + 1] {
+                    s += vals[p] * (x[cols[p]] - xi);
+                }
+                *yi = s;
+            }
+        });
+    }
+}
+
 /// Bytes a scene of `n` particles needs: neighbour list, CSR operator and, for an implicit scheme,
 /// the squared operator and a sparse factor (fill-in of a 2D nested dissection, about 8× L²).
 pub(crate) fn memory_estimate(n: f64, neighbours: f64, implicit: bool) -> f64 {
@@ -354,6 +436,35 @@ mod tests {
         let lap = Laplacian::new(m, Some([n, n]));
         assert!(lap.has_fast_path());
         (lat, lap, st)
+    }
+
+    #[test]
+    fn mobility_operator_is_m_l_for_a_constant_and_conserves_for_a_variable_m() {
+        let lat = Lattice::new(vec![20, 16], 1.0, vec![Boundary::FreeSurface; 2]);
+        let k = QuinticSpline::with_support(3.1, 2);
+        let nl = search(&lat, &lat.positions(), k.support_radius());
+        let vol: Vec<f64> = (0..lat.len())
+            .map(|i| 0.9 + 0.2 * ((i * 37) % 11) as f64 / 11.0)
+            .collect();
+        let lap = Laplacian::new(assemble_laplacian(&nl, &k, &vol, None), None);
+        let x: Vec<f64> = (0..lat.len())
+            .map(|i| ((i * 7919) % 1013) as f64 / 1013.0)
+            .collect();
+        let mut op = MobilityLaplacian::new(&lap);
+        op.refresh(&x, |_| 0.7);
+        let (mut a, mut b) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+        op.apply(&x, &mut a);
+        lap.apply(&x, &mut b);
+        let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(a
+            .iter()
+            .zip(&b)
+            .all(|(a, b)| (a - 0.7 * b).abs() < 1e-13 * scale));
+        op.refresh(&x, |c| c * (1.0 - c));
+        op.apply(&x, &mut a);
+        let total: f64 = a.iter().zip(&vol).map(|(a, v)| a * v).sum();
+        let size: f64 = a.iter().zip(&vol).map(|(a, v)| (a * v).abs()).sum();
+        assert!(total.abs() < 1e-14 * size, "Σ V L_M x = {total} of {size}");
     }
 
     #[test]

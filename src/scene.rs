@@ -3,7 +3,7 @@
 //! free energy and the initial field.
 
 use crate::bad_input;
-use crate::config::{InitialConfig, ModelConfig, SceneConfig};
+use crate::config::{InitialConfig, Mobility, ModelConfig, SceneConfig, Scheme};
 use crate::error::Result;
 use crate::geometry::Lattice;
 use crate::kernel::{Kernel, QuinticSpline};
@@ -27,7 +27,11 @@ pub struct Scene {
     pub stencil: Stencil,
     pub free_energy: Box<dyn FreeEnergy>,
     pub kappa: f64,
+    /// M for a constant mobility; for a variable one the reference M_ref = max M, the
+    /// coefficient of the implicit part and a bound for the explicit stability limit.
     pub mobility: f64,
+    /// M(c) as configured.
+    pub mobility_law: Mobility,
 }
 
 pub fn kernel(cfg: &SceneConfig) -> QuinticSpline {
@@ -57,14 +61,17 @@ impl Scene {
             .then_some([lattice.counts[0], lattice.counts[1]]);
         let laplacian = Laplacian::new(matrix, periodic_x);
         let ModelConfig::Binary(model) = &config.model;
-        let (free_energy, kappa, mobility) = (
-            model.free_energy.boxed(),
-            model.kappa,
-            model.mobility.constant(),
-        );
+        let (free_energy, kappa, mobility_law) =
+            (model.free_energy.boxed(), model.kappa, model.mobility);
+        if !mobility_law.is_constant() && matches!(config.time.scheme, Scheme::ConvexSplitting(_)) {
+            return Err(bad_input!(
+                "key `model.mobility` = {{ kind = \"degenerate\", ... }} with `time.scheme` = \"convex_splitting\": that scheme takes a constant mobility only; use a constant `model.mobility`, or `time.scheme` = \"semi_implicit\" or \"explicit\""
+            ));
+        }
         Ok(Scene {
             kappa,
-            mobility,
+            mobility: mobility_law.reference(),
+            mobility_law,
             config,
             lattice,
             positions,
@@ -83,6 +90,12 @@ impl Scene {
 
     pub fn is_empty(&self) -> bool {
         self.lattice.is_empty()
+    }
+
+    /// The operator `L_M` of a variable mobility, or `None` when M is constant (then `M L`).
+    pub fn mobility_operator(&self) -> Option<operators::MobilityLaplacian<'_>> {
+        (!self.mobility_law.is_constant())
+            .then(|| operators::MobilityLaplacian::new(&self.laplacian))
     }
 
     /// The field at t = 0 (reads the initial file, whose errors name the line).

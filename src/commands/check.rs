@@ -76,6 +76,24 @@ pub fn report(scene: &Scene) -> Result<String> {
         "initial field: mean {mean:.6}, range [{:.6}, {:.6}], f0''(mean) = {f2:.5}",
         range.0, range.1
     );
+    let law = scene.mobility_law;
+    match law {
+        crate::config::Mobility::Constant(m) => {
+            let _ = writeln!(s, "mobility: constant M = {m}");
+        }
+        crate::config::Mobility::Degenerate { m0 } => {
+            let at: Vec<String> = compositions
+                .iter()
+                .map(|&c0| format!("M({c0:.4}) = {:.5}", law.at(c0)))
+                .collect();
+            let _ = writeln!(
+                s,
+                "mobility: degenerate M(c) = {m0} c(1−c), {}; largest M_ref = {:.5} (the explicit limit and the implicit part use it)",
+                at.join(", "),
+                scene.mobility
+            );
+        }
+    }
     let _ = writeln!(s, "explicit stability: λ_min = {lmin:.6}, largest f0'' = {f2max:.4}: dt < {limit:.5} (biharmonic alone: {bih:.5})");
     if let crate::config::Scheme::Explicit(crate::config::ExplicitConfig { dt }) = cfg.time.scheme {
         let verdict = if dt < limit { "stable" } else { "UNSTABLE" };
@@ -91,7 +109,7 @@ pub fn report(scene: &Scene) -> Result<String> {
             &scene.stencil,
             fe.d2f(c0),
             scene.kappa,
-            scene.mobility,
+            law.at(c0),
             scene.lattice.spacing,
         );
         match ls.band {

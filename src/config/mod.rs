@@ -516,6 +516,48 @@ mod tests {
         }
     }
 
+    #[test]
+    fn mobility_forms_round_trip_through_the_recorded_scene() {
+        for (set, expected) in [
+            ("model.mobility=0.5", Mobility::Constant(0.5)),
+            (
+                "model.mobility={ kind = \"constant\", value = 2 }",
+                Mobility::Constant(2.0),
+            ),
+            (
+                "model.mobility={ kind = \"degenerate\", m0 = 1.5 }",
+                Mobility::Degenerate { m0: 1.5 },
+            ),
+        ] {
+            let l = loaded(&[set]);
+            assert!(l.notes.is_empty(), "{set}: {:?}", l.notes);
+            let ModelConfig::Binary(m) = &l.scene.model;
+            assert_eq!(m.mobility, expected, "{set}");
+            let toml = l.scene.to_toml().unwrap();
+            let again = parse_in(&toml, "recorded", None, &[]).unwrap();
+            assert!(again.notes.is_empty(), "{:?}", again.notes);
+            assert_eq!(again.scene, l.scene, "{set}: {toml}");
+        }
+        let m = err(&["model.mobility={ kind = \"degenerate\", m0 = 1.0, value = 1.0 }"]);
+        assert!(
+            m.contains("model.mobility.value") && m.contains("kind, m0"),
+            "{m}"
+        );
+        let m = err(&["model.mobility=true"]);
+        assert!(
+            m.contains("model.mobility") && m.contains("degenerate"),
+            "{m}"
+        );
+        let m = err(&[
+            "model.mobility={ kind = \"degenerate\", m0 = 1.0 }",
+            "model.free_energy=double_well",
+            "model.rho_s=1",
+            "model.c_alpha=-1",
+            "model.c_beta=1",
+        ]);
+        assert!(m.contains("model.mobility") && m.contains("c_alpha"), "{m}");
+    }
+
     /// Every shipped scene and every recorded config.toml still parses.
     #[test]
     fn shipped_and_recorded_scenes_parse() {

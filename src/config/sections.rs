@@ -21,7 +21,13 @@ pub(crate) struct Source<'a> {
 impl Source<'_> {
     /// ` (line N of FILE)`, ` (from --set)`, or nothing when the key cannot be found.
     pub(crate) fn locate(&self, key: &str) -> String {
-        if self.overridden.iter().any(|k| k == key) {
+        // A key inside a table value given with --set came from --set too.
+        if self.overridden.iter().any(|k| {
+            key == k
+                || key
+                    .strip_prefix(k.as_str())
+                    .is_some_and(|r| r.starts_with('.'))
+        }) {
             return " (from --set)".to_string();
         }
         let (section, leaf) = match key.rsplit_once('.') {
@@ -44,7 +50,11 @@ impl Source<'_> {
                 return format!(" (line {} of {})", no + 1, self.origin);
             }
         }
-        String::new()
+        // A key of an inline table (`mobility = { kind = ... }`) is on its parent's line.
+        match key.rsplit_once('.') {
+            Some((parent, _)) if parent.contains('.') => self.locate(parent),
+            _ => String::new(),
+        }
     }
 }
 
@@ -284,5 +294,20 @@ mod tests {
         assert_eq!(src.locate("name"), " (line 1 of f.toml)");
         assert_eq!(src.locate("time.t_end"), " (from --set)");
         assert_eq!(src.locate("time.order"), "");
+        let text = "[model]\nmobility = { kind = \"degenerate\", m0 = 1 }\n";
+        let set = vec!["time.x".to_string()];
+        let src = Source {
+            origin: "m.toml",
+            text,
+            overridden: &set,
+        };
+        assert_eq!(src.locate("model.mobility.m0"), " (line 2 of m.toml)");
+        let set = vec!["model.mobility".to_string()];
+        let src = Source {
+            origin: "m.toml",
+            text,
+            overridden: &set,
+        };
+        assert_eq!(src.locate("model.mobility.m0"), " (from --set)");
     }
 }

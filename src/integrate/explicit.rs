@@ -1,8 +1,10 @@
-//! The paper's scheme: forward Euler on `dc/dt = M L μ` with a fixed step.
+//! The paper's scheme: forward Euler on `dc/dt = L_M μ` with a fixed step — `M L μ` for a
+//! constant mobility, the pair-averaged operator of Eq. 17 with M at cⁿ for a variable one.
 
 use super::{check_field, chemical_potential, StepReport, StepperState, TimeStepper};
 use crate::bad_input;
 use crate::error::Result;
+use crate::operators::MobilityLaplacian;
 use crate::scene::Scene;
 use rayon::prelude::*;
 
@@ -13,6 +15,8 @@ pub struct Explicit<'a> {
     lc: Vec<f64>,
     mu: Vec<f64>,
     lmu: Vec<f64>,
+    /// L_M for a variable mobility, refreshed from cⁿ every step.
+    variable: Option<MobilityLaplacian<'a>>,
 }
 
 impl<'a> Explicit<'a> {
@@ -25,6 +29,7 @@ impl<'a> Explicit<'a> {
             lc: vec![0.0; n],
             mu: vec![0.0; n],
             lmu: vec![0.0; n],
+            variable: scene.mobility_operator(),
         }
     }
 }
@@ -41,8 +46,18 @@ impl TimeStepper for Explicit<'_> {
     fn step(&mut self, c: &mut [f64], _t_stop: f64) -> Result<StepReport> {
         let s = self.scene;
         chemical_potential(s, c, &mut self.lc, &mut self.mu);
-        s.laplacian.apply(&self.mu, &mut self.lmu);
-        let a = self.dt * s.mobility;
+        let a = match &mut self.variable {
+            Some(op) => {
+                let law = s.mobility_law;
+                op.refresh(c, |c| law.at(c));
+                op.apply(&self.mu, &mut self.lmu);
+                self.dt
+            }
+            None => {
+                s.laplacian.apply(&self.mu, &mut self.lmu);
+                self.dt * s.mobility
+            }
+        };
         c.par_chunks_mut(4096)
             .zip(self.lmu.par_chunks(4096))
             .for_each(|(c, l)| {

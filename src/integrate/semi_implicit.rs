@@ -5,6 +5,20 @@
 //! - order 2: variable-step SBDF2 with `ω = Δtₙ/Δtₙ₋₁`, `γ₀ = (1+2ω)/(1+ω)`:
 //!   `γ₀ c² − (1+ω) cⁿ + ω²/(1+ω) cⁿ⁻¹ = Δt [M S L − M κ L²] c² + Δt M L [(1+ω) gⁿ − ω gⁿ⁻¹]`.
 //!
+//! A variable mobility M(c) (`L_M` of Eq. 17 in place of `M L`) keeps the constant-coefficient
+//! implicit operator above with a reference mobility `M_ref = max M` over c ∈ [0, 1] (m0/4 for
+//! the degenerate M = m0 c(1−c)) and moves the difference to the explicit side:
+//! `dc/dt = M_ref L(S c − κ L c) + [L_{M(c)} μ(c) − M_ref L(S c − κ L c)]`, the bracket at cⁿ
+//! (SBDF2 extrapolates it like g), so the solvers (FFT, Fourier-banded, direct) are unchanged.
+//! Why it stays stable: for one Fourier mode (eigenvalue λ < 0 of L) with frozen coefficients,
+//! first order amplifies by `ξ = 1 + Δt σ / (1 + Δt M_ref |λ|(S + κ|λ|))`, σ = `M λ(f0'' − κλ)`
+//! the mode's true rate. A growing mode grows; a decaying one keeps `|ξ| ≤ 1` for every Δt when
+//! `M (f0'' + κ|λ|) ≤ 2 M_ref (S + κ|λ|)`, which `M ≤ M_ref` with the usual `S ≥ ½ f0''` gives
+//! (the grid-scale κ term alone asks `M ≤ 2 M_ref`). It assumes M varies slowly over the stencil;
+//! it is not an energy-stability proof (`L_M` and `L` do not commute), and SBDF2 is not covered
+//! by this one-step argument. The price is an error `Δt M_ref L(S − κL)(cⁿ⁺¹ − cⁿ)` like the
+//! stabilisation's, larger where M ≪ M_ref, which the step-doubling control sees.
+//!
 //! Adaptive steps use step doubling: one step of Δt against two of Δt/2. An embedded estimate
 //! (first- against second-order, or extrapolation of the history) cannot see the stabilisation's
 //! own error — with S Δt |λ| ≫ 1 the scheme follows a smooth but slowed-down path that every
@@ -16,6 +30,7 @@ use crate::config::SemiImplicitConfig;
 use crate::error::{Error, Result};
 use crate::linsolve::{self, LinearSolver};
 use crate::model::PhaseDiagram;
+use crate::operators::MobilityLaplacian;
 use crate::scene::Scene;
 use rayon::prelude::*;
 
@@ -32,6 +47,14 @@ impl Level {
             lg: vec![0.0; n],
         }
     }
+}
+
+/// Scratch of the explicit part under a variable mobility: `L_M`, `L c`, μ and `L_M μ`.
+struct Variable<'a> {
+    op: MobilityLaplacian<'a>,
+    lc: Vec<f64>,
+    mu: Vec<f64>,
+    lm: Vec<f64>,
 }
 
 pub struct SemiImplicit<'a> {
@@ -59,6 +82,7 @@ pub struct SemiImplicit<'a> {
     double: Vec<f64>,
     g: Vec<f64>,
     rhs: Vec<f64>,
+    variable: Option<Variable<'a>>,
 }
 
 impl<'a> SemiImplicit<'a> {
@@ -103,6 +127,12 @@ impl<'a> SemiImplicit<'a> {
             double: vec![0.0; n],
             g: vec![0.0; n],
             rhs: vec![0.0; n],
+            variable: scene.mobility_operator().map(|op| Variable {
+                op,
+                lc: vec![0.0; n],
+                mu: vec![0.0; n],
+                lm: vec![0.0; n],
+            }),
         })
     }
     /// One step of length `dt` from `c` (with `L g(c)` = `lg`, reached by a step `dt_c`) into `out`,
@@ -154,20 +184,56 @@ impl<'a> SemiImplicit<'a> {
         Ok(iterations)
     }
 
-    /// `L g(c)` with `g = f0'(c) − S c`, into `lg`.
-    fn explicit_part(scene: &Scene, s: f64, g: &mut [f64], c: &[f64], lg: &mut [f64]) {
+    /// The explicit rate over the reference mobility, into `lg`: `L g(c)` with `g = f0'(c) − S c`
+    /// for a constant M; `L_{M(c)} μ / M_ref − L(S c − κ L c)` for a variable one.
+    fn explicit_part(
+        scene: &Scene,
+        s: f64,
+        g: &mut [f64],
+        c: &[f64],
+        lg: &mut [f64],
+        variable: &mut Option<Variable>,
+    ) {
         let fe = &*scene.free_energy;
+        let Some(v) = variable else {
+            g.par_chunks_mut(4096)
+                .zip(c.par_chunks(4096))
+                .for_each(|(g, c)| {
+                    for (g, &c) in g.iter_mut().zip(c) {
+                        *g = fe.df(c) - s * c;
+                    }
+                });
+            // L annihilates constants; removing the mean first keeps round-off from adding mass.
+            let mean = g.iter().sum::<f64>() / g.len() as f64;
+            g.iter_mut().for_each(|g| *g -= mean);
+            scene.laplacian.apply(g, lg);
+            return;
+        };
+        let kappa = scene.kappa;
+        scene.laplacian.apply(c, &mut v.lc);
         g.par_chunks_mut(4096)
-            .zip(c.par_chunks(4096))
-            .for_each(|(g, c)| {
-                for (g, &c) in g.iter_mut().zip(c) {
-                    *g = fe.df(c) - s * c;
+            .zip(v.mu.par_chunks_mut(4096))
+            .zip(c.par_chunks(4096).zip(v.lc.par_chunks(4096)))
+            .for_each(|((g, mu), (c, lc))| {
+                for ((g, mu), (&c, &lc)) in g.iter_mut().zip(mu).zip(c.iter().zip(lc)) {
+                    *mu = fe.df(c) - kappa * lc;
+                    *g = s * c - kappa * lc;
                 }
             });
-        // L annihilates constants; removing the mean first keeps round-off from adding mass.
         let mean = g.iter().sum::<f64>() / g.len() as f64;
         g.iter_mut().for_each(|g| *g -= mean);
+        let law = scene.mobility_law;
+        v.op.refresh(c, |c| law.at(c));
+        v.op.apply(&v.mu, &mut v.lm);
         scene.laplacian.apply(g, lg);
+        let r = 1.0 / scene.mobility;
+        lg.par_chunks_mut(4096)
+            .zip(v.lm.par_chunks(4096))
+            .for_each(|(lg, lm)| {
+                for (lg, &lm) in lg.iter_mut().zip(lm) {
+                    *lg = r * lm - *lg;
+                }
+            });
     }
 
     /// Raise S when c reaches compositions where f0'' exceeds 2S (the energy-stability
@@ -191,9 +257,23 @@ impl<'a> SemiImplicit<'a> {
     fn set_stabilization(&mut self, s: f64, c: &[f64]) {
         self.stabilization = s;
         // Keep the history's explicit parts consistent with the new S.
-        Self::explicit_part(self.scene, s, &mut self.g, c, &mut self.now_lg);
+        Self::explicit_part(
+            self.scene,
+            s,
+            &mut self.g,
+            c,
+            &mut self.now_lg,
+            &mut self.variable,
+        );
         if self.now_dt.is_some() {
-            Self::explicit_part(self.scene, s, &mut self.g, &self.prev.c, &mut self.prev.lg);
+            Self::explicit_part(
+                self.scene,
+                s,
+                &mut self.g,
+                &self.prev.c,
+                &mut self.prev.lg,
+                &mut self.variable,
+            );
         }
     }
 
@@ -235,7 +315,14 @@ impl<'a> SemiImplicit<'a> {
                 0.5 * dt,
                 &mut self.half.c,
             )?;
-            Self::explicit_part(sc, s, &mut self.g, &self.half.c, &mut self.half.lg);
+            Self::explicit_part(
+                sc,
+                s,
+                &mut self.g,
+                &self.half.c,
+                &mut self.half.lg,
+                &mut self.variable,
+            );
             let mid = (&self.half.c[..], &self.half.lg[..], Some(0.5 * dt));
             iters += Self::single_step(
                 solver,
@@ -319,6 +406,7 @@ impl TimeStepper for SemiImplicit<'_> {
                 &mut self.g,
                 c,
                 &mut self.now_lg,
+                &mut self.variable,
             );
         }
         let mut report = StepReport::default();
@@ -404,6 +492,7 @@ impl TimeStepper for SemiImplicit<'_> {
                 &mut self.g,
                 c,
                 &mut self.now_lg,
+                &mut self.variable,
             );
             self.update_stabilization(c, range);
             report.dt = dt;
@@ -467,6 +556,7 @@ impl TimeStepper for SemiImplicit<'_> {
             &mut self.g,
             c,
             &mut self.now_lg,
+            &mut self.variable,
         );
         if self.now_dt.is_some() {
             Self::explicit_part(
@@ -475,6 +565,7 @@ impl TimeStepper for SemiImplicit<'_> {
                 &mut self.g,
                 &self.prev.c,
                 &mut self.prev.lg,
+                &mut self.variable,
             );
         }
         Ok(())
