@@ -76,7 +76,12 @@ impl TimeStepper for Explicit<'_> {
     }
 
     fn describe(&self) -> String {
-        format!("explicit Euler, dt = {}", self.dt)
+        let mobility = if self.variable.is_some() {
+            ", variable mobility"
+        } else {
+            ""
+        };
+        format!("explicit Euler, dt = {}{mobility}", self.dt)
     }
 
     fn save_state(&self) -> StepperState {

@@ -576,8 +576,15 @@ impl TimeStepper for SemiImplicit<'_> {
             Some(c) => format!("adaptive, tol = {}", c.tol()),
             None => format!("dt = {}", self.fixed_dt),
         };
+        let mobility = match self.variable {
+            Some(_) => format!(
+                ", variable mobility (implicit part at M_ref = {})",
+                self.scene.mobility
+            ),
+            None => String::new(),
+        };
         format!(
-            "semi-implicit order {} ({mode}), stabilisation S = {:.4}, {} solver",
+            "semi-implicit order {} ({mode}), stabilisation S = {:.4}, {} solver{mobility}",
             self.order,
             self.stabilization,
             self.solver.name()
@@ -590,12 +597,14 @@ mod state_tests {
     use super::*;
 
     /// The restored history (including the recomputed L g of both levels) is bitwise the saved
-    /// one, so a resumed run continues exactly; checked for periodic/FFT and free-surface/direct.
+    /// one, so a resumed run continues exactly; checked for periodic/FFT, free-surface/direct and a
+    /// degenerate mobility.
     #[test]
     fn restored_history_is_bitwise_the_saved_one() {
         for extra in [
             "domain.boundary=[\"periodic\",\"periodic\"]",
             "domain.boundary=[\"periodic\",\"free_surface\"]",
+            "model.mobility={ kind = \"degenerate\", m0 = 1.0 }",
         ] {
             let cfg = crate::config::parse(
                 crate::config::VALIDATION_SCENE,
