@@ -90,10 +90,14 @@ fn finished(progress: &mut Progress, s: &run::RunSummary, quiet: bool) {
     }
 }
 
-/// A scene with its overrides; the notes its reading left go to stderr.
+/// A scene with its overrides; the notes its reading left go to stderr, and what
+/// `time.scheme = "auto"` picks.
 fn load(path: Option<&Path>, set: &[String]) -> Result<config::SceneConfig, sphch::error::Error> {
     config::load(path, set).map(|loaded| {
         for note in &loaded.notes {
+            eprintln!("sphch: note: {note}");
+        }
+        if let Some((_, note)) = sphch::integrate::auto::for_scene(&loaded.scene) {
             eprintln!("sphch: note: {note}");
         }
         loaded.scene
@@ -121,8 +125,8 @@ fn main() -> ExitCode {
                 .map(|s| finished(&mut progress, &s, quiet))
         }
         Command::Resume { dir, t_end, quiet } => {
-            // The notes an old config.toml leaves (keys this version ignores); resume reports
-            // any error itself.
+            // The notes an old config.toml leaves (keys this version ignores) and what auto
+            // picks; resume reports any error itself.
             let _ = load(Some(&dir.join("config.toml")), &[]);
             let mut progress = Progress::new(quiet);
             run::resume(&dir, &run::ResumeOptions { t_end }, &mut progress)

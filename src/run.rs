@@ -9,7 +9,7 @@ use crate::config::{self, SceneConfig, Scheme};
 use crate::diagnostics;
 use crate::error::{Error, Result};
 use crate::integrate::{
-    self, convex_splitting::ConvexSplitting, explicit::Explicit, semi_implicit::SemiImplicit,
+    self, auto, convex_splitting::ConvexSplitting, explicit::Explicit, semi_implicit::SemiImplicit,
     TimeStepper,
 };
 use crate::interrupt;
@@ -106,13 +106,28 @@ pub fn output_schedule(cfg: &SceneConfig) -> Vec<(f64, bool, bool)> {
     merged
 }
 
-/// The stepper the scene asks for.
+/// The stepper the scene asks for (`"auto"`: the scheme it picks, see `integrate::auto`).
 pub fn stepper<'a>(scene: &'a Scene, c: &[f64]) -> Result<Box<dyn TimeStepper + 'a>> {
     Ok(match &scene.config.time.scheme {
         Scheme::Explicit(e) => Box::new(Explicit::new(scene, e.dt)),
         Scheme::SemiImplicit(s) => Box::new(SemiImplicit::new(scene, s, c)?),
         Scheme::ConvexSplitting(s) => Box::new(ConvexSplitting::new(scene, s)?),
+        Scheme::Auto(a) => match auto::AutoChoice::of(&*scene.free_energy).picked {
+            auto::Picked::SemiImplicit => Box::new(SemiImplicit::new(scene, a, c)?),
+            auto::Picked::ConvexSplitting => Box::new(ConvexSplitting::new(scene, &a.step)?),
+        },
     })
+}
+
+/// The text of DIR/config.toml: the resolved scene, headed by a comment that says what
+/// `time.scheme = "auto"` picked (the scheme stays "auto", so a rerun picks again, the same).
+fn config_text(cfg: &SceneConfig) -> Result<String> {
+    let mut text = String::new();
+    if let Some((_, note)) = auto::for_scene(cfg) {
+        text.push_str(&format!("# {note}\n"));
+    }
+    text.push_str(&cfg.to_toml()?);
+    Ok(text)
 }
 
 /// Run a scene to its end. Bad input is refused before anything is written.
@@ -136,7 +151,7 @@ pub fn run(cfg: SceneConfig, opts: &RunOptions, monitor: &mut dyn Monitor) -> Re
     for stale in ["error.txt", checkpoint::FILE] {
         let _ = std::fs::remove_file(dir.join(stale));
     }
-    write_atomic(&dir.join("config.toml"), cfg.to_toml()?.as_bytes())?;
+    write_atomic(&dir.join("config.toml"), config_text(cfg)?.as_bytes())?;
     let start = Start {
         csv: CsvWriter::create(&dir.join("timeseries.csv"), &COLUMNS)?,
         pvd: PvdCollection::new(pvd_path(&dir, cfg)),
@@ -249,7 +264,7 @@ pub fn resume(dir: &Path, opts: &ResumeOptions, monitor: &mut dyn Monitor) -> Re
         .map_err(|e| bad_input!("{e}; the time series does not match the checkpoint"))?;
     pvd.truncate(ck.snapshots as usize)?;
     if rewrite_config {
-        write_atomic(&config_path, cfg.to_toml()?.as_bytes())?;
+        write_atomic(&config_path, config_text(cfg)?.as_bytes())?;
     }
     let _ = std::fs::remove_file(dir.join("error.txt"));
     let start = Start {
@@ -291,6 +306,7 @@ fn record_failure(dir: &Path, result: &Result<RunSummary>) -> Result<()> {
         let text = format!(
             "{e}\n\nThe time series holds every row up to the last good output time and the last snapshot is good.\n\
              Suggestion: a smaller time.dt (explicit), a tighter time.tol or larger time.stabilization (semi-implicit),\n\
+             time.scheme = \"convex_splitting\" or \"auto\" for a deep quench of a logarithmic free energy,\n\
              or check the scene with `sphch check`.\n"
         );
         write_atomic(&dir.join("error.txt"), text.as_bytes())?;

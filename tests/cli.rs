@@ -470,7 +470,13 @@ fn overrides_across_variants_run_with_notes_and_their_record_reruns_bitwise() {
             .unwrap();
         let stderr2 = String::from_utf8_lossy(&r2.stderr);
         assert!(r2.status.success(), "case {k} rerun: {stderr2}");
-        assert!(!stderr2.contains("note:"), "case {k} rerun: {stderr2}");
+        // The record reads without notes on keys; what auto picks is said on every run.
+        assert!(
+            stderr2
+                .lines()
+                .all(|l| !l.contains("note:") || l.contains("time.scheme = \"auto\" picked")),
+            "case {k} rerun: {stderr2}"
+        );
         let a = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
         let b = std::fs::read_to_string(again.join("timeseries.csv")).unwrap();
         assert_eq!(without_wall(&a), without_wall(&b), "case {k}");

@@ -136,56 +136,47 @@ fn stiff_and_extreme_parameters_decompose_cleanly() {
     }
 }
 
+/// A deep quench the stabilised scheme cannot follow is refused before anything is written
+/// (exit 2), naming the schemes that can. Before this check, SBDF2 at kBT = 0.05 on the
+/// validation scene exited 0 at t = 500 with c frozen in [0.3995, 0.4005] (see
+/// `results/stiff/README.md`): the derived S is so large that no step changes the pattern by as
+/// much as the tolerance. A given `time.stabilization` that large is refused too; a shallow
+/// quench (kBT = 0.21) is not, and neither is a moderate S there.
 #[test]
-fn deep_quench_beyond_linear_stabilisation_stops_cleanly_or_runs() {
+fn semi_implicit_refuses_a_quench_where_it_would_freeze() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("deep");
-    let r = sphch()
-        .args(["run", "--quiet", "--out"])
-        .arg(&out)
-        .args([
-            "--set",
-            "domain.particles=[48,48]",
-            "--set",
-            "model.kbt=0.05",
-            "--set",
-            "time.t_end=300",
-        ])
-        .args([
-            "--set",
-            "time.scheme=semi_implicit",
-            "--set",
-            "time.adaptive=true",
-            "--set",
-            "output.every=10",
-            "--set",
-            "output.vtk_every=50",
-            "--set",
-            "output.vtk_times=[]",
-        ])
-        .output()
-        .unwrap();
-    let code = r.status.code();
-    assert!(
-        code == Some(0) || code == Some(3),
-        "exit {code:?}: {}",
-        String::from_utf8_lossy(&r.stderr)
-    );
-    if code == Some(3) {
-        let why = std::fs::read_to_string(out.join("error.txt")).unwrap();
-        assert!(why.contains("step") && why.contains("t ="), "{why}");
-    }
-    for f in std::fs::read_dir(&out).unwrap() {
-        let p = f.unwrap().path();
-        if p.extension().is_some_and(|e| e == "vtu") {
-            let (_, data) = sphch::io::read_vtu(&p).unwrap();
-            assert!(
-                data[0].1.iter().all(|&c| c > 0.0 && c < 1.0),
-                "{} holds c outside (0,1)",
-                p.display()
-            );
+    for (i, extra) in [
+        vec!["model.kbt=0.05"],
+        vec!["model.kbt=0.21", "time.stabilization=1e6"],
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let out = dir.path().join(format!("deep{i}"));
+        let mut cmd = sphch();
+        cmd.args(["run", "--quiet", "--out"]).arg(&out);
+        for s in ["domain.particles=[48,48]", "time.scheme=semi_implicit"]
+            .iter()
+            .chain(&extra)
+        {
+            cmd.args(["--set", s]);
         }
+        let r = cmd.output().unwrap();
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{extra:?}: {err}");
+        assert!(
+            err.contains("freeze") && err.contains("convex_splitting") && err.contains("auto"),
+            "{extra:?}: {err}"
+        );
+        assert!(!out.exists(), "{extra:?}: a refused run writes nothing");
     }
+    let s = scene(&[
+        "domain.particles=[48,48]",
+        "time.scheme=semi_implicit",
+        "time.stabilization=1e3",
+    ]);
+    let c = s.initial_field().unwrap();
+    assert!(stepper(&s, &c).is_ok(), "S = 1000 at kBT = 0.21 runs");
 }
 
 #[test]

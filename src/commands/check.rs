@@ -71,6 +71,19 @@ pub fn report(scene: &Scene) -> Result<String> {
     } else {
         let _ = writeln!(s, "phase diagram: f0 is convex, a single phase");
     }
+    let auto = crate::integrate::auto::AutoChoice::of(fe);
+    let _ = writeln!(
+        s,
+        "scheme: {}; time.scheme = \"auto\" {} \"{}\": {}",
+        scheme_name(&cfg.time.scheme),
+        if matches!(cfg.time.scheme, crate::config::Scheme::Auto(_)) {
+            "picks"
+        } else {
+            "would pick"
+        },
+        auto.name(),
+        auto.reason
+    );
     let _ = writeln!(
         s,
         "initial field: mean {mean:.6}, range [{:.6}, {:.6}], f0''(mean) = {f2:.5}",
@@ -121,6 +134,16 @@ pub fn report(scene: &Scene) -> Result<String> {
         );
     }
     Ok(s)
+}
+
+fn scheme_name(s: &crate::config::Scheme) -> &'static str {
+    use crate::config::Scheme;
+    match s {
+        Scheme::Explicit(_) => "explicit",
+        Scheme::SemiImplicit(_) => "semi_implicit",
+        Scheme::ConvexSplitting(_) => "convex_splitting",
+        Scheme::Auto(_) => "auto",
+    }
 }
 
 fn nnz_squared_estimate(scene: &Scene) -> usize {

@@ -24,6 +24,10 @@ pub enum Scheme {
     /// Convex splitting for logarithmic free energies: the entropy and κ implicit (Newton), the
     /// concave part explicit; positive and energy-stable at any step.
     ConvexSplitting(StepControl),
+    /// Chosen at scene build from the phase diagram (`integrate::auto`): the semi-implicit
+    /// scheme with this step control (and `stabilization`, if given), or convex splitting with
+    /// the same step control for a deep quench of a logarithmic free energy.
+    Auto(SemiImplicitConfig),
 }
 
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
@@ -89,7 +93,7 @@ struct TimeKeys {
 /// The shortest run: output times are resolved to 1e-9.
 const MIN_T_END: f64 = 1e-6;
 
-const TAGS: [&str; 3] = ["explicit", "semi_implicit", "convex_splitting"];
+const TAGS: [&str; 4] = ["explicit", "semi_implicit", "convex_splitting", "auto"];
 
 impl TimeConfig {
     pub(crate) fn from_table(
@@ -97,12 +101,16 @@ impl TimeConfig {
         src: &Source,
         notes: &mut Vec<String>,
     ) -> Result<TimeConfig> {
-        let mut semi_implicit = Variant::new(TAGS[1], fields_of::<StepControl>());
-        semi_implicit.keys.extend(fields_of::<StabilizationKey>());
+        let stabilised = |tag| {
+            let mut v = Variant::new(tag, fields_of::<StepControl>());
+            v.keys.extend(fields_of::<StabilizationKey>());
+            v
+        };
         let variants = [
             Variant::new(TAGS[0], fields_of::<ExplicitConfig>()),
-            semi_implicit,
+            stabilised(TAGS[1]),
             Variant::new(TAGS[2], fields_of::<StepControl>()),
+            stabilised(TAGS[3]),
         ];
         let layout = Layout {
             section: "time",
@@ -117,12 +125,17 @@ impl TimeConfig {
         let scheme = match sorted.variant {
             0 => Scheme::Explicit(de(t, "time", &context, src)?),
             2 => Scheme::ConvexSplitting(de(t, "time", &context, src)?),
-            _ => {
+            v => {
                 let s: StabilizationKey = de(t.clone(), "time", &context, src)?;
-                Scheme::SemiImplicit(SemiImplicitConfig {
+                let params = SemiImplicitConfig {
                     step: de(t, "time", &context, src)?,
                     stabilization: s.stabilization,
-                })
+                };
+                if v == 1 {
+                    Scheme::SemiImplicit(params)
+                } else {
+                    Scheme::Auto(params)
+                }
             }
         };
         Ok(TimeConfig {
@@ -156,8 +169,12 @@ impl TimeConfig {
                 Ok(())
             }
             Scheme::ConvexSplitting(step) => step.validate("convex-splitting"),
-            Scheme::SemiImplicit(s) => {
-                s.step.validate("semi-implicit")?;
+            Scheme::SemiImplicit(s) | Scheme::Auto(s) => {
+                s.step.validate(if matches!(self.scheme, Scheme::Auto(_)) {
+                    "time.scheme = \"auto\""
+                } else {
+                    "semi-implicit"
+                })?;
                 if let Some(v) = s.stabilization {
                     non_negative(v, "time.stabilization")?;
                 }

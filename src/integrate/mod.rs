@@ -1,6 +1,7 @@
 //! Time integration: the paper's explicit Euler and the linearly-stabilised semi-implicit schemes.
 //! A `TimeStepper` owns the time and step count; the driver asks it to advance up to output times.
 
+pub mod auto;
 pub mod controller;
 pub mod convex_splitting;
 pub mod explicit;

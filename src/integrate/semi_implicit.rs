@@ -74,6 +74,7 @@ impl<'a> SemiImplicit<'a> {
             Some(s) => (s, range),
             None => phase_stabilization(scene, range),
         };
+        refuse_frozen(scene, stabilization, params)?;
         let controller = t.adaptive.then(|| {
             Controller::new(
                 t.tol,
@@ -301,6 +302,45 @@ pub(crate) fn phase_stabilization(scene: &Scene, range: (f64, f64)) -> (f64, (f6
     (0.5 * max, (lo, hi))
 }
 
+/// Refuse a stabilisation so large that the dynamics freeze. A growing mode's relative change in
+/// one step, `Δt M λ (D − κλ) / (1 + Δt M λ (S + κλ))`, rises with Δt towards `(D − κλ)/(S + κλ)`
+/// and so stays below `D/S` for every step, where `D = max(−f0'')` over the spinodal region.
+/// Once `D/S < time.tol` no step, however long, changes the pattern by as much as the tolerance:
+/// step doubling cannot tell the slowed path from the true one, the controller grows the step to
+/// `dt_max`, and the run ends "successfully" near the field of t = 0. Measured with the build
+/// before this check: kBT = 0.05 on the validation scene (S = 3.03·10⁷ = 1.7·10⁷ D) exited 0 at
+/// t = 500 after 24 steps with c in [0.39951, 0.40049], a mixture deep inside the spinodal;
+/// on 48 × 48 to t = 300, kBT = 0.08, 0.07 and 0.068 (D/S ≥ 8.3·10⁻⁶) failed loudly (exit 3,
+/// c reaching 0 or 1), while kBT = 0.065 (D/S = 4.5·10⁻⁶, just below tol) exited 0 with c in
+/// [0.32, 0.48]. So the bound is where silent wrong answers begin. With fixed steps it means at
+/// least 1/tol steps per e-fold of the pattern. Deep quenches of logarithmic free energies need
+/// the convex-splitting scheme, whose stability does not rest on S (`time.scheme = "auto"`
+/// picks it from q > 160, well before this bound).
+fn refuse_frozen(scene: &Scene, s: f64, params: &SemiImplicitConfig) -> Result<()> {
+    let fe = &*scene.free_energy;
+    let Some((_, _, drive)) = super::auto::stiffness(fe) else {
+        return Ok(());
+    };
+    let tol = params.step.tol;
+    if drive < tol * s {
+        let origin = match params.stabilization {
+            Some(_) => "time.stabilization",
+            None => "the derived stabilisation (½ max f0'' up to the binodal)",
+        };
+        let fix = if fe.has_convex_split() {
+            "use time.scheme = \"convex_splitting\" or \"auto\""
+        } else {
+            "lower time.stabilization"
+        };
+        return Err(crate::bad_input!(
+            "key `time.scheme` = \"semi_implicit\": {origin} S = {s:.4e} is {:.3e} times the largest −f0'' ({drive:.4}); every step, of any length, changes the pattern by less than {:.2e} of itself, below time.tol = {tol:e}, so the field would freeze at its initial state; {fix}",
+            s / drive,
+            drive / s
+        ));
+    }
+    Ok(())
+}
+
 impl TimeStepper for SemiImplicit<'_> {
     fn time(&self) -> f64 {
         self.t
@@ -511,6 +551,7 @@ mod state_tests {
                 "test",
                 &[
                     "domain.particles=[24,24]".into(),
+                    "time.scheme=semi_implicit".into(),
                     "time.t_end=20.0".into(),
                     "output.vtk_times=[]".into(),
                     extra.into(),

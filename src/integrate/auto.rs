@@ -1,0 +1,227 @@
+//! `time.scheme = "auto"`: the scheme a scene runs, chosen from its phase diagram before the
+//! first step. Deterministic in the free energy alone, so a resumed run picks what the run did.
+//!
+//! **The quantity.** The linearly-stabilised scheme needs `S ≥ ½ max f0''` over the compositions
+//! c takes, and the phases take the binodal ones: S follows `f0''(binodal)`. What drives the
+//! separation is the negative curvature in the spinodal region, at most `D = max(−f0'')`. A step
+//! that resolves the growth of the fastest mode (Δt ≈ 1/σ, σ = M f0''²/(4κ) at wave number
+//! λ = |f0''|/(2κ)) is slowed by the stabilisation by the factor `1 + Δt M λ S = 1 + 2S/|f0''|`,
+//! so the ratio
+//!
+//! `q = max f0''(binodal) / max(−f0'')`
+//!
+//! says how much smaller than the dynamics' own time scale the stabilised steps must be. It is a
+//! property of f0 alone (it does not depend on c0, so a metastable or layered start is judged
+//! like any other).
+//!
+//! **The threshold, from measurement** (validation scene, 100 × 100, adaptive order 2, tol 5e-6,
+//! `--set` of the keys named, release build of this scheme's parent commit, on a 2-core machine
+//! shared with other builds, load 5–8, so wall times are rough; to the t_end given):
+//!
+//! | case | q | SBDF2 | convex splitting |
+//! |---|---|---|---|
+//! | kBT = 0.21, t = 3000 | 18.0 | 5.3 s, 4 847 steps | 218 s, 4 961 steps |
+//! | kBT = 0.15, t = 500 | 81.5 | 12.4 s, 4 799 steps | 368 s to t = 400 (stopped at 400 s) |
+//! | kBT = 0.12, t = 500 | 326 | exit 3 at t = 100 (13 495 steps, 39 s) | not at t = 50 after 400 s |
+//! | kBT = 0.1, t = 500 | 1 374 | exit 3 at t = 33 (6 516 steps, 15 s) | not at t = 50 after 400 s |
+//! | Flory–Huggins N = 100, χ = 0.8, c0 = 0.2, t = 1000 | 1 549 | 8.1 s, 3 735 steps, F = −550.51 | 79.5 s, 1 241 steps, F = −550.65 |
+//! | kBT = 0.05, t = 500 | 1.3·10⁷ | exit 0 in 24 steps, c frozen in [0.39951, 0.40049] (now refused) | not timed here (separates on 32 × 32, `tests/convex_splitting.rs`) |
+//!
+//! So SBDF2 wins by 30–40× where it completes at q ≤ 81.5 and fails from q = 326 on; the
+//! threshold sits between, at their geometric mean, `q > 160`. Flory–Huggins with N = 100 lies
+//! above it, where SBDF2 happens to complete and is faster (its rich phase, 0.51, is far from the
+//! singular end c = 1 where the regular solution's runs fail), but q cannot tell it from
+//! kBT = 0.1: auto errs on the side of the scheme that cannot fail. Convex splitting at kBT ≤ 0.12
+//! on the full box is slow today (its Krylov iterations grow once the phases form); on 32 × 32 it
+//! separates kBT = 0.12 by t = 40 and kBT = 0.1 by t = 30 in seconds (`tests/stiff.rs`).
+//!
+//! The double well (no convex–concave split) and a convex f0 (no phase diagram) always get the
+//! semi-implicit scheme.
+
+use crate::config::{SceneConfig, Scheme};
+use crate::model::{FreeEnergy, PhaseDiagram};
+
+/// Above this `q` auto picks convex splitting (for a free energy that has the split).
+pub const DEEP_QUENCH: f64 = 160.0;
+
+/// The schemes auto picks between.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Picked {
+    /// Linearly-stabilised semi-implicit (SBDF2 at order 2).
+    SemiImplicit,
+    ConvexSplitting,
+}
+
+/// What auto picked and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AutoChoice {
+    pub picked: Picked,
+    /// `q`, where the free energy separates.
+    pub stiffness: Option<f64>,
+    /// One sentence: the numbers the choice rests on.
+    pub reason: String,
+}
+
+/// `q = max f0''(binodal) / max(−f0'')` and its two parts; `None` for a convex f0.
+pub fn stiffness(fe: &dyn FreeEnergy) -> Option<(f64, f64, f64)> {
+    let pd = PhaseDiagram::of(fe)?;
+    let f2b = fe.d2f(pd.binodal.0).max(fe.d2f(pd.binodal.1));
+    let (a, b) = pd.spinodal;
+    let n = 400;
+    let drive = (0..=n)
+        .map(|i| -fe.d2f(a + (b - a) * i as f64 / n as f64))
+        .fold(0.0f64, f64::max);
+    (drive > 0.0 && f2b.is_finite()).then(|| (f2b / drive, f2b, drive))
+}
+
+impl AutoChoice {
+    /// The choice for a free energy.
+    pub fn of(fe: &dyn FreeEnergy) -> AutoChoice {
+        let semi = |stiffness, reason| AutoChoice {
+            picked: Picked::SemiImplicit,
+            stiffness,
+            reason,
+        };
+        let Some((q, f2b, drive)) = stiffness(fe) else {
+            return semi(
+                None,
+                "f0 is convex (a single phase): no quench to be deep".into(),
+            );
+        };
+        let numbers = format!(
+            "f0'' at the binodal ({}) is q = {} times the largest −f0'' of the spinodal region ({})",
+            sig(f2b),
+            sig(q),
+            sig(drive)
+        );
+        if !fe.has_convex_split() {
+            return semi(
+                Some(q),
+                format!("{numbers}, but this free energy has no convex–concave split"),
+            );
+        }
+        if q > DEEP_QUENCH {
+            AutoChoice {
+                picked: Picked::ConvexSplitting,
+                stiffness: Some(q),
+                reason: format!(
+                    "{numbers}, above {DEEP_QUENCH}: a deep quench, where the stabilised scheme fails or crawls"
+                ),
+            }
+        } else {
+            semi(
+                Some(q),
+                format!("{numbers}, not above {DEEP_QUENCH}: the stabilised scheme is faster"),
+            )
+        }
+    }
+
+    /// The scheme's key value.
+    pub fn name(&self) -> &'static str {
+        match self.picked {
+            Picked::SemiImplicit => "semi_implicit",
+            Picked::ConvexSplitting => "convex_splitting",
+        }
+    }
+
+    /// The note a run prints and records.
+    pub fn note(&self, order: u8) -> String {
+        let what = match (self.picked, order) {
+            (Picked::SemiImplicit, 2) => "\"semi_implicit\" (SBDF2)".to_string(),
+            (Picked::SemiImplicit, _) => "\"semi_implicit\" (order 1)".to_string(),
+            (Picked::ConvexSplitting, o) => format!("\"convex_splitting\" (order {o})"),
+        };
+        format!("time.scheme = \"auto\" picked {what}: {}", self.reason)
+    }
+}
+
+/// `x` to four significant digits, in exponent form beyond 10⁶.
+fn sig(x: f64) -> String {
+    if x.abs() >= 1e6 || (x != 0.0 && x.abs() < 1e-3) {
+        format!("{x:.3e}")
+    } else {
+        let digits = (3 - x.abs().log10().floor() as i32).max(0) as usize;
+        format!("{x:.digits$}")
+    }
+}
+
+/// For a scene with `time.scheme = "auto"`: the choice, and the note it prints.
+pub fn for_scene(cfg: &SceneConfig) -> Option<(AutoChoice, String)> {
+    let Scheme::Auto(params) = &cfg.time.scheme else {
+        return None;
+    };
+    let choice = AutoChoice::of(cfg.model.free_energy());
+    let note = choice.note(params.step.order);
+    Some((choice, note))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{DoubleWell, FloryHuggins, RegularSolution};
+
+    fn pick(fe: &dyn FreeEnergy) -> Picked {
+        AutoChoice::of(fe).picked
+    }
+
+    /// The cases the threshold was chosen from, each on its side of it.
+    #[test]
+    fn picks_by_the_depth_of_the_quench() {
+        let rs = |kbt| RegularSolution { omega: 1.0, kbt };
+        assert_eq!(pick(&rs(0.21)), Picked::SemiImplicit);
+        assert_eq!(pick(&rs(0.15)), Picked::SemiImplicit);
+        for kbt in [0.12, 0.1, 0.05] {
+            assert_eq!(pick(&rs(kbt)), Picked::ConvexSplitting, "kBT = {kbt}");
+        }
+        let fh = FloryHuggins {
+            kbt: 1.0,
+            n1: 100.0,
+            n2: 1.0,
+            chi: 0.8,
+        };
+        assert_eq!(pick(&fh), Picked::ConvexSplitting);
+        let dw = DoubleWell {
+            rho_s: 5.0,
+            c_alpha: 0.3,
+            c_beta: 0.7,
+        };
+        assert_eq!(pick(&dw), Picked::SemiImplicit);
+        // Above the critical point (kBT > ω/2) f0 is convex: one phase, no deep quench.
+        let one_phase = AutoChoice::of(&rs(0.6));
+        assert_eq!(
+            (one_phase.picked, one_phase.stiffness),
+            (Picked::SemiImplicit, None)
+        );
+    }
+
+    /// q against a hand computation: the regular solution's binodal solves
+    /// (1 − 2c) + kBT ln(c/(1−c)) = 0 (symmetric), its f0'' is kBT/(c(1−c)) − 2ω, and the
+    /// largest −f0'' is at c = ½: 2ω − 4kBT.
+    #[test]
+    fn stiffness_is_the_hand_computed_ratio() {
+        let kbt = 0.21;
+        let (mut a, mut b) = (1e-6f64, 0.1f64);
+        for _ in 0..200 {
+            let m = 0.5 * (a + b);
+            let g = 1.0 - 2.0 * m + kbt * (m / (1.0 - m)).ln();
+            if g > 0.0 {
+                b = m
+            } else {
+                a = m
+            }
+        }
+        let c = 0.5 * (a + b);
+        let want = (kbt / (c * (1.0 - c)) - 2.0) / (2.0 - 4.0 * kbt);
+        let (q, _, drive) = stiffness(&RegularSolution { omega: 1.0, kbt }).unwrap();
+        assert!((drive - (2.0 - 4.0 * kbt)).abs() < 1e-9, "{drive}");
+        assert!((q - want).abs() < 1e-6 * want, "{q} vs {want}");
+    }
+
+    #[test]
+    fn significant_digits() {
+        assert_eq!(sig(20.91394), "20.91");
+        assert_eq!(sig(1.16), "1.160");
+        assert_eq!(sig(1374.28), "1374");
+        assert_eq!(sig(2.4258e7), "2.426e7");
+    }
+}
