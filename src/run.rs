@@ -112,10 +112,12 @@ pub fn stepper<'a>(scene: &'a Scene, c: &[f64]) -> Result<Box<dyn TimeStepper + 
         Scheme::Explicit(e) => Box::new(Explicit::new(scene, e.dt)),
         Scheme::SemiImplicit(s) => Box::new(SemiImplicit::new(scene, s, c)?),
         Scheme::ConvexSplitting(s) => Box::new(ConvexSplitting::new(scene, s)?),
-        Scheme::Auto(a) => match auto::AutoChoice::of(&*scene.free_energy).picked {
-            auto::Picked::SemiImplicit => Box::new(SemiImplicit::new(scene, a, c)?),
-            auto::Picked::ConvexSplitting => Box::new(ConvexSplitting::new(scene, &a.step)?),
-        },
+        Scheme::Auto(a) => {
+            match auto::AutoChoice::of(&*scene.free_energy, &scene.mobility_law).picked {
+                auto::Picked::SemiImplicit => Box::new(SemiImplicit::new(scene, a, c)?),
+                auto::Picked::ConvexSplitting => Box::new(ConvexSplitting::new(scene, &a.step)?),
+            }
+        }
     })
 }
 

@@ -71,7 +71,8 @@ pub fn report(scene: &Scene) -> Result<String> {
     } else {
         let _ = writeln!(s, "phase diagram: f0 is convex, a single phase");
     }
-    let auto = crate::integrate::auto::AutoChoice::of(fe);
+    let crate::config::ModelConfig::Binary(model) = &cfg.model;
+    let auto = crate::integrate::auto::AutoChoice::of(fe, &model.mobility);
     let _ = writeln!(
         s,
         "scheme: {}; time.scheme = \"auto\" {} \"{}\": {}",

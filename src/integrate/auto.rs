@@ -38,7 +38,7 @@
 //! The double well (no convex–concave split) and a convex f0 (no phase diagram) always get the
 //! semi-implicit scheme.
 
-use crate::config::{SceneConfig, Scheme};
+use crate::config::{Mobility, SceneConfig, Scheme};
 use crate::model::{FreeEnergy, PhaseDiagram};
 
 /// Above this `q` auto picks convex splitting (for a free energy that has the split).
@@ -75,8 +75,8 @@ pub fn stiffness(fe: &dyn FreeEnergy) -> Option<(f64, f64, f64)> {
 }
 
 impl AutoChoice {
-    /// The choice for a free energy.
-    pub fn of(fe: &dyn FreeEnergy) -> AutoChoice {
+    /// The choice for a free energy and a mobility (convex splitting takes a constant one).
+    pub fn of(fe: &dyn FreeEnergy, mobility: &Mobility) -> AutoChoice {
         let semi = |stiffness, reason| AutoChoice {
             picked: Picked::SemiImplicit,
             stiffness,
@@ -100,7 +100,12 @@ impl AutoChoice {
                 format!("{numbers}, but this free energy has no convex–concave split"),
             );
         }
-        if q > DEEP_QUENCH {
+        if q > DEEP_QUENCH && !mobility.is_constant() {
+            semi(
+                Some(q),
+                format!("{numbers}, above {DEEP_QUENCH}, but convex splitting takes a constant model.mobility only"),
+            )
+        } else if q > DEEP_QUENCH {
             AutoChoice {
                 picked: Picked::ConvexSplitting,
                 stiffness: Some(q),
@@ -150,7 +155,8 @@ pub fn for_scene(cfg: &SceneConfig) -> Option<(AutoChoice, String)> {
     let Scheme::Auto(params) = &cfg.time.scheme else {
         return None;
     };
-    let choice = AutoChoice::of(cfg.model.free_energy());
+    let crate::config::ModelConfig::Binary(model) = &cfg.model;
+    let choice = AutoChoice::of(cfg.model.free_energy(), &model.mobility);
     let note = choice.note(params.step.order);
     Some((choice, note))
 }
@@ -161,7 +167,7 @@ mod tests {
     use crate::model::{DoubleWell, FloryHuggins, RegularSolution};
 
     fn pick(fe: &dyn FreeEnergy) -> Picked {
-        AutoChoice::of(fe).picked
+        AutoChoice::of(fe, &Mobility::Constant(1.0)).picked
     }
 
     /// The cases the threshold was chosen from, each on its side of it.
@@ -187,7 +193,7 @@ mod tests {
         };
         assert_eq!(pick(&dw), Picked::SemiImplicit);
         // Above the critical point (kBT > ω/2) f0 is convex: one phase, no deep quench.
-        let one_phase = AutoChoice::of(&rs(0.6));
+        let one_phase = AutoChoice::of(&rs(0.6), &Mobility::Constant(1.0));
         assert_eq!(
             (one_phase.picked, one_phase.stiffness),
             (Picked::SemiImplicit, None)

@@ -175,6 +175,11 @@ impl<'a> ConvexSplitting<'a> {
                 "key `time.scheme` = \"convex_splitting\" needs a logarithmic free energy (regular_solution or flory_huggins)"
             ));
         }
+        if !scene.mobility_law.is_constant() {
+            return Err(crate::bad_input!(
+                "key `time.scheme` = \"convex_splitting\" takes a constant `model.mobility` only"
+            ));
+        }
         let mut solver = crate::linsolve::for_scene(scene, &scene.config.solver)?;
         let n = scene.len();
         let scaled = solver.pseudo_inverse(&vec![0.0; n], &mut vec![0.0; n]);
