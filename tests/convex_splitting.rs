@@ -223,44 +223,68 @@ fn symbol(kernel: &QuinticSpline, k: [f64; 2]) -> f64 {
     l
 }
 
-/// A single mode at kBT = 0.12 grows at σ(k) = M λ(k)(f0''(c0) − κ λ(k)) within 1 %.
-#[test]
-fn single_mode_grows_at_the_discrete_rate_at_kbt_0_12() {
+/// The growth rate of a single mode of amplitude 1e-6 on c0 = 0.4 over t = 4, with the stepper
+/// the scene asks for, against σ(k) = M l(k)(f0''(c0) − κ l(k)), l(k) < 0 the eigenvalue of L
+/// from the stencil.
+fn single_mode_rate_error(kbt: f64, sets: &[&str]) -> f64 {
     let (nx, ny, m) = (35, 20, 3);
-    let s = scene(&[
-        "time.scheme=convex_splitting",
-        &format!("domain.particles=[{nx},{ny}]"),
-        "model.kbt=0.12",
+    let particles = format!("domain.particles=[{nx},{ny}]");
+    let kbt_key = format!("model.kbt={kbt}");
+    let mut o = vec![
+        particles.as_str(),
+        kbt_key.as_str(),
         "initial.amplitude=0.0",
-        "time.adaptive=false",
-        "time.dt=0.01",
         "time.t_end=4.0",
         "output.vtk_times=[]",
-    ]);
+    ];
+    o.extend_from_slice(sets);
+    let s = scene(&o);
     let k = [2.0 * PI * m as f64 / nx as f64, 0.0];
-    let eps = 1e-6;
     let mode: Vec<f64> = s
         .positions
         .iter()
         .map(|p| (k[0] * (p[0] - 0.5)).cos())
         .collect();
-    let mut c: Vec<f64> = mode.iter().map(|m| 0.4 + eps * m).collect();
+    let mut c: Vec<f64> = mode.iter().map(|m| 0.4 + 1e-6 * m).collect();
     let amp = |c: &[f64]| c.iter().zip(&mode).map(|(c, m)| (c - 0.4) * m).sum::<f64>();
     let a0 = amp(&c);
-    let mut st = convex(&s).unwrap();
+    let mut st = sphch::run::stepper(&s, &c).unwrap();
     let t = 4.0;
     while st.time() < t - 1e-9 {
         st.step(&mut c, t).unwrap();
     }
     let rate = (amp(&c) / a0).ln() / t;
     let l = symbol(&QuinticSpline::with_support(3.1, 2), k);
-    let f2 = -2.0 + 0.12 / (0.4 * 0.6);
+    // ω = 1, κ = 2, M = 1 (the validation scene); l = L's eigenvalue, negative.
+    let f2 = -2.0 + kbt / (0.4 * 0.6);
     let sigma = l * (f2 - 2.0 * l);
     assert!(sigma > 0.0);
-    assert!(
-        (rate / sigma - 1.0).abs() < 0.01,
-        "measured {rate}, predicted {sigma}"
-    );
+    rate / sigma - 1.0
+}
+
+/// A single mode grows at σ(k) within 1 % at every depth of quench: convex splitting at a fixed
+/// Δt = 0.01, and the default scheme (auto, adaptive) whatever it picks there.
+#[test]
+fn single_mode_grows_at_the_discrete_rate_at_every_depth() {
+    for kbt in [0.15, 0.12, 0.1, 0.05] {
+        let fixed = single_mode_rate_error(
+            kbt,
+            &[
+                "time.scheme=convex_splitting",
+                "time.adaptive=false",
+                "time.dt=0.01",
+            ],
+        );
+        assert!(
+            fixed.abs() < 0.01,
+            "kBT {kbt}, Δt = 0.01: rate off by {fixed:e}"
+        );
+        let default = single_mode_rate_error(kbt, &[]);
+        assert!(
+            default.abs() < 0.01,
+            "kBT {kbt}, default scheme: rate off by {default:e}"
+        );
+    }
 }
 
 /// Flory–Huggins with chain length 100 (χ = 0.8 > χ_c = 0.605, c0 = 0.2; binodal 1.65e-5 and
@@ -293,6 +317,45 @@ fn flory_huggins_long_chains_separate_with_a_positive_lean_phase() {
     assert!(
         r.c_min > 0.0 && r.c_min < 1e-3 && r.c_max > 0.4,
         "c in [{:e}, {}]",
+        r.c_min,
+        r.c_max
+    );
+}
+
+/// The same Flory–Huggins mixture as a flat stripe (`initial.kind = "layers"`, periodic, so two
+/// flat interfaces and no curvature): at equilibrium both phases sit at the common-tangent
+/// binodal of `model::PhaseDiagram`, the rich one within 1e-3 and the lean one within 1 %
+/// (measured: 1.8e-4 below 0.50841, and 0.08 % below 1.6536e-5, at t = 3000).
+#[test]
+fn flory_huggins_flat_stripe_reaches_the_binodal() {
+    let text = sphch::config::VALIDATION_SCENE
+        .replace(
+            "free_energy = \"regular_solution\"",
+            "free_energy = \"flory_huggins\"",
+        )
+        .replace("omega = 1.0", "n1 = 100.0\nn2 = 1.0\nchi = 0.8")
+        .replace("kbt = 0.21", "kbt = 1.0");
+    let cfg = parse(
+        &text,
+        "flory-huggins-stripe",
+        &[
+            "time.scheme=convex_splitting".into(),
+            "domain.particles=[8,80]".into(),
+            "initial.kind=layers".into(),
+            "initial.amplitude=0.0".into(),
+            "initial.layers=[{y_max=20.0,c0=2e-5},{y_max=60.0,c0=0.45},{c0=2e-5}]".into(),
+            "time.t_end=3000.0".into(),
+            "output.vtk_times=[]".into(),
+        ],
+    )
+    .unwrap();
+    let s = Scene::build(cfg).unwrap();
+    let pd = PhaseDiagram::of(&*s.free_energy).unwrap();
+    let r = run_checked(&s, 3000.0, 100.0);
+    let (lean, rich) = pd.binodal;
+    assert!(
+        (r.c_max - rich).abs() < 1e-3 && (r.c_min / lean - 1.0).abs() < 0.01,
+        "c in [{:e}, {}], binodal {lean:e} / {rich}",
         r.c_min,
         r.c_max
     );
