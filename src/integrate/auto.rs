@@ -31,9 +31,13 @@
 //! threshold sits between, at their geometric mean, `q > 160`. Flory–Huggins with N = 100 lies
 //! above it, where SBDF2 happens to complete and is faster (its rich phase, 0.51, is far from the
 //! singular end c = 1 where the regular solution's runs fail), but q cannot tell it from
-//! kBT = 0.1: auto errs on the side of the scheme that cannot fail. Convex splitting at kBT ≤ 0.12
-//! on the full box is slow today (its Krylov iterations grow once the phases form); on 32 × 32 it
-//! separates kBT = 0.12 by t = 40 and kBT = 0.1 by t = 30 in seconds (`tests/stiff.rs`).
+//! kBT = 0.1: auto errs on the side of the scheme that cannot fail.
+//!
+//! After the convex-splitting preconditioner gained Jacobi rows for the bulk phases, on a quiet
+//! machine (single runs, whole process): kBT = 0.15 to t = 500, convex splitting 128 s against
+//! SBDF2 6.0 s (still SBDF2's side); kBT = 0.12 to t = 500 with auto (convex splitting) 183 s,
+//! separated; Flory–Huggins N = 100 to t = 1000, 43.9 s against SBDF2's 4.1 s; kBT = 0.05 to
+//! t = 1000, 592 s. The threshold stands.
 //!
 //! The double well (no convex–concave split) and a convex f0 (no phase diagram) always get the
 //! semi-implicit scheme.
