@@ -59,7 +59,7 @@ const MAX_NEWTON: u32 = 60;
 /// Largest |δc_i| / (c_i(1−c_i)) for which the full Newton step is taken without a line search.
 const STRAIGHT: f64 = 0.25;
 /// f_vex'' max/min ratio at cⁿ above which the preconditioner has Jacobi rows (FFT path).
-const SCALE_SPREAD: f64 = 1e3;
+const JACOBI_SPREAD: f64 = 1e3;
 /// Jacobi rows: f_vex'' above this fraction of 1/(τ λ_min) (and above κ λ_max). Measured on
 /// kBT = 0.05 from t = 22, just after separation (f_vex'' up to 5·10⁷, 100 × 100, adaptive
 /// order 2), 40 s of run: 0.01 and 0.03 reach t = 30 (71 000 and 73 000 CG iterations), 0.1
@@ -150,7 +150,7 @@ pub struct ConvexSplitting<'a> {
     dd: f64,
     total_volume: f64,
     /// Whether the solver applies K⁺ exactly, so that the curved update and Jacobi rows can be used.
-    scaled: bool,
+    has_pinv: bool,
     controller: Option<Controller>,
     fixed_dt: f64,
     t: f64,
@@ -182,7 +182,7 @@ impl<'a> ConvexSplitting<'a> {
         }
         let mut solver = crate::linsolve::for_scene(scene, &scene.config.solver)?;
         let n = scene.len();
-        let scaled = solver.pseudo_inverse(&vec![0.0; n], &mut vec![0.0; n]);
+        let has_pinv = solver.pseudo_inverse(&vec![0.0; n], &mut vec![0.0; n]);
         let controller = t.adaptive.then(|| {
             Controller::new(
                 t.tol,
@@ -201,7 +201,7 @@ impl<'a> ConvexSplitting<'a> {
             max_cg: scene.config.solver.max_iterations,
             dd: l * l / 16.0,
             total_volume: scene.volume.iter().sum(),
-            scaled,
+            has_pinv,
             controller,
             fixed_dt: t.dt.unwrap_or(f64::NAN),
             t: 0.0,
@@ -224,7 +224,7 @@ impl<'a> ConvexSplitting<'a> {
         scene: &Scene,
         solver: &mut dyn LinearSolver,
         w: &mut Work,
-        (order, newton_tol, max_cg, dd, total_volume, scaled): (u8, f64, usize, f64, f64, bool),
+        (order, newton_tol, max_cg, dd, total_volume, has_pinv): (u8, f64, usize, f64, f64, bool),
         h: &History,
         dt: f64,
         out: (&mut [f64], &mut [f64]),
@@ -288,7 +288,7 @@ impl<'a> ConvexSplitting<'a> {
             dmax = dmax.max(fe.vex_d2f(h.c[i]));
         }
         // Jacobi rows only where f_vex'' spans decades (deep quenches); elsewhere A₀ is close.
-        let spread = scaled && dmax > SCALE_SPREAD * dmin;
+        let spread = has_pinv && dmax > JACOBI_SPREAD * dmin;
         let dbar = if spread {
             (dmin * (dmin + 4.0 * kappa)).sqrt()
         } else {
@@ -354,7 +354,7 @@ impl<'a> ConvexSplitting<'a> {
                 tau,
                 kappa,
             };
-            let cg = if scaled {
+            let cg = if has_pinv {
                 w.cg.solve_split(
                     &sys,
                     solver,
@@ -382,9 +382,9 @@ impl<'a> ConvexSplitting<'a> {
             for i in 0..n {
                 big = big.max(w.delta[i].abs() / (w.x[i] * (1.0 - w.x[i])));
             }
-            let (_theta, err, change, _slope0) = if scaled && big > STRAIGHT {
+            let (_theta, err, change, _slope0) = if has_pinv && big > STRAIGHT {
                 Self::curved_update(scene, solver, w, (tau, kappa, total_volume))?
-            } else if scaled {
+            } else if has_pinv {
                 // A small step (no c moves by more than STRAIGHT of its distance to 0 or 1):
                 // the plain Newton step, where Newton converges fast.
                 let (mut err, mut change): (f64, f64) = (0.0, 0.0);
@@ -519,7 +519,7 @@ impl<'a> ConvexSplitting<'a> {
             slope0 -= v[i] * w.rhs[i] * w.x[i] * (1.0 - w.x[i]) * (w.ds[i] + lam1);
         }
         if slope0.is_nan() || slope0 >= 0.0 {
-            // Clamping spoilt descent: follow δ itself, scaled so that no |θ Δs| exceeds the cap.
+            // Clamping spoilt descent: follow δ itself, shortened so that no |θ Δs| exceeds the cap.
             let mut big: f64 = 0.0;
             for i in 0..n {
                 w.ds[i] = w.delta[i] / (w.x[i] * (1.0 - w.x[i]));
@@ -599,7 +599,7 @@ impl<'a> ConvexSplitting<'a> {
             self.max_cg,
             self.dd,
             self.total_volume,
-            self.scaled,
+            self.has_pinv,
         )
     }
 
