@@ -79,6 +79,8 @@ struct History<'h> {
     prev: Option<(&'h [f64], f64)>,
     /// K⁺(c − prev), when `prev` is set.
     d: &'h [f64],
+    /// A better start for Newton than extrapolating the history (inside (0, 1), of c's mass).
+    guess: Option<&'h [f64]>,
 }
 
 /// Newton work vectors, allocated once.
@@ -164,6 +166,8 @@ pub struct ConvexSplitting<'a> {
     full: (Vec<f64>, Vec<f64>),
     half: (Vec<f64>, Vec<f64>),
     double: (Vec<f64>, Vec<f64>),
+    /// Newton's start for the first half step.
+    guess: Vec<f64>,
     work: Work,
 }
 
@@ -213,6 +217,7 @@ impl<'a> ConvexSplitting<'a> {
             full: (z(), z()),
             half: (z(), z()),
             double: (z(), z()),
+            guess: z(),
             work: Work::new(n),
         })
     }
@@ -273,6 +278,14 @@ impl<'a> ConvexSplitting<'a> {
         }
         for i in 0..n {
             w.e[i] = (r - k) * h.d[i];
+        }
+        if let (Some(guess), true) = (h.guess, has_pinv) {
+            w.x.copy_from_slice(guess);
+            for i in 0..n {
+                w.y[i] = w.x[i] - w.b[i];
+            }
+            project(v, total_volume, &mut w.y);
+            solver.pseudo_inverse(&w.y, &mut w.e);
         }
         // The preconditioner's constant d̄, on a ladder. Otherwise: the V-weighted mean of f_vex''
         // at cⁿ. With Jacobi rows (f_vex'' spanning decades): between the smallest f_vex'' and
@@ -613,6 +626,7 @@ impl<'a> ConvexSplitting<'a> {
             c,
             prev: self.now_dt.map(|d| (&self.prev_c[..], d)),
             d: &self.d,
+            guess: None,
         };
         let mut cost = Self::solve_step(
             scene,
@@ -624,12 +638,20 @@ impl<'a> ConvexSplitting<'a> {
             (&mut self.full.0, &mut self.full.1),
         )?;
         if self.controller.is_some() {
+            // The half steps start from what the full step found: halfway there, and there.
+            for i in 0..c.len() {
+                self.guess[i] = 0.5 * (c[i] + self.full.0[i]);
+            }
+            let first = History {
+                guess: Some(&self.guess),
+                ..now
+            };
             let c1 = Self::solve_step(
                 scene,
                 solver,
                 &mut self.work,
                 p,
-                &now,
+                &first,
                 0.5 * dt,
                 (&mut self.half.0, &mut self.half.1),
             )?;
@@ -637,6 +659,7 @@ impl<'a> ConvexSplitting<'a> {
                 c: &self.half.0,
                 prev: Some((c, 0.5 * dt)),
                 d: &self.half.1,
+                guess: Some(&self.full.0),
             };
             let c2 = Self::solve_step(
                 scene,
