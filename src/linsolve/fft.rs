@@ -1,7 +1,7 @@
 //! Exact solver for a fully periodic uniform 2D lattice: there the Laplacian is circulant, so
 //! `I − a L + b L²` is diagonal in Fourier space with eigenvalues `1 − a λ(k) + b λ(k)²`.
 
-use super::{Audit, LinearSolver, SolveStats};
+use super::{Audit, LinearSolver, Multiplier, SolveStats};
 use crate::operators::{Laplacian, Stencil};
 use rustfft::num_complex::Complex64;
 use rustfft::{Fft, FftPlanner};
@@ -15,6 +15,8 @@ pub struct FftSolver<'a> {
     lambda: Vec<f64>,
     /// 1 / (1 − a λ + b λ²), same layout.
     inverse: Vec<f64>,
+    /// |λ| at or below which a mode counts as the null space of L.
+    pinv_floor: f64,
     coefficients: (f64, f64),
     fwd_x: Arc<dyn Fft<f64>>,
     inv_x: Arc<dyn Fft<f64>>,
@@ -59,6 +61,7 @@ impl<'a> FftSolver<'a> {
             nx,
             ny,
             inverse: vec![1.0; n],
+            pinv_floor: 1e-12 * lambda.iter().fold(0.0f64, |m, l| m.max(l.abs())),
             lambda,
             coefficients: (0.0, 0.0),
             fwd_x,
@@ -107,6 +110,26 @@ impl LinearSolver for FftSolver<'_> {
         true
     }
 
+    /// Both images from one forward and one inverse transform: the two multipliers are real
+    /// and even in k, so each image is real, and they travel as the real and imaginary parts.
+    fn apply_pair(
+        &mut self,
+        x: &[f64],
+        (m1, y1): (Multiplier, &mut [f64]),
+        second: Option<(Multiplier, &mut [f64])>,
+    ) -> bool {
+        self.forward(x);
+        let scale = 1.0 / (self.nx * self.ny) as f64;
+        let m2 = second.as_ref().map(|s| s.0);
+        for j in 0..self.tbuf.len() {
+            let a = self.multiplier(m1, j, scale);
+            let b = m2.map_or(0.0, |m| self.multiplier(m, j, scale));
+            self.tbuf[j] *= Complex64::new(a, b);
+        }
+        self.inverse_into(y1, second.map(|s| s.1));
+        true
+    }
+
     fn name(&self) -> &'static str {
         "fft"
     }
@@ -115,6 +138,23 @@ impl LinearSolver for FftSolver<'_> {
 impl FftSolver<'_> {
     /// `x = (I − a L + b L²)⁻¹ rhs`, or `x = (−L)⁺ rhs` (the zero mode dropped) when `pinv`.
     fn spectral(&mut self, rhs: &[f64], x: &mut [f64], pinv: bool) {
+        self.forward(rhs);
+        let scale = 1.0 / (self.nx * self.ny) as f64;
+        if pinv {
+            let floor = self.pinv_floor;
+            for (v, &l) in self.tbuf.iter_mut().zip(&self.lambda) {
+                *v *= if l.abs() > floor { -scale / l } else { 0.0 };
+            }
+        } else {
+            for (v, &inv) in self.tbuf.iter_mut().zip(&self.inverse) {
+                *v *= inv * scale;
+            }
+        }
+        self.inverse_into(x, None);
+    }
+
+    /// The spectrum of a real `rhs` into `tbuf` (transposed layout), unnormalised.
+    fn forward(&mut self, rhs: &[f64]) {
         let (nx, ny) = (self.nx, self.ny);
         for (b, &r) in self.buf.iter_mut().zip(rhs) {
             *b = Complex64::new(r, 0.0);
@@ -124,24 +164,35 @@ impl FftSolver<'_> {
         Self::transpose(&self.buf, &mut self.tbuf, ny, nx);
         self.fwd_y
             .process_with_scratch(&mut self.tbuf, &mut self.scratch);
-        let scale = 1.0 / (nx * ny) as f64;
-        if pinv {
-            let floor = 1e-12 * self.lambda.iter().fold(0.0f64, |m, l| m.max(l.abs()));
-            for (v, &l) in self.tbuf.iter_mut().zip(&self.lambda) {
-                *v *= if l.abs() > floor { -scale / l } else { 0.0 };
-            }
-        } else {
-            for (v, &inv) in self.tbuf.iter_mut().zip(&self.inverse) {
-                *v *= inv * scale;
-            }
-        }
+    }
+
+    /// The inverse transform of `tbuf`: its real part into `re`, its imaginary part into `im`.
+    fn inverse_into(&mut self, re: &mut [f64], im: Option<&mut [f64]>) {
+        let (nx, ny) = (self.nx, self.ny);
         self.inv_y
             .process_with_scratch(&mut self.tbuf, &mut self.scratch);
         Self::transpose(&self.tbuf, &mut self.buf, nx, ny);
         self.inv_x
             .process_with_scratch(&mut self.buf, &mut self.scratch);
-        for (xi, b) in x.iter_mut().zip(&self.buf) {
+        for (xi, b) in re.iter_mut().zip(&self.buf) {
             *xi = b.re;
+        }
+        if let Some(im) = im {
+            for (xi, b) in im.iter_mut().zip(&self.buf) {
+                *xi = b.im;
+            }
+        }
+    }
+
+    /// The multiplier of `m` at spectral index `j`, normalisation included.
+    fn multiplier(&self, m: Multiplier, j: usize, scale: f64) -> f64 {
+        let l = self.lambda[j];
+        match m {
+            Multiplier::PseudoInverse if l.abs() > self.pinv_floor => -scale / l,
+            Multiplier::PseudoInverse => 0.0,
+            Multiplier::MinusLaplacian => -l * scale,
+            Multiplier::Solve => self.inverse[j] * scale,
+            Multiplier::SolveMinusLaplacian => -l * self.inverse[j] * scale,
         }
     }
 }

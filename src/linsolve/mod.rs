@@ -32,6 +32,29 @@ pub trait LinearSolver: Send {
     fn pseudo_inverse(&mut self, _rhs: &[f64], _x: &mut [f64]) -> bool {
         false
     }
+    /// `y1 = m1 x` (and `y2 = m2 x`) in one pass, where the solver diagonalises L (the FFT);
+    /// returns false, leaving the outputs alone, where it does not.
+    fn apply_pair(
+        &mut self,
+        _x: &[f64],
+        _first: (Multiplier, &mut [f64]),
+        _second: Option<(Multiplier, &mut [f64])>,
+    ) -> bool {
+        false
+    }
+}
+
+/// Operators that are functions of L, for `LinearSolver::apply_pair` (J the prepared system).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Multiplier {
+    /// (−L)⁺.
+    PseudoInverse,
+    /// −L.
+    MinusLaplacian,
+    /// J⁻¹.
+    Solve,
+    /// J⁻¹ (−L).
+    SolveMinusLaplacian,
 }
 
 /// The solver `solver.kind` asks for, or an error if it does not fit the scene's domain. `auto` picks: FFT on a fully periodic 2D lattice, Fourier-banded with one

@@ -23,7 +23,7 @@
 // Index loops over several equally long vectors read more plainly than zipped iterators here.
 #![allow(clippy::needless_range_loop)]
 
-use super::LinearSolver;
+use super::{LinearSolver, Multiplier};
 use crate::operators::Laplacian;
 
 /// Iterations without halving the residual after which CG stops (round-off floor).
@@ -98,14 +98,24 @@ impl HmOneCg {
         sys: &HmOneSystem,
         pre: &mut dyn LinearSolver,
     ) -> Result<(), String> {
-        sys.laplacian.apply_serial(&self.r, &mut self.w);
         let tau = sys.tau;
-        self.w.iter_mut().for_each(|w| *w *= -tau);
-        pre.solve(&self.w, &mut self.z)?;
-        for i in 0..self.r.len() {
-            self.w[i] = tau * self.r[i];
+        let fused = pre.apply_pair(
+            &self.r,
+            (Multiplier::SolveMinusLaplacian, &mut self.z),
+            Some((Multiplier::Solve, &mut self.zt)),
+        );
+        if fused {
+            self.z.iter_mut().for_each(|z| *z *= tau);
+            self.zt.iter_mut().for_each(|z| *z *= tau);
+        } else {
+            sys.laplacian.apply_serial(&self.r, &mut self.w);
+            self.w.iter_mut().for_each(|w| *w *= -tau);
+            pre.solve(&self.w, &mut self.z)?;
+            for i in 0..self.r.len() {
+                self.w[i] = tau * self.r[i];
+            }
+            pre.solve(&self.w, &mut self.zt)?;
         }
-        pre.solve(&self.w, &mut self.zt)?;
         project(sys.volume, sys.total_volume, &mut self.z);
         project(sys.volume, sys.total_volume, &mut self.zt);
         Ok(())
@@ -130,9 +140,17 @@ impl HmOneCg {
             }
         }
         // A₀⁻¹ sr = τ J₀⁻¹ K sr.
-        sys.laplacian.apply_serial(&self.sr, &mut self.w);
-        self.w.iter_mut().for_each(|w| *w *= -tau);
-        pre.solve(&self.w, &mut self.z)?;
+        if pre.apply_pair(
+            &self.sr,
+            (Multiplier::SolveMinusLaplacian, &mut self.z),
+            None,
+        ) {
+            self.z.iter_mut().for_each(|z| *z *= tau);
+        } else {
+            sys.laplacian.apply_serial(&self.sr, &mut self.w);
+            self.w.iter_mut().for_each(|w| *w *= -tau);
+            pre.solve(&self.w, &mut self.z)?;
+        }
         if let Some(s) = jacobi {
             for i in 0..self.r.len() {
                 if s[i] > 0.0 {
@@ -192,18 +210,22 @@ impl HmOneCg {
             if stats.iterations > best_at + STAGNATION {
                 break;
             }
-            if !pre.pseudo_inverse(&self.p, &mut self.pt) {
+            // p̃ = K⁺p and w = K p.
+            if !pre.apply_pair(
+                &self.p,
+                (Multiplier::PseudoInverse, &mut self.pt),
+                Some((Multiplier::MinusLaplacian, &mut self.w)),
+            ) {
                 return Err(format!("the {} solver cannot apply (−L)⁺", pre.name()));
             }
-            sys.laplacian.apply_serial(&self.p, &mut self.w);
             // ⟨p, A p⟩ as a sum of its non-negative parts (p is mean-free, so P drops out): with
             // D spanning 30 decades, ⟨p, P q⟩ after the projection can lose every digit.
             let mut pq = 0.0;
             for i in 0..n {
                 let (pi, di) = (self.p[i], sys.d[i]);
                 pq +=
-                    v[i] * (pi * self.pt[i] * inv_tau + di * pi * pi - sys.kappa * pi * self.w[i]);
-                self.q[i] = self.pt[i] * inv_tau + di * pi - sys.kappa * self.w[i];
+                    v[i] * (pi * self.pt[i] * inv_tau + di * pi * pi + sys.kappa * pi * self.w[i]);
+                self.q[i] = self.pt[i] * inv_tau + di * pi + sys.kappa * self.w[i];
             }
             project(v, total, &mut self.q);
             if pq.is_nan() || pq <= 0.0 {
