@@ -387,6 +387,75 @@ fn adaptive_default_matches_the_explicit_pattern_at_t_50() {
     assert!(err < 0.01, "pattern error {err} after {} steps", r.steps);
 }
 
+/// The explicit pattern of a scene at `t`, with step `dt`: the field and the wall time.
+fn explicit_pattern(s: &Scene, dt: f64, t: f64) -> (Vec<f64>, f64) {
+    let wall = std::time::Instant::now();
+    let mut c = s.initial_field().unwrap();
+    let mut ex = Explicit::new(s, dt);
+    while ex.time() < t - 1e-9 {
+        ex.step(&mut c, t).unwrap();
+    }
+    (c, wall.elapsed().as_secs_f64())
+}
+
+/// The deep quench kBT = 0.12 with the default scheme as a run meets it (`"auto"`, which picks
+/// convex splitting, adaptive order 2 at the default tol, one output at t = 50): within 1 % of
+/// the explicit pattern at t = 50. The reference is explicit Euler at Δt = 2.5e-4 (the explicit
+/// limit there is 1.1e-3), checked against Δt = 1.25e-4: their difference must stay below a
+/// tenth of the 1 % it judges. About 3 minutes (two explicit runs of 2·10⁵ and 4·10⁵ steps);
+/// the numbers are in results/stiff/README.md, "Accuracy at kBT = 0.12".
+#[test]
+#[ignore]
+fn default_scheme_matches_the_explicit_pattern_at_t_50_at_kbt_0_12() {
+    let t = 50.0;
+    let s = scene(&["model.kbt=0.12", "time.t_end=50.0", "output.vtk_times=[]"]);
+    assert!(matches!(s.config.time.scheme, Scheme::Auto(_)));
+
+    let (reference, wall_ref) = explicit_pattern(&s, 2.5e-4, t);
+    let (fine, wall_fine) = explicit_pattern(&s, 1.25e-4, t);
+    let self_diff = pattern_error(&reference, &fine);
+    eprintln!(
+        "explicit: dt = 2.5e-4 {wall_ref:.1} s, dt = 1.25e-4 {wall_fine:.1} s, \
+         difference {self_diff:e}"
+    );
+    assert!(
+        self_diff < 1e-3,
+        "reference off its half step by {self_diff:e}"
+    );
+
+    let wall = std::time::Instant::now();
+    let mut c = s.initial_field().unwrap();
+    let m0 = mass(&s, &c);
+    let mut st = sphch::run::stepper(&s, &c).unwrap();
+    let what = st.describe();
+    assert!(
+        what.starts_with("convex splitting order 2 (adaptive, tol = 0.000005)"),
+        "auto picked {what}"
+    );
+    while st.time() < t - 1e-9 {
+        st.step(&mut c, t).unwrap();
+        let m = mass(&s, &c);
+        assert!(
+            ((m - m0) / m0).abs() < 1e-12,
+            "mass drift at t = {}",
+            st.time()
+        );
+        assert!(
+            c.iter().all(|&v| v > 0.0 && v < 1.0),
+            "c left (0, 1) at t = {}",
+            st.time()
+        );
+    }
+    let err = pattern_error(&c, &reference);
+    eprintln!(
+        "{what}: {} steps, {:.1} s, pattern error {err:e} (against dt = 1.25e-4: {:e})",
+        st.steps(),
+        wall.elapsed().as_secs_f64(),
+        pattern_error(&c, &fine)
+    );
+    assert!(err < 0.01, "pattern error {err} after {} steps", st.steps());
+}
+
 /// A saved and restored stepper continues bitwise as the one that was never stopped.
 #[test]
 fn restored_state_continues_bitwise() {
