@@ -361,10 +361,11 @@ fn flory_huggins_flat_stripe_reaches_the_binodal() {
     );
 }
 
-/// At the default tolerance, adaptive order 2 is within 1 % of the explicit Δt = 0.001 pattern at
+/// At the default tolerance, adaptive order 2 convex splitting is within 1 % of the explicit
+/// Δt = 0.001 pattern at
 /// t = 50 on the validation scene (the test of the default scheme in tests/semi_implicit.rs).
 #[test]
-fn adaptive_default_matches_the_explicit_pattern_at_t_50() {
+fn adaptive_order_two_matches_the_explicit_pattern_at_t_50() {
     let t = 50.0;
     let ex_scene = scene(&[
         "time.scheme=explicit",
