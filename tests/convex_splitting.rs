@@ -362,8 +362,8 @@ fn flory_huggins_flat_stripe_reaches_the_binodal() {
 }
 
 /// At the default tolerance, adaptive order 2 convex splitting is within 1 % of the explicit
-/// Δt = 0.001 pattern at
-/// t = 50 on the validation scene (the test of the default scheme in tests/semi_implicit.rs).
+/// Δt = 0.001 pattern at t = 50 on the validation scene (at kBT = 0.21 the default scheme is
+/// SBDF2, tested in tests/semi_implicit.rs).
 #[test]
 fn adaptive_order_two_matches_the_explicit_pattern_at_t_50() {
     let t = 50.0;
