@@ -37,7 +37,7 @@
 //! machine (single runs, whole process): kBT = 0.15 to t = 500, convex splitting 128 s against
 //! SBDF2 6.0 s (still SBDF2's side); kBT = 0.12 to t = 500 with auto (convex splitting) 183 s,
 //! separated; Flory–Huggins N = 100 to t = 1000, 43.9 s against SBDF2's 4.1 s; kBT = 0.05 to
-//! t = 1000, 592 s. The threshold stands.
+//! t = 1000, 592 s (459 s with the fused FFT passes). The threshold stands.
 //!
 //! The double well (no convex–concave split) and a convex f0 (no phase diagram) always get the
 //! semi-implicit scheme.
