@@ -136,7 +136,88 @@ pub fn run(quick: bool) -> Result<String> {
         );
     }
     membrane(&mut r, budget, quick)?;
+    beyond_the_paper(&mut r, quick)?;
     Ok(r)
+}
+
+/// Seconds and steps of a run of `s` to its t_end with the stepper it asks for (no output).
+fn run_to_end(s: &Scene) -> Result<(f64, u64)> {
+    let t_end = s.config.time.t_end;
+    let mut c = s.initial_field()?;
+    let t0 = Instant::now();
+    let mut st = stepper(s, &c)?;
+    while st.time() < t_end {
+        st.step(&mut c, t_end)?;
+    }
+    Ok((t0.elapsed().as_secs_f64(), st.steps()))
+}
+
+/// Logarithmic free energies beyond the paper's kBT = 0.21: the default scheme (auto) beside
+/// the implicit scheme it did not pick, in one process.
+fn beyond_the_paper(r: &mut String, quick: bool) -> Result<()> {
+    let _ = writeln!(r, "\n## Beyond the paper: the default against the other implicit scheme (100×100, no output)\n\n| case | t_end | default picks | default (s) | steps | other (s) | steps | other / default |\n|---|---|---|---|---|---|---|---|");
+    let flory_huggins = config::VALIDATION_SCENE
+        .replace(
+            "free_energy = \"regular_solution\"",
+            "free_energy = \"flory_huggins\"",
+        )
+        .replace("omega = 1.0", "n1 = 100.0\nn2 = 1.0\nchi = 0.8")
+        .replace("kbt = 0.21", "kbt = 1.0")
+        .replace("c0 = 0.4", "c0 = 0.2");
+    let cases: [(&str, &str, &str, f64); 3] = [
+        (
+            "regular solution, kBT = 0.21",
+            config::VALIDATION_SCENE,
+            "model.kbt=0.21",
+            if quick { 20.0 } else { 200.0 },
+        ),
+        (
+            "Flory–Huggins N = 100, χ = 0.8, c0 = 0.2",
+            &flory_huggins,
+            "model.kbt=1.0",
+            if quick { 50.0 } else { 1000.0 },
+        ),
+        (
+            "regular solution, kBT = 0.05 (through separation)",
+            config::VALIDATION_SCENE,
+            "model.kbt=0.05",
+            if quick { 5.0 } else { 25.0 },
+        ),
+    ];
+    for (label, text, kbt, t_end) in cases {
+        let end = format!("time.t_end={t_end}");
+        let sets = [kbt, end.as_str(), "output.vtk_times=[]"];
+        let default = scene_from(text, &sets)?;
+        let (picked, other) = match crate::integrate::auto::for_scene(&default.config) {
+            Some((choice, _)) if choice.name() == "convex_splitting" => {
+                ("convex splitting", "time.scheme=semi_implicit")
+            }
+            _ => ("SBDF2", "time.scheme=convex_splitting"),
+        };
+        let (t_default, n_default) = run_to_end(&default)?;
+        let other = scene_from(text, &[kbt, end.as_str(), "output.vtk_times=[]", other])
+            .and_then(|s| run_to_end(&s));
+        let other = match other {
+            Ok((t, n)) => format!("{t:.1} | {n} | {:.1}×", t / t_default),
+            // The reason up to its first clause: the stabilised scheme refuses a freezing quench
+            // and can fail where the default does not.
+            Err(e) => {
+                let what = match e {
+                    crate::error::Error::BadInput(_) => "refused",
+                    crate::error::Error::Numerical { .. } => "failed",
+                    _ => return Err(e),
+                };
+                let e = e.to_string();
+                let reason = e.split(';').next().unwrap_or(&e).replace('|', "/");
+                format!("{what}: {reason} | – | –")
+            }
+        };
+        let _ = writeln!(
+            r,
+            "| {label} | {t_end} | {picked} | {t_default:.1} | {n_default} | {other} |"
+        );
+    }
+    Ok(())
 }
 
 /// The membrane scene (150×300, periodic in x, free surfaces in y): the two exact solvers for
