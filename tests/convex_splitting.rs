@@ -10,6 +10,7 @@ use sphch::config::{parse, Scheme};
 use sphch::diagnostics::{energy, mass};
 use sphch::integrate::{convex_splitting::ConvexSplitting, explicit::Explicit, TimeStepper};
 use sphch::kernel::{Kernel, QuinticSpline};
+use sphch::linsolve::{fft::FftSolver, LinearSolver};
 use sphch::model::PhaseDiagram;
 use sphch::scene::Scene;
 
@@ -204,6 +205,71 @@ fn any_fixed_step_is_stable_and_separates() {
                 r.c_max
             );
         }
+    }
+}
+
+/// Order 2 at a fixed step: the modified energy of Chen, Wang, Wang & Wise's BDF2 proof,
+/// `Ẽⁿ⁺¹ = F(cⁿ⁺¹) + ‖cⁿ⁺¹ − cⁿ‖²_{H⁻¹}/(4 Δt M) + (ℓ/2) ‖cⁿ⁺¹ − cⁿ‖²` (V-weighted norms,
+/// ‖a‖²_{H⁻¹} = ⟨a, (−L)⁺ a⟩, ℓ = 2ω the concave part's curvature, Ẽ⁰ = F(c⁰)), falls on every
+/// step. It is what the Douglas–Dupont term A = ℓ²/16 buys: the proof needs
+/// (ℓ/2)‖a‖² ≤ ‖a‖²_{H⁻¹}/(Δt M) + A Δt M ‖a‖²_{H¹}. F itself may rise in a step.
+/// Δt = 1 and 10, and a deep quench (kBT = 0.05, Δt = 2, where Newton used to stall at t = 34
+/// before the preconditioner took Jacobi rows mid-step), each from t = 0 through separation.
+/// Measured: Ẽ never rose (largest relative change −7.8e-9); F rose in a step at Δt = 1; with
+/// the concave part extrapolated by 3r instead of r, Ẽ rises by 7.8 %.
+#[test]
+fn order_two_modified_energy_never_rises() {
+    for (dt, kbt) in [(1.0, 0.21), (10.0, 0.21), (2.0, 0.05)] {
+        let dt_key = format!("time.dt={dt}");
+        let kbt_key = format!("model.kbt={kbt}");
+        let s = box_scene(
+            32,
+            &[
+                "time.adaptive=false",
+                "time.order=2",
+                &dt_key,
+                &kbt_key,
+                "time.t_end=1000.0",
+            ],
+        );
+        let n = s.len();
+        let (v, m) = (&s.volume, s.mobility);
+        let ell = s.free_energy.cave_curvature();
+        assert!(ell > 0.0);
+        let mut pinv = FftSolver::new(&s.laplacian, &s.stencil, [32, 32], 1.0);
+        let mut c = s.initial_field().unwrap();
+        let mut lc = vec![0.0; n];
+        let mut modified = energy(&s, &c, &mut lc);
+        let (mut prev, mut a, mut ka) = (c.clone(), vec![0.0; n], vec![0.0; n]);
+        let mut st = convex(&s).unwrap();
+        let (mut worst, mut f_rose, mut c_max): (f64, bool, f64) = (f64::NEG_INFINITY, false, 0.0);
+        let mut f_prev = modified;
+        while st.time() < 1000.0 - 1e-9 {
+            st.step(&mut c, 1000.0).unwrap();
+            for i in 0..n {
+                a[i] = c[i] - prev[i];
+            }
+            assert!(pinv.pseudo_inverse(&a, &mut ka));
+            let (mut hm1, mut l2) = (0.0, 0.0);
+            for i in 0..n {
+                hm1 += v[i] * a[i] * ka[i];
+                l2 += v[i] * a[i] * a[i];
+            }
+            let f = energy(&s, &c, &mut lc);
+            let next = f + hm1 / (4.0 * dt * m) + 0.5 * ell * l2;
+            worst = worst.max((next - modified) / modified.abs());
+            f_rose |= f > f_prev;
+            (modified, f_prev) = (next, f);
+            prev.copy_from_slice(&c);
+            c_max = c.iter().fold(c_max, |a, &b| a.max(b));
+        }
+        assert!(
+            worst <= 1e-12,
+            "Δt = {dt}, kBT = {kbt}: the modified energy rose by {worst:e} of itself"
+        );
+        // Not a vacuous pass: the run crossed the separation, where the energy falls fastest.
+        assert!(c_max > 0.9, "Δt = {dt}, kBT = {kbt}: c_max = {c_max}");
+        eprintln!("Δt = {dt}, kBT = {kbt}: largest relative change of Ẽ {worst:e}, F rose in a step: {f_rose}");
     }
 }
 

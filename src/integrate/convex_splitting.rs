@@ -287,27 +287,12 @@ impl<'a> ConvexSplitting<'a> {
             project(v, total_volume, &mut w.y);
             solver.pseudo_inverse(&w.y, &mut w.e);
         }
-        // The preconditioner's constant d̄, on a ladder. Otherwise: the V-weighted mean of f_vex''
-        // at cⁿ. With Jacobi rows (f_vex'' spanning decades): between the smallest f_vex'' and
-        // the operator's κ'|λ|max (≈ 4κ'), for the interfaces.
-        let (mut dm, mut dmin) = (0.0, f64::INFINITY);
+        // The preconditioner's constant d̄ from f_vex'' at cⁿ; with the FFT, again whenever a
+        // Newton iterate first spans decades of f_vex'' (a step into a deep quench's separation).
         for i in 0..n {
-            let d = fe.vex_d2f(h.c[i]);
-            dm += v[i] * d;
-            dmin = dmin.min(d);
+            w.dvex[i] = fe.vex_d2f(h.c[i]);
         }
-        let mut dmax: f64 = 0.0;
-        for i in 0..n {
-            dmax = dmax.max(fe.vex_d2f(h.c[i]));
-        }
-        // Jacobi rows only where f_vex'' spans decades (deep quenches); elsewhere A₀ is close.
-        let spread = has_pinv && dmax > JACOBI_SPREAD * dmin;
-        let dbar = if spread {
-            (dmin * (dmin + 4.0 * kappa)).sqrt()
-        } else {
-            dm / total_volume
-        };
-        let dbar = 2f64.powf((dbar.log2() * DBAR_LADDER).round() / DBAR_LADDER);
+        let (mut spread, dbar) = preconditioner_constant(&w.dvex, v, total_volume, kappa, has_pinv);
         solver.prepare(tau * dbar, tau * kappa)?;
         // Jacobi rows where f_vex'' dominates A's off-diagonal part K⁺/τ + κK: above all of
         // κK's largest symbol, and above a fraction of K⁺/τ's (a vector on a bulk patch meets
@@ -332,19 +317,6 @@ impl<'a> ConvexSplitting<'a> {
                 ));
             }
             cost.newton += 1;
-            // Where f_vex'' spans decades (deep quenches) loose Krylov solves stall Newton
-            // (kBT = 0.05, Δt = 2: 1e-2 fails to converge, 1e-4 converges); and tighter ones
-            // whenever Newton is slow: ÷10 every 6 iterations.
-            let base = if spread {
-                CG_FORCING_SPREAD
-            } else {
-                CG_FORCING
-            };
-            let forcing = if last_err * last_err <= newton_tol {
-                VERIFY_FORCING
-            } else {
-                (base * 0.1f64.powi(((cost.newton - 1) / 6) as i32)).max(1e-10)
-            };
             // μ(x) and the gradient of Φ: rhs = −(e/τ + P μ).
             lap.apply_serial(&w.x, &mut w.lx);
             for i in 0..n {
@@ -358,6 +330,13 @@ impl<'a> ConvexSplitting<'a> {
                     0.0
                 };
             }
+            if has_pinv && !spread {
+                let (now, dbar) = preconditioner_constant(&w.dvex, v, total_volume, kappa, true);
+                if now {
+                    spread = true;
+                    solver.prepare(tau * dbar, tau * kappa)?;
+                }
+            }
             project(v, total_volume, &mut w.rhs);
             let sys = HmOneSystem {
                 laplacian: lap,
@@ -366,6 +345,19 @@ impl<'a> ConvexSplitting<'a> {
                 d: &w.dvex,
                 tau,
                 kappa,
+            };
+            // Where f_vex'' spans decades (deep quenches) loose Krylov solves stall Newton
+            // (kBT = 0.05, Δt = 2: 1e-2 fails to converge, 1e-4 converges); and tighter ones
+            // whenever Newton is slow: ÷10 every 6 iterations.
+            let base = if spread {
+                CG_FORCING_SPREAD
+            } else {
+                CG_FORCING
+            };
+            let forcing = if last_err * last_err <= newton_tol {
+                VERIFY_FORCING
+            } else {
+                (base * 0.1f64.powi(((cost.newton - 1) / 6) as i32)).max(1e-10)
             };
             let cg = if has_pinv {
                 w.cg.solve_split(
@@ -683,6 +675,35 @@ impl<'a> ConvexSplitting<'a> {
             cause,
         }
     }
+}
+
+/// Whether f_vex'' (`d`) spans decades, so that the preconditioner takes Jacobi rows (only
+/// where the solver has K⁺), and its constant d̄ on a ladder: the V-weighted mean of f_vex'', or
+/// with Jacobi rows the geometric mean of the smallest f_vex'' and that plus the operator's
+/// κ'|λ|max (≈ 4κ'), for the interfaces.
+fn preconditioner_constant(
+    d: &[f64],
+    v: &[f64],
+    total_volume: f64,
+    kappa: f64,
+    has_pinv: bool,
+) -> (bool, f64) {
+    let (mut dm, mut dmin, mut dmax) = (0.0, f64::INFINITY, 0.0f64);
+    for i in 0..d.len() {
+        dm += v[i] * d[i];
+        dmin = dmin.min(d[i]);
+        dmax = dmax.max(d[i]);
+    }
+    let spread = has_pinv && dmax > JACOBI_SPREAD * dmin;
+    let dbar = if spread {
+        (dmin * (dmin + 4.0 * kappa)).sqrt()
+    } else {
+        dm / total_volume
+    };
+    (
+        spread,
+        2f64.powf((dbar.log2() * DBAR_LADDER).round() / DBAR_LADDER),
+    )
 }
 
 /// 1/(1 + e^(−z)), with z limited so that the result stays strictly inside (0, 1) in floating
