@@ -15,56 +15,60 @@ use sphch::scene::Scene;
 /// and (−L)⁺ x as the mean-free y with −L y = x.
 #[test]
 fn fft_fused_images_equal_the_operator_products() {
-    let s = scene(&["domain.particles=[40,30]"]);
-    let n = s.len();
-    let x: Vec<f64> = (0..n)
-        .map(|i| 0.1 * (((i * 7919) % 1013) as f64 / 1013.0 - 0.5))
-        .collect();
-    let mean = x.iter().sum::<f64>() / n as f64;
-    let x: Vec<f64> = x.iter().map(|v| v - mean).collect();
-    let mut fft = FftSolver::new(&s.laplacian, &s.stencil, [40, 30], 1.0);
-    let mut direct = Direct::new(&s.laplacian.matrix).unwrap();
-    let (a, b) = (0.3, 0.7);
-    fft.prepare(a, b).unwrap();
-    direct.prepare(a, b).unwrap();
-    let max_diff = |u: &[f64], v: &[f64]| {
-        u.iter()
-            .zip(v)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max)
-    };
-    let mut kx = vec![0.0; n];
-    s.laplacian.apply_csr(&x, &mut kx);
-    kx.iter_mut().for_each(|v| *v = -*v);
-    let (mut jx, mut jkx) = (vec![0.0; n], vec![0.0; n]);
-    direct.solve(&x, &mut jx).unwrap();
-    direct.solve(&kx, &mut jkx).unwrap();
-    let (mut y1, mut y2) = (vec![0.0; n], vec![0.0; n]);
-    assert!(fft.apply_pair(
-        &x,
-        (Multiplier::SolveMinusLaplacian, &mut y1),
-        Some((Multiplier::Solve, &mut y2))
-    ));
-    assert!(max_diff(&y1, &jkx) < 1e-11, "J⁻¹K: {}", max_diff(&y1, &jkx));
-    assert!(max_diff(&y2, &jx) < 1e-11, "J⁻¹: {}", max_diff(&y2, &jx));
-    assert!(fft.apply_pair(
-        &x,
-        (Multiplier::PseudoInverse, &mut y1),
-        Some((Multiplier::MinusLaplacian, &mut y2))
-    ));
-    assert!(max_diff(&y2, &kx) < 1e-12, "K: {}", max_diff(&y2, &kx));
-    let mut back = vec![0.0; n];
-    s.laplacian.apply_csr(&y1, &mut back);
-    back.iter_mut().for_each(|v| *v = -*v);
-    assert!(max_diff(&back, &x) < 1e-11, "K K⁺: {}", max_diff(&back, &x));
-    assert!(y1.iter().sum::<f64>().abs() < 1e-10, "K⁺x is mean-free");
-    let mut single = vec![0.0; n];
-    assert!(fft.apply_pair(&x, (Multiplier::MinusLaplacian, &mut single), None));
-    assert!(
-        max_diff(&single, &kx) < 1e-12,
-        "K alone: {}",
-        max_diff(&single, &kx)
-    );
+    // An odd nx too: the real transform along x keeps kx = 0..=nx/2.
+    for (nx, ny) in [(40, 30), (33, 27)] {
+        let particles = format!("domain.particles=[{nx},{ny}]");
+        let s = scene(&[particles.as_str()]);
+        let n = s.len();
+        let x: Vec<f64> = (0..n)
+            .map(|i| 0.1 * (((i * 7919) % 1013) as f64 / 1013.0 - 0.5))
+            .collect();
+        let mean = x.iter().sum::<f64>() / n as f64;
+        let x: Vec<f64> = x.iter().map(|v| v - mean).collect();
+        let mut fft = FftSolver::new(&s.laplacian, &s.stencil, [nx, ny], 1.0);
+        let mut direct = Direct::new(&s.laplacian.matrix).unwrap();
+        let (a, b) = (0.3, 0.7);
+        fft.prepare(a, b).unwrap();
+        direct.prepare(a, b).unwrap();
+        let max_diff = |u: &[f64], v: &[f64]| {
+            u.iter()
+                .zip(v)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max)
+        };
+        let mut kx = vec![0.0; n];
+        s.laplacian.apply_csr(&x, &mut kx);
+        kx.iter_mut().for_each(|v| *v = -*v);
+        let (mut jx, mut jkx) = (vec![0.0; n], vec![0.0; n]);
+        direct.solve(&x, &mut jx).unwrap();
+        direct.solve(&kx, &mut jkx).unwrap();
+        let (mut y1, mut y2) = (vec![0.0; n], vec![0.0; n]);
+        assert!(fft.apply_pair(
+            &x,
+            (Multiplier::SolveMinusLaplacian, &mut y1),
+            Some((Multiplier::Solve, &mut y2))
+        ));
+        assert!(max_diff(&y1, &jkx) < 1e-11, "J⁻¹K: {}", max_diff(&y1, &jkx));
+        assert!(max_diff(&y2, &jx) < 1e-11, "J⁻¹: {}", max_diff(&y2, &jx));
+        assert!(fft.apply_pair(
+            &x,
+            (Multiplier::PseudoInverse, &mut y1),
+            Some((Multiplier::MinusLaplacian, &mut y2))
+        ));
+        assert!(max_diff(&y2, &kx) < 1e-12, "K: {}", max_diff(&y2, &kx));
+        let mut back = vec![0.0; n];
+        s.laplacian.apply_csr(&y1, &mut back);
+        back.iter_mut().for_each(|v| *v = -*v);
+        assert!(max_diff(&back, &x) < 1e-11, "K K⁺: {}", max_diff(&back, &x));
+        assert!(y1.iter().sum::<f64>().abs() < 1e-10, "K⁺x is mean-free");
+        let mut single = vec![0.0; n];
+        assert!(fft.apply_pair(&x, (Multiplier::MinusLaplacian, &mut single), None));
+        assert!(
+            max_diff(&single, &kx) < 1e-12,
+            "K alone: {}",
+            max_diff(&single, &kx)
+        );
+    }
 }
 
 #[test]

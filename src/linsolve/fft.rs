@@ -1,8 +1,13 @@
 //! Exact solver for a fully periodic uniform 2D lattice: there the Laplacian is circulant, so
 //! `I − a L + b L²` is diagonal in Fourier space with eigenvalues `1 − a λ(k) + b λ(k)²`.
+//!
+//! Fields are real, so their spectra are Hermitian: only kx = 0..=nx/2 is kept (a real-to-complex
+//! transform along x, then complex transforms along y of those nx/2 + 1 columns), about half the
+//! work of the full complex transform.
 
 use super::{Audit, LinearSolver, Multiplier, SolveStats};
 use crate::operators::{Laplacian, Stencil};
+use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 use rustfft::num_complex::Complex64;
 use rustfft::{Fft, FftPlanner};
 use std::f64::consts::PI;
@@ -11,19 +16,26 @@ use std::sync::Arc;
 pub struct FftSolver<'a> {
     nx: usize,
     ny: usize,
-    /// λ(k) in the transposed spectral layout (index ix·ny + iy).
+    /// nx/2 + 1: the kx kept of a real field's spectrum.
+    half: usize,
+    /// λ(k) in the transposed spectral layout (index ix·ny + iy, ix < `half`).
     lambda: Vec<f64>,
     /// 1 / (1 − a λ + b λ²), same layout.
     inverse: Vec<f64>,
     /// |λ| at or below which a mode counts as the null space of L.
     pinv_floor: f64,
     coefficients: (f64, f64),
-    fwd_x: Arc<dyn Fft<f64>>,
-    inv_x: Arc<dyn Fft<f64>>,
+    fwd_x: Arc<dyn RealToComplex<f64>>,
+    inv_x: Arc<dyn ComplexToReal<f64>>,
     fwd_y: Arc<dyn Fft<f64>>,
     inv_y: Arc<dyn Fft<f64>>,
+    /// One row of real values (the real transforms use their input as scratch).
+    row: Vec<f64>,
+    /// Rows of half spectra (ny × half).
     buf: Vec<Complex64>,
+    /// The spectrum, transposed (half × ny), and a second one for `apply_pair`.
     tbuf: Vec<Complex64>,
+    tbuf2: Vec<Complex64>,
     scratch: Vec<Complex64>,
     /// Residual checks through the operator, on a sample of the prepared systems.
     laplacian: &'a Laplacian,
@@ -40,27 +52,31 @@ impl<'a> FftSolver<'a> {
         spacing: f64,
     ) -> Self {
         let [nx, ny] = counts;
+        let half = nx / 2 + 1;
+        let mut real = RealFftPlanner::new();
+        let (fwd_x, inv_x) = (real.plan_fft_forward(nx), real.plan_fft_inverse(nx));
         let mut planner = FftPlanner::new();
-        let (fwd_x, inv_x) = (planner.plan_fft_forward(nx), planner.plan_fft_inverse(nx));
         let (fwd_y, inv_y) = (planner.plan_fft_forward(ny), planner.plan_fft_inverse(ny));
-        let mut lambda = vec![0.0; nx * ny];
-        for ix in 0..nx {
+        let mut lambda = vec![0.0; half * ny];
+        for ix in 0..half {
             for iy in 0..ny {
                 let kx = 2.0 * PI * ix as f64 / (nx as f64 * spacing);
                 let ky = 2.0 * PI * iy as f64 / (ny as f64 * spacing);
                 lambda[ix * ny + iy] = stencil.symbol([kx, ky, 0.0]);
             }
         }
-        let scratch_len = [&fwd_x, &inv_x, &fwd_y, &inv_y]
-            .iter()
-            .map(|f| f.get_inplace_scratch_len())
+        let scratch_len = [fwd_x.get_scratch_len(), inv_x.get_scratch_len()]
+            .into_iter()
+            .chain([&fwd_y, &inv_y].map(|f| f.get_inplace_scratch_len()))
             .max()
             .unwrap_or(0);
         let n = nx * ny;
+        let spectrum = || vec![Complex64::default(); half * ny];
         FftSolver {
             nx,
             ny,
-            inverse: vec![1.0; n],
+            half,
+            inverse: vec![1.0; half * ny],
             pinv_floor: 1e-12 * lambda.iter().fold(0.0f64, |m, l| m.max(l.abs())),
             lambda,
             coefficients: (0.0, 0.0),
@@ -68,8 +84,10 @@ impl<'a> FftSolver<'a> {
             inv_x,
             fwd_y,
             inv_y,
-            buf: vec![Complex64::default(); n],
-            tbuf: vec![Complex64::default(); n],
+            row: vec![0.0; nx],
+            buf: spectrum(),
+            tbuf: spectrum(),
+            tbuf2: spectrum(),
             scratch: vec![Complex64::default(); scratch_len],
             laplacian,
             audit: Audit::default(),
@@ -110,8 +128,7 @@ impl LinearSolver for FftSolver<'_> {
         true
     }
 
-    /// Both images from one forward and one inverse transform: the two multipliers are real
-    /// and even in k, so each image is real, and they travel as the real and imaginary parts.
+    /// Both images from one forward transform and one inverse each.
     fn apply_pair(
         &mut self,
         x: &[f64],
@@ -120,13 +137,19 @@ impl LinearSolver for FftSolver<'_> {
     ) -> bool {
         self.forward(x);
         let scale = 1.0 / (self.nx * self.ny) as f64;
-        let m2 = second.as_ref().map(|s| s.0);
-        for j in 0..self.tbuf.len() {
-            let a = self.multiplier(m1, j, scale);
-            let b = m2.map_or(0.0, |m| self.multiplier(m, j, scale));
-            self.tbuf[j] *= Complex64::new(a, b);
+        if let Some((m2, y2)) = second {
+            for j in 0..self.tbuf.len() {
+                self.tbuf2[j] = self.tbuf[j] * self.multiplier(m2, j, scale);
+            }
+            std::mem::swap(&mut self.tbuf, &mut self.tbuf2);
+            self.inverse_into(y2);
+            std::mem::swap(&mut self.tbuf, &mut self.tbuf2);
         }
-        self.inverse_into(y1, second.map(|s| s.1));
+        for j in 0..self.tbuf.len() {
+            let m = self.multiplier(m1, j, scale);
+            self.tbuf[j] *= m;
+        }
+        self.inverse_into(y1);
         true
     }
 
@@ -150,37 +173,42 @@ impl FftSolver<'_> {
                 *v *= inv * scale;
             }
         }
-        self.inverse_into(x, None);
+        self.inverse_into(x);
     }
 
-    /// The spectrum of a real `rhs` into `tbuf` (transposed layout), unnormalised.
+    /// The half spectrum of a real `rhs` into `tbuf` (transposed layout), unnormalised.
     fn forward(&mut self, rhs: &[f64]) {
-        let (nx, ny) = (self.nx, self.ny);
-        for (b, &r) in self.buf.iter_mut().zip(rhs) {
-            *b = Complex64::new(r, 0.0);
+        let (nx, ny, half) = (self.nx, self.ny, self.half);
+        for (r, out) in rhs.chunks_exact(nx).zip(self.buf.chunks_exact_mut(half)) {
+            self.row.copy_from_slice(r);
+            self.fwd_x
+                .process_with_scratch(&mut self.row, out, &mut self.scratch)
+                .expect("FFT buffers sized at construction");
         }
-        self.fwd_x
-            .process_with_scratch(&mut self.buf, &mut self.scratch);
-        Self::transpose(&self.buf, &mut self.tbuf, ny, nx);
+        Self::transpose(&self.buf, &mut self.tbuf, ny, half);
         self.fwd_y
             .process_with_scratch(&mut self.tbuf, &mut self.scratch);
     }
 
-    /// The inverse transform of `tbuf`: its real part into `re`, its imaginary part into `im`.
-    fn inverse_into(&mut self, re: &mut [f64], im: Option<&mut [f64]>) {
-        let (nx, ny) = (self.nx, self.ny);
+    /// The real field whose half spectrum is `tbuf` (destroyed) into `out`.
+    fn inverse_into(&mut self, out: &mut [f64]) {
+        let (nx, ny, half) = (self.nx, self.ny, self.half);
         self.inv_y
             .process_with_scratch(&mut self.tbuf, &mut self.scratch);
-        Self::transpose(&self.tbuf, &mut self.buf, nx, ny);
-        self.inv_x
-            .process_with_scratch(&mut self.buf, &mut self.scratch);
-        for (xi, b) in re.iter_mut().zip(&self.buf) {
-            *xi = b.re;
-        }
-        if let Some(im) = im {
-            for (xi, b) in im.iter_mut().zip(&self.buf) {
-                *xi = b.im;
+        Self::transpose(&self.tbuf, &mut self.buf, half, ny);
+        for (spectrum, o) in self
+            .buf
+            .chunks_exact_mut(half)
+            .zip(out.chunks_exact_mut(nx))
+        {
+            // kx = 0 (and nx/2) of a real row are real; drop the round-off the y pass left there.
+            spectrum[0].im = 0.0;
+            if nx % 2 == 0 {
+                spectrum[half - 1].im = 0.0;
             }
+            self.inv_x
+                .process_with_scratch(spectrum, o, &mut self.scratch)
+                .expect("FFT buffers sized at construction");
         }
     }
 
