@@ -111,7 +111,9 @@ fn main() -> ExitCode {
             eprintln!("sphch: warning: cannot handle SIGINT/SIGTERM ({e}); an interrupted run will not write a checkpoint");
         }
     }
-    let result = match cli.command {
+    // On a worker of rayon's pool, so that the parallel loops of a step start from inside it
+    // (a loop started from outside the pool hands its work over and waits to be woken).
+    let result = rayon::scope(move |_| match cli.command {
         Command::Run {
             config,
             out,
@@ -177,7 +179,7 @@ fn main() -> ExitCode {
             }
         }),
         Command::Bench { quick } => commands::bench::run(quick).map(|r| print!("{r}")),
-    };
+    });
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e @ sphch::error::Error::Interrupted { .. }) => {
