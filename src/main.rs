@@ -4,7 +4,7 @@ mod cli;
 
 use clap::{Parser, Subcommand};
 use cli::progress::Progress;
-use sphch::{commands, config, run, scene::Scene};
+use sphch::{commands, config, run};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -52,6 +52,16 @@ enum Command {
     /// Report what a scene needs and whether it is well posed, without running it.
     Check {
         config: Option<PathBuf>,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// The ternary phase diagram of a scene (model.free_energy = "flory_huggins_ternary"):
+    /// DIR/binodal.csv (tie-line ends), DIR/spinodal.csv and DIR/phase-diagram.png.
+    PhaseDiagram {
+        config: PathBuf,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
@@ -133,9 +143,15 @@ fn main() -> ExitCode {
                 .map(|s| finished(&mut progress, &s, quiet))
         }
         Command::Check { config, set } => load(config.as_deref(), &set)
-            .and_then(Scene::build)
-            .and_then(|s| commands::check::report(&s))
+            .and_then(commands::check::check)
             .map(|r| print!("{r}")),
+        Command::PhaseDiagram { config, out, set } => load(Some(&config), &set)
+            .and_then(|cfg| commands::phase_diagram::phase_diagram(&cfg, &out))
+            .map(|files| {
+                for f in files {
+                    println!("{}", f.display());
+                }
+            }),
         Command::Accuracy {
             out,
             quick,

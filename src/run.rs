@@ -132,7 +132,8 @@ fn config_text(cfg: &SceneConfig) -> Result<String> {
     Ok(text)
 }
 
-/// Run a scene to its end. Bad input is refused before anything is written.
+/// Run a scene to its end. Bad input is refused before anything is written; so is a ternary
+/// scene, whose time stepping is not built yet.
 pub fn run(cfg: SceneConfig, opts: &RunOptions, monitor: &mut dyn Monitor) -> Result<RunSummary> {
     let wall = Instant::now();
     let scene = Scene::build(cfg)?;
@@ -198,6 +199,9 @@ pub fn resume(dir: &Path, opts: &ResumeOptions, monitor: &mut dyn Monitor) -> Re
     let rundir = RunDir::open(dir)?;
     let config_path = rundir.config_path();
     let mut cfg = rundir.config().clone();
+    if cfg.model.is_ternary() {
+        return Err(crate::scene::ternary_stepping_not_built());
+    }
     let ck = checkpoint::read(dir)?;
     let rewrite_config = match opts.t_end {
         Some(t) => {

@@ -39,8 +39,23 @@ pub fn kernel(cfg: &SceneConfig) -> QuinticSpline {
     QuinticSpline::with_support(support, cfg.dim())
 }
 
+/// The refusal of a ternary scene by everything that would step it: the two-field time stepping
+/// is issue #11, item 3.
+pub fn ternary_stepping_not_built() -> crate::error::Error {
+    bad_input!(
+        "key `model.free_energy` = \"flory_huggins_ternary\": the ternary time stepping is not built yet (issue #11, item 3), so this scene cannot be run; `sphch check` and `sphch phase-diagram` work on it"
+    )
+}
+
 impl Scene {
+    /// The particles, operators and model of a binary scene; a ternary one is refused (see
+    /// [`ternary_stepping_not_built`]).
     pub fn build(config: SceneConfig) -> Result<Scene> {
+        let ModelConfig::Binary(model) = &config.model else {
+            return Err(ternary_stepping_not_built());
+        };
+        let (free_energy, kappa, mobility_law) =
+            (model.free_energy.boxed(), model.kappa, model.mobility);
         let lattice = config.domain.lattice();
         let kernel = kernel(&config);
         let positions = lattice.positions();
@@ -60,9 +75,6 @@ impl Scene {
         let periodic_x = (lattice.dim() == 2 && lattice.is_periodic(0))
             .then_some([lattice.counts[0], lattice.counts[1]]);
         let laplacian = Laplacian::new(matrix, periodic_x);
-        let ModelConfig::Binary(model) = &config.model;
-        let (free_energy, kappa, mobility_law) =
-            (model.free_energy.boxed(), model.kappa, model.mobility);
         if !mobility_law.is_constant() && matches!(config.time.scheme, Scheme::ConvexSplitting(_)) {
             return Err(bad_input!(
                 "key `model.mobility` = {{ kind = \"degenerate\", ... }} with `time.scheme` = \"convex_splitting\": that scheme takes a constant mobility only; use a constant `model.mobility`, or `time.scheme` = \"semi_implicit\" or \"explicit\""
@@ -121,6 +133,9 @@ impl Scene {
             InitialConfig::File(f) => {
                 read_field_csv(&f.path, &self.lattice, self.free_energy.is_logarithmic())?
             }
+            InitialConfig::TernaryUniformNoise(_) | InitialConfig::TernaryLayers(_) => {
+                return Err(ternary_stepping_not_built())
+            }
         })
     }
 }
@@ -128,26 +143,66 @@ impl Scene {
 /// A field from a CSV with header `x,y,c`, one row per particle in any order, matched to the
 /// lattice by position within 1e-6 spacing.
 pub fn read_field_csv(path: &Path, lattice: &Lattice, log: bool) -> Result<Vec<f64>> {
+    let check = |v: &[f64]| {
+        (log && !(v[0] > 0.0 && v[0] < 1.0)).then(|| {
+            format!(
+                "c = {} lies outside (0, 1), where the logarithmic free energy is defined",
+                v[0]
+            )
+        })
+    };
+    let mut fields = read_fields_csv(path, lattice, &["c"], &check)?;
+    Ok(fields.remove(0))
+}
+
+/// The ternary fields (φ_P, φ_N) from a CSV with header `x,y,phi_p,phi_n`, each row strictly
+/// inside the simplex, matched to the lattice as [`read_field_csv`] does.
+pub fn read_ternary_csv(path: &Path, lattice: &Lattice) -> Result<[Vec<f64>; 2]> {
+    let check = |v: &[f64]| {
+        let s = 1.0 - v[0] - v[1];
+        (!(v[0] > 0.0 && v[1] > 0.0 && s > 0.0)).then(|| {
+            format!(
+                "phi_p = {}, phi_n = {} (phi_s = {s}) lie outside the simplex (each fraction must be > 0), where the logarithmic free energy is defined",
+                v[0], v[1]
+            )
+        })
+    };
+    let mut fields = read_fields_csv(path, lattice, &["phi_p", "phi_n"], &check)?;
+    let n = fields.remove(1);
+    Ok([fields.remove(0), n])
+}
+
+/// Fields from a CSV with header `x,y,` and `columns`, one row per particle in any order,
+/// matched to the lattice by position within 1e-6 spacing. `check` refuses a row's values with
+/// a reason.
+fn read_fields_csv(
+    path: &Path,
+    lattice: &Lattice,
+    columns: &[&str],
+    check: &dyn Fn(&[f64]) -> Option<String>,
+) -> Result<Vec<Vec<f64>>> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| bad_input!("key `initial.path`: cannot read {}: {e}", path.display()))?;
     let name = path.display();
+    let expected = format!("x,y,{}", columns.join(","));
+    let width = 2 + columns.len();
     let mut lines = text.lines().enumerate();
     let header: Vec<String> = match lines.next() {
         Some((_, h)) => h.split(',').map(|s| s.trim().to_string()).collect(),
         None => {
             return Err(bad_input!(
-                "{name}: empty file; expected a header line `x,y,c`"
+                "{name}: empty file; expected a header line `{expected}`"
             ))
         }
     };
-    if header != ["x", "y", "c"] {
+    if header.join(",") != expected {
         return Err(bad_input!(
-            "{name}, line 1: header is `{}`; expected `x,y,c`",
+            "{name}, line 1: header is `{}`; expected `{expected}`",
             header.join(",")
         ));
     }
     let dim = lattice.dim();
-    let mut field = vec![f64::NAN; lattice.len()];
+    let mut fields = vec![vec![f64::NAN; lattice.len()]; columns.len()];
     let mut seen = vec![0usize; lattice.len()];
     for (k, line) in lines {
         let no = k + 1;
@@ -155,13 +210,13 @@ pub fn read_field_csv(path: &Path, lattice: &Lattice, log: bool) -> Result<Vec<f
             continue;
         }
         let cols: Vec<&str> = line.split(',').map(str::trim).collect();
-        if cols.len() != 3 {
+        if cols.len() != width {
             return Err(bad_input!(
-                "{name}, line {no}: {} columns; expected 3 (x,y,c)",
+                "{name}, line {no}: {} columns; expected {width} ({expected})",
                 cols.len()
             ));
         }
-        let mut v = [0.0; 3];
+        let mut v = vec![0.0; width];
         for (a, s) in cols.iter().enumerate() {
             v[a] = s
                 .parse::<f64>()
@@ -172,8 +227,8 @@ pub fn read_field_csv(path: &Path, lattice: &Lattice, log: bool) -> Result<Vec<f
                 ));
             }
         }
-        if log && !(v[2] > 0.0 && v[2] < 1.0) {
-            return Err(bad_input!("{name}, line {no}: c = {} lies outside (0, 1), where the logarithmic free energy is defined", v[2]));
+        if let Some(why) = check(&v[2..]) {
+            return Err(bad_input!("{name}, line {no}: {why}"));
         }
         let mut flat = 0usize;
         let mut stride = 1usize;
@@ -200,7 +255,9 @@ pub fn read_field_csv(path: &Path, lattice: &Lattice, log: bool) -> Result<Vec<f
             ));
         }
         seen[flat] = no;
-        field[flat] = v[2];
+        for (f, &x) in fields.iter_mut().zip(&v[2..]) {
+            f[flat] = x;
+        }
     }
     let missing = seen.iter().filter(|&&s| s == 0).count();
     if missing > 0 {
@@ -213,5 +270,5 @@ pub fn read_field_csv(path: &Path, lattice: &Lattice, log: bool) -> Result<Vec<f
             p[1]
         ));
     }
-    Ok(field)
+    Ok(fields)
 }

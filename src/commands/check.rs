@@ -1,12 +1,24 @@
 //! `sphch check`: what a scene needs and whether it is well posed, without running it.
 
+use crate::config::{SceneConfig, TernaryMobility};
 use crate::error::Result;
-use crate::model::PhaseDiagram;
+use crate::model::ternary_phase_diagram::{self, FamilyEnd, OnePhase, TernaryPhaseDiagram};
+use crate::model::{Composition, PhaseDiagram};
 use crate::operators::memory_estimate;
 use crate::scene::Scene;
 use crate::stability::{explicit_limit_from, lambda_min, linear_stability, max_curvature};
 use std::f64::consts::PI;
 use std::fmt::Write;
+
+/// `sphch check` on any scene: a binary one is built and reported by [`report`], a ternary one
+/// (which cannot be built yet) by [`ternary_report`].
+pub fn check(cfg: SceneConfig) -> Result<String> {
+    if cfg.model.is_ternary() {
+        ternary_report(&cfg)
+    } else {
+        report(&Scene::build(cfg)?)
+    }
+}
 
 /// The report of `sphch check`.
 pub fn report(scene: &Scene) -> Result<String> {
@@ -71,7 +83,9 @@ pub fn report(scene: &Scene) -> Result<String> {
     } else {
         let _ = writeln!(s, "phase diagram: f0 is convex, a single phase");
     }
-    let crate::config::ModelConfig::Binary(model) = &cfg.model;
+    let crate::config::ModelConfig::Binary(model) = &cfg.model else {
+        return Err(crate::scene::ternary_stepping_not_built());
+    };
     let auto = crate::integrate::auto::AutoChoice::of(fe, &model.mobility);
     let _ = writeln!(
         s,
@@ -168,4 +182,211 @@ fn scheme_name(s: &crate::config::Scheme) -> &'static str {
 fn nnz_squared_estimate(scene: &Scene) -> usize {
     let r = 2.0 * scene.kernel.support_radius() / scene.lattice.spacing;
     (scene.len() as f64 * (PI * r * r)) as usize
+}
+
+/// A fraction to 6 decimals, or in exponent form below 1e-3.
+fn frac(x: f64) -> String {
+    if x.abs() < 1e-3 && x != 0.0 {
+        format!("{x:.4e}")
+    } else {
+        format!("{x:.6}")
+    }
+}
+
+fn composition(c: &Composition) -> String {
+    format!(
+        "(φ_P, φ_N) = ({}, {}), φ_S = {}",
+        frac(c.p),
+        frac(c.n),
+        frac(c.s)
+    )
+}
+
+fn matrix(m: [[f64; 2]; 2]) -> String {
+    format!(
+        "[[{:.6}, {:.6}], [{:.6}, {:.6}]]",
+        m[0][0], m[0][1], m[1][0], m[1][1]
+    )
+}
+
+/// The report of `sphch check` on a ternary scene: the model, the phase diagram, and at each
+/// initial composition the spinodal test (eigenvalues of the Hessian) and the tie-line.
+pub fn ternary_report(cfg: &SceneConfig) -> Result<String> {
+    let model = super::phase_diagram::ternary_model(cfg, "the ternary report")?;
+    let fe = &model.free_energy;
+    let compositions = super::phase_diagram::initial_compositions(cfg)?;
+    let d = &cfg.domain;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "scene {}: {} particles ({:?}), spacing {}, boundaries {:?}",
+        cfg.name,
+        d.particle_count(),
+        d.particles,
+        d.spacing,
+        d.boundary
+    );
+    let support = cfg.kernel.support_in_spacings();
+    let _ = writeln!(
+        s,
+        "kernel: quintic spline, support {support} (h = {:.4}) spacings",
+        support / 3.0
+    );
+    let _ = writeln!(
+        s,
+        "model: ternary Flory–Huggins, polymer P, solvent S, non-solvent N; N_P = {}, N_S = {}, N_N = {}; χ_PS = {}, χ_PN = {}, χ_SN = {}; κ_P = {}, κ_N = {} (energies in kBT per site)",
+        fe.n_p, fe.n_s, fe.n_n, fe.chi_ps, fe.chi_pn, fe.chi_sn, model.kappa_p, model.kappa_n
+    );
+    let _ = writeln!(
+        s,
+        "  fields (φ_P, φ_N), φ_S = 1 − φ_P − φ_N; chemical potentials are exchange potentials against the solvent, μ_a = ∂f/∂φ_a − ∂f/∂φ_S"
+    );
+    let a = fe.stabilization();
+    let q = fe.chi_hessian();
+    if a == 0.0 {
+        let _ = writeln!(
+            s,
+            "  χ part: Hessian {} is negative semi-definite (4 χ_PS χ_SN ≥ b², b = χ_PN − χ_PS − χ_SN = {:.6}): concave, the convex splitting needs no A",
+            matrix(q),
+            fe.b()
+        );
+    } else {
+        let _ = writeln!(
+            s,
+            "  χ part: Hessian {} is not negative semi-definite (b = χ_PN − χ_PS − χ_SN = {:.6}, b² = {:.6} vs 4 χ_PS χ_SN = {:.6}): the convex splitting treats A(φ_P² + φ_N²) implicitly, A = {:.6}",
+            matrix(q),
+            fe.b(),
+            fe.b().powi(2),
+            4.0 * fe.chi_ps * fe.chi_sn,
+            a
+        );
+    }
+    match model.mobility {
+        TernaryMobility::Scalar(m) => {
+            let _ = writeln!(s, "mobility: constant M = {m} I");
+        }
+        TernaryMobility::Matrix(m) => {
+            let ev = crate::model::symmetric_eigenvalues(m);
+            let _ = writeln!(
+                s,
+                "mobility: constant M = {} (eigenvalues {:.6}, {:.6})",
+                matrix(m),
+                ev[0],
+                ev[1]
+            );
+        }
+        TernaryMobility::Composition { m_p, m_n } => {
+            let at: Vec<String> = compositions
+                .iter()
+                .map(|(label, phi)| {
+                    format!(
+                        "{label}: {}",
+                        matrix(model.mobility.at(&Composition::from_pn(*phi)))
+                    )
+                })
+                .collect();
+            let _ = writeln!(
+                s,
+                "mobility: composition-dependent, m_P = {m_p}, m_S = m_N = {m_n}: M_ab = m_a φ_a δ_ab − m_a φ_a m_b φ_b / Σ_k m_k φ_k; {}",
+                at.join("; ")
+            );
+        }
+    }
+    let pd = TernaryPhaseDiagram::of(fe);
+    if pd.families.is_empty() {
+        let _ = writeln!(
+            s,
+            "phase diagram: no unstable composition on a 200-division grid: f is convex, one phase everywhere"
+        );
+    }
+    for (k, f) in pd.families.iter().enumerate() {
+        // The tie-line at end 0 is the family's first, at end 1 its last.
+        let end = |e: usize| match f.ends[e] {
+            FamilyEnd::Critical(c) => format!(
+                "a critical point near (φ_P, φ_N) = ({}, {})",
+                frac(c[0]),
+                frac(c[1])
+            ),
+            FamilyEnd::Edge(i) => {
+                let edge = ["S–N", "P–N", "P–S"][i];
+                let tl = if e == 0 {
+                    f.tie_lines.first()
+                } else {
+                    f.tie_lines.last()
+                };
+                match tl {
+                    Some(t) => format!(
+                        "the {edge} edge (binary coexistence {} / {})",
+                        composition(&t.alpha),
+                        composition(&t.beta)
+                    ),
+                    None => format!("the {edge} edge"),
+                }
+            }
+            FamilyEnd::Stopped => "a point where the continuation stopped".to_string(),
+        };
+        let _ = writeln!(
+            s,
+            "phase diagram: two-phase region {}: {} tie-lines from {} to {}",
+            k + 1,
+            f.tie_lines.len(),
+            end(0),
+            end(1)
+        );
+    }
+    for (label, phi) in &compositions {
+        let c = Composition::from_pn(*phi);
+        let st = ternary_phase_diagram::stability(fe, *phi);
+        let verdict = if st.unstable() {
+            "UNSTABLE: inside the spinodal, it decomposes spontaneously"
+        } else {
+            "locally stable: outside the spinodal"
+        };
+        let _ = writeln!(
+            s,
+            "{label} composition {}: Hessian eigenvalues {:.6}, {:.6} (det H = {:.6}): {verdict}",
+            composition(&c),
+            st.eigenvalues[0],
+            st.eigenvalues[1],
+            st.det
+        );
+        match ternary_phase_diagram::tie_line_through(fe, *phi) {
+            Ok(tl) => {
+                let w = tl.lever(*phi);
+                let _ = writeln!(
+                    s,
+                    "  tie-line through it: α {} and β {}; lever rule: {:.6} of the volume in α, {:.6} in β{}",
+                    composition(&tl.alpha),
+                    composition(&tl.beta),
+                    w[0],
+                    w[1],
+                    if st.unstable() {
+                        ""
+                    } else {
+                        " (metastable: inside the binodal, it separates only by nucleation)"
+                    }
+                );
+            }
+            Err(OnePhase::Stable) => {
+                let _ = writeln!(
+                    s,
+                    "  single phase: on the lower convex envelope of f, no tie-line passes through it"
+                );
+            }
+            Err(OnePhase::Unresolved) => {
+                let _ = writeln!(
+                    s,
+                    "  under the convex envelope, but no two-phase tangent plane below f was found (a three-phase region?)"
+                );
+            }
+            Err(OnePhase::Outside) => {
+                let _ = writeln!(s, "  outside the simplex");
+            }
+        }
+    }
+    let _ = writeln!(
+        s,
+        "time stepping: not built yet for the ternary model (issue #11, item 3): `sphch run` refuses this scene; `sphch phase-diagram` draws its diagram"
+    );
+    Ok(s)
 }

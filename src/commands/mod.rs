@@ -7,3 +7,4 @@ pub mod bench;
 pub mod check;
 pub mod compare;
 pub mod figures;
+pub mod phase_diagram;

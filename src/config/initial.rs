@@ -15,8 +15,55 @@ pub enum InitialConfig {
     UniformNoise(UniformNoise),
     /// Horizontal bands from the bottom up (the membrane scene), each uniform plus noise.
     Layers(Layers),
-    /// A CSV with header `x,y,c`, one row per particle, matched by position.
+    /// A CSV with header `x,y,c` (ternary: `x,y,phi_p,phi_n`), one row per particle, matched by
+    /// position.
     File(InitialFile),
+    /// Ternary: `phi = [φ_P, φ_N]` plus independent uniform noise in [−amplitude, amplitude] on
+    /// each of φ_P and φ_N (so φ_S varies by up to 2·amplitude).
+    #[serde(rename = "uniform_noise")]
+    TernaryUniformNoise(TernaryUniformNoise),
+    /// Ternary: horizontal bands, each `phi = [φ_P, φ_N]` plus noise as for `uniform_noise`.
+    #[serde(rename = "layers")]
+    TernaryLayers(TernaryLayers),
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+pub struct TernaryUniformNoise {
+    /// [φ_P, φ_N], strictly inside the simplex.
+    #[serde(deserialize_with = "pair")]
+    pub phi: [f64; 2],
+    pub amplitude: f64,
+    #[serde(default)]
+    pub seed: u64,
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+pub struct TernaryLayers {
+    pub amplitude: f64,
+    #[serde(default)]
+    pub seed: u64,
+    pub layers: Vec<TernaryLayer>,
+}
+
+/// One band of a ternary `initial.layers`, as [`Layer`] with `phi = [φ_P, φ_N]` for `c0`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TernaryLayer {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub y_max: Option<f64>,
+    #[serde(deserialize_with = "pair")]
+    pub phi: [f64; 2],
+}
+
+/// A composition [φ_P, φ_N]: two numbers, with a message that says so.
+fn pair<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<[f64; 2], D::Error> {
+    let v = Vec::<f64>::deserialize(d)?;
+    <[f64; 2]>::try_from(v.as_slice()).map_err(|_| {
+        serde::de::Error::custom(format!(
+            "expected [φ_P, φ_N], two fractions (φ_S = 1 − φ_P − φ_N), not {} numbers",
+            v.len()
+        ))
+    })
 }
 
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
@@ -55,16 +102,26 @@ pub struct InitialFile {
 const TAGS: [&str; 3] = ["uniform_noise", "layers", "file"];
 
 impl InitialConfig {
+    /// `ternary`: the model has two fields, so compositions are `phi = [φ_P, φ_N]`.
     pub(crate) fn from_table(
         table: Table,
         src: &Source,
         notes: &mut Vec<String>,
+        ternary: bool,
     ) -> Result<InitialConfig> {
-        let variants = [
-            Variant::new(TAGS[0], fields_of::<UniformNoise>()),
-            Variant::new(TAGS[1], fields_of::<Layers>()),
-            Variant::new(TAGS[2], fields_of::<InitialFile>()),
-        ];
+        let variants = if ternary {
+            [
+                Variant::new(TAGS[0], fields_of::<TernaryUniformNoise>()),
+                Variant::new(TAGS[1], fields_of::<TernaryLayers>()),
+                Variant::new(TAGS[2], fields_of::<InitialFile>()),
+            ]
+        } else {
+            [
+                Variant::new(TAGS[0], fields_of::<UniformNoise>()),
+                Variant::new(TAGS[1], fields_of::<Layers>()),
+                Variant::new(TAGS[2], fields_of::<InitialFile>()),
+            ]
+        };
         let layout = Layout {
             section: "initial",
             tag: Some("kind"),
@@ -75,11 +132,23 @@ impl InitialConfig {
         let tag = TAGS[sorted.variant];
         let context = format!(" for initial.kind = \"{tag}\"");
         let t = sorted.table;
-        Ok(match sorted.variant {
-            0 => InitialConfig::UniformNoise(de(t, "initial", &context, src)?),
-            1 => InitialConfig::Layers(de(t, "initial", &context, src)?),
+        Ok(match (sorted.variant, ternary) {
+            (0, false) => InitialConfig::UniformNoise(de(t, "initial", &context, src)?),
+            (1, false) => InitialConfig::Layers(de(t, "initial", &context, src)?),
+            (0, true) => InitialConfig::TernaryUniformNoise(de(t, "initial", &context, src)?),
+            (1, true) => InitialConfig::TernaryLayers(de(t, "initial", &context, src)?),
             _ => InitialConfig::File(de(t, "initial", &context, src)?),
         })
+    }
+
+    /// The nominal compositions [φ_P, φ_N] of a ternary start (one, or one per band); `None`
+    /// for a binary start or a file.
+    pub fn ternary_compositions(&self) -> Option<Vec<[f64; 2]>> {
+        match self {
+            InitialConfig::TernaryUniformNoise(u) => Some(vec![u.phi]),
+            InitialConfig::TernaryLayers(l) => Some(l.layers.iter().map(|b| b.phi).collect()),
+            _ => None,
+        }
     }
 
     /// `unit_interval`: the free energy needs c inside (0, 1). `height`: the box's extent along y.
@@ -104,8 +173,86 @@ impl InitialConfig {
             }
             InitialConfig::Layers(l) => l.validate(unit_interval, height),
             InitialConfig::File(_) => Ok(()),
+            InitialConfig::TernaryUniformNoise(u) => {
+                let amp = non_negative(u.amplitude, "initial.amplitude")?;
+                inside_simplex(u.phi, amp, "initial.phi")
+            }
+            InitialConfig::TernaryLayers(l) => {
+                let amp = non_negative(l.amplitude, "initial.amplitude")?;
+                if l.layers.is_empty() {
+                    return Err(bad_input!(
+                        "key `initial.layers` is empty: give bands from the bottom up, e.g. [{{ y_max = 150.0, phi = [0.2, 1e-3] }}, {{ phi = [1e-3, 0.98] }}]"
+                    ));
+                }
+                let tops: Vec<Option<f64>> = l.layers.iter().map(|b| b.y_max).collect();
+                check_bands(&tops, height, |k| {
+                    inside_simplex(l.layers[k].phi, amp, &format!("initial.layers[{k}].phi"))
+                })
+            }
         }
     }
+}
+
+/// A ternary composition [φ_P, φ_N] strictly inside the simplex, with room for the noise:
+/// φ_P − a > 0, φ_N − a > 0, φ_S − 2a > 0 for amplitude a.
+fn inside_simplex(phi: [f64; 2], amp: f64, key: &str) -> Result<()> {
+    for (i, v) in phi.iter().enumerate() {
+        finite(*v, &format!("{key}[{i}]"))?;
+    }
+    let s = 1.0 - phi[0] - phi[1];
+    // φ_S to 12 digits (0.1, not 0.09999999999999998).
+    let shown = (s * 1e12).round() / 1e12;
+    if !(phi[0] - amp > 0.0 && phi[1] - amp > 0.0 && s - 2.0 * amp > 0.0) {
+        let room = if amp > 0.0 {
+            format!(", with room for initial.amplitude = {amp} (φ_P − a > 0, φ_N − a > 0, φ_S − 2a > 0)")
+        } else {
+            String::new()
+        };
+        return Err(bad_input!(
+            "key `{key}` = [{}, {}] (φ_S = 1 − φ_P − φ_N = {shown}): a composition [φ_P, φ_N] must lie strictly inside the simplex, φ_P > 0, φ_N > 0, φ_P + φ_N < 1{room}, where the logarithmic free energy is defined",
+            phi[0],
+            phi[1]
+        ));
+    }
+    Ok(())
+}
+
+/// Bands that tile the height in increasing `y_max` (absent on the last one); `each(k)` checks
+/// band k's composition first.
+fn check_bands(
+    tops: &[Option<f64>],
+    height: f64,
+    each: impl Fn(usize) -> Result<()>,
+) -> Result<()> {
+    let last = tops.len() - 1;
+    let mut below = 0.0;
+    for (k, top) in tops.iter().enumerate() {
+        let key = format!("initial.layers[{k}]");
+        each(k)?;
+        match (*top, k == last) {
+            (Some(y), false) => {
+                let y = finite(y, &format!("{key}.y_max"))?;
+                if !(y > below && y < height) {
+                    return Err(bad_input!(
+                        "key `{key}.y_max` = {y}: must exceed the band below ({below}) and lie below the top of the box ({height})"
+                    ));
+                }
+                below = y;
+            }
+            (None, true) => {}
+            (Some(y), true) => {
+                return Err(bad_input!(
+                    "key `{key}.y_max` = {y}: the last band reaches the top of the box; leave its y_max out"
+                ))
+            }
+            (None, false) => {
+                return Err(bad_input!(
+                    "key `{key}.y_max` is missing: every band but the last needs one"
+                ))
+            }
+        }
+    }
+    Ok(())
 }
 
 impl Layers {
@@ -118,11 +265,10 @@ impl Layers {
                 "key `initial.layers` is empty: give bands from the bottom up, e.g. [{{ y_max = 150.0, c0 = 0.4 }}, {{ c0 = 0.01 }}]"
             ));
         }
-        let last = self.layers.len() - 1;
-        let mut below = 0.0;
-        for (k, layer) in self.layers.iter().enumerate() {
+        let tops: Vec<Option<f64>> = self.layers.iter().map(|l| l.y_max).collect();
+        check_bands(&tops, height, |k| {
             let key = format!("initial.layers[{k}]");
-            let c0 = finite(layer.c0, &format!("{key}.c0"))?;
+            let c0 = finite(self.layers[k].c0, &format!("{key}.c0"))?;
             if unit_interval && !(c0 - amp > 0.0 && c0 + amp < 1.0) {
                 return Err(bad_input!(
                     "key `{key}.c0` = {c0}: c0 ± initial.amplitude = [{}, {}] must lie in (0, 1) for a logarithmic free energy",
@@ -130,30 +276,8 @@ impl Layers {
                     c0 + amp
                 ));
             }
-            match (layer.y_max, k == last) {
-                (Some(y), false) => {
-                    let y = finite(y, &format!("{key}.y_max"))?;
-                    if !(y > below && y < height) {
-                        return Err(bad_input!(
-                            "key `{key}.y_max` = {y}: must exceed the band below ({below}) and lie below the top of the box ({height})"
-                        ));
-                    }
-                    below = y;
-                }
-                (None, true) => {}
-                (Some(y), true) => {
-                    return Err(bad_input!(
-                        "key `{key}.y_max` = {y}: the last band reaches the top of the box; leave its y_max out"
-                    ))
-                }
-                (None, false) => {
-                    return Err(bad_input!(
-                        "key `{key}.y_max` is missing: every band but the last needs one"
-                    ))
-                }
-            }
-        }
-        Ok(())
+            Ok(())
+        })
     }
 
     /// The band at height `y`.
@@ -162,5 +286,15 @@ impl Layers {
             .iter()
             .find(|l| l.y_max.is_none_or(|top| y < top))
             .unwrap_or(&self.layers[self.layers.len() - 1])
+    }
+}
+
+impl TernaryLayers {
+    /// The index of the band at height `y`.
+    pub(crate) fn band_index(&self, y: f64) -> usize {
+        self.layers
+            .iter()
+            .position(|l| l.y_max.is_none_or(|top| y < top))
+            .unwrap_or(self.layers.len() - 1)
     }
 }

@@ -16,9 +16,15 @@ mod solver;
 mod time;
 
 pub use domain::Domain;
-pub use initial::{InitialConfig, InitialFile, Layer, Layers, UniformNoise};
+pub use initial::{
+    InitialConfig, InitialFile, Layer, Layers, TernaryLayer, TernaryLayers, TernaryUniformNoise,
+    UniformNoise,
+};
 pub use kernel::{KernelConfig, KernelKind, KernelWidth};
-pub use model::{BinaryModel, FreeEnergyConfig, Mobility, ModelConfig};
+pub use model::{
+    BinaryModel, FreeEnergyConfig, Mobility, ModelConfig, TernaryMobility, TernaryModel,
+    TERNARY_TAG,
+};
 pub use output::OutputConfig;
 pub use solver::{CgConfig, SolverConfig, SolverKind};
 pub use time::{ExplicitConfig, Scheme, SemiImplicitConfig, StepControl, TimeConfig};
@@ -204,12 +210,13 @@ impl SceneConfig {
             src,
         )?;
         let model = ModelConfig::from_table(section("model")?, src, notes)?;
-        let initial = InitialConfig::from_table(section("initial")?, src, notes)?;
+        let initial =
+            InitialConfig::from_table(section("initial")?, src, notes, model.is_ternary())?;
         let time = TimeConfig::from_table(section("time")?, src, notes)?;
         let solver = SolverConfig::from_table(section("solver")?, src, notes)?;
         // Checked before the phase diagram is searched.
         model.validate()?;
-        let level = default_interface_level(model.free_energy());
+        let level = model.free_energy().map_or(0.5, default_interface_level);
         let output = OutputConfig::from_table(section("output")?, time.t_end, level, src, notes)?;
         let scene = SceneConfig {
             name,
@@ -263,13 +270,20 @@ impl SceneConfig {
                 bytes / 1e9
             ));
         }
-        let unit_interval = self.model.free_energy().is_logarithmic();
+        // (A ternary start is checked against the simplex whatever this says.)
+        let unit_interval = self
+            .model
+            .free_energy()
+            .is_none_or(|fe| fe.is_logarithmic());
         self.initial
             .validate(unit_interval, d.box_length(d.dim() - 1))?;
         self.time.validate()?;
         self.solver.validate()?;
         if matches!(self.time.scheme, Scheme::ConvexSplitting(_))
-            && !self.model.free_energy().has_convex_split()
+            && self
+                .model
+                .free_energy()
+                .is_some_and(|fe| !fe.has_convex_split())
         {
             return Err(bad_input!(
                 "key `time.scheme` = \"convex_splitting\" needs a logarithmic free energy (\"regular_solution\" or \"flory_huggins\"): the double well has no convex singular part to treat implicitly; use \"semi_implicit\""
@@ -308,7 +322,9 @@ mod tests {
         assert!(l.notes.is_empty(), "{:?}", l.notes);
         assert_eq!(l.scene.domain.particles, vec![100, 100]);
         assert_eq!(l.scene.kernel.width, KernelWidth::SupportRadius(3.1));
-        let ModelConfig::Binary(m) = &l.scene.model;
+        let ModelConfig::Binary(m) = &l.scene.model else {
+            panic!("{:?}", l.scene.model)
+        };
         assert_eq!(
             m.free_energy,
             FreeEnergyConfig::RegularSolution(crate::model::RegularSolution {
@@ -531,7 +547,9 @@ mod tests {
         ] {
             let l = loaded(&[set]);
             assert!(l.notes.is_empty(), "{set}: {:?}", l.notes);
-            let ModelConfig::Binary(m) = &l.scene.model;
+            let ModelConfig::Binary(m) = &l.scene.model else {
+                panic!("{set}: {:?}", l.scene.model)
+            };
             assert_eq!(m.mobility, expected, "{set}");
             let toml = l.scene.to_toml().unwrap();
             let again = parse_in(&toml, "recorded", None, &[]).unwrap();
@@ -581,5 +599,123 @@ mod tests {
         for f in files {
             load(Some(&f), &[]).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
         }
+    }
+
+    const TERNARY_SCENE: &str = include_str!("../../configs/ternary-periodic.toml");
+
+    /// The [model] and [initial] sections of a recorded binary run (results/membrane/config.toml)
+    /// come out of the resolved scene byte for byte: the ternary variants leave the binary
+    /// records as they were.
+    #[test]
+    fn binary_model_and_initial_records_are_unchanged() {
+        let toml = parse(MEMBRANE_SCENE, "m", &[]).unwrap().to_toml().unwrap();
+        let recorded = "[model]\nfree_energy = \"regular_solution\"\nomega = 1.0\nkbt = 0.21\nkappa = 2.0\nmobility = 1.0\n\n[initial]\nkind = \"layers\"\namplitude = 0.0005\nseed = 1\n\n[[initial.layers]]\ny_max = 150.0\nc0 = 0.4\n\n[[initial.layers]]\nc0 = 0.01\n\n[time]";
+        assert!(toml.contains(recorded), "{toml}");
+    }
+
+    #[test]
+    fn the_ternary_scene_parses_and_round_trips() {
+        let l = parse_in(TERNARY_SCENE, "t.toml", None, &[]).unwrap();
+        assert!(l.notes.is_empty(), "{:?}", l.notes);
+        let ModelConfig::Ternary(m) = &l.scene.model else {
+            panic!("{:?}", l.scene.model)
+        };
+        assert_eq!(m.free_energy.chi_pn, 1.5);
+        assert_eq!(m.mobility, TernaryMobility::Scalar(1.0));
+        assert_eq!(
+            l.scene.initial,
+            InitialConfig::TernaryUniformNoise(TernaryUniformNoise {
+                phi: [0.2, 0.4],
+                amplitude: 5e-4,
+                seed: 1
+            })
+        );
+        assert!(l.scene.model.free_energy().is_none());
+        let no_mobility = TERNARY_SCENE.replace("mobility = 1.0\n", "");
+        for (text, sets, expected) in [
+            (TERNARY_SCENE, vec![], TernaryMobility::Scalar(1.0)),
+            (
+                TERNARY_SCENE,
+                vec!["model.mobility=[[1.0, 0.5], [0.5, 2.0]]"],
+                TernaryMobility::Matrix([[1.0, 0.5], [0.5, 2.0]]),
+            ),
+            (
+                no_mobility.as_str(),
+                vec!["model.mobility_p=0.1", "model.mobility_n=1"],
+                TernaryMobility::Composition { m_p: 0.1, m_n: 1.0 },
+            ),
+            (
+                TERNARY_SCENE,
+                vec![
+                    "initial.kind=layers",
+                    "initial.layers=[{ y_max = 40.0, phi = [0.2, 1e-3] }, { phi = [1e-3, 0.98] }]",
+                ],
+                TernaryMobility::Scalar(1.0),
+            ),
+        ] {
+            let scene = parse(text, "t", &set(&sets)).unwrap();
+            assert_eq!(
+                scene.model.ternary().unwrap().mobility,
+                expected,
+                "{sets:?}"
+            );
+            let toml = scene.to_toml().unwrap();
+            let again = parse_in(&toml, "recorded", None, &[]).unwrap();
+            assert!(again.notes.is_empty(), "{:?}", again.notes);
+            assert_eq!(again.scene, scene, "{toml}");
+        }
+    }
+
+    #[test]
+    fn the_composition_dependent_mobility_is_symmetric_positive_semi_definite() {
+        let m = TernaryMobility::Composition {
+            m_p: 0.05,
+            m_n: 1.0,
+        };
+        for phi in [[0.2, 0.4], [1e-6, 0.5], [0.9, 0.05], [0.3, 1e-9]] {
+            let c = crate::model::Composition::from_pn(phi);
+            let a = m.at(&c);
+            assert_eq!(a[0][1], a[1][0]);
+            let ev = crate::model::symmetric_eigenvalues(a);
+            assert!(ev[0] >= -1e-15 && ev[1] > 0.0, "{phi:?}: {ev:?}");
+            // The three-component matrix's rows sum to zero: J_S = −J_P − J_N. Its (P, N) block
+            // written out: M_aa = m_a φ_a (1 − m_a φ_a / Σ), M_PN = −m_P φ_P m_N φ_N / Σ.
+            let total = 0.05 * c.p + c.s + c.n;
+            assert!((a[0][0] - 0.05 * c.p * (1.0 - 0.05 * c.p / total)).abs() < 1e-15);
+            assert!((a[0][1] + 0.05 * c.p * c.n / total).abs() < 1e-15);
+        }
+        // A slow polymer: M_PP ≈ m_P φ_P, within the 1.2 % that m_P φ_P / Σ takes off.
+        let a = m.at(&crate::model::Composition::from_pn([0.2, 0.4]));
+        assert!((a[0][0] - 0.05 * 0.2).abs() < 0.015 * 0.01, "{a:?}");
+    }
+
+    #[test]
+    fn bad_ternary_values_name_their_key() {
+        let e = |o: &[&str]| match parse(TERNARY_SCENE, "t", &set(o)) {
+            Err(Error::BadInput(m)) => m,
+            other => panic!("expected bad input for {o:?}, got {other:?}"),
+        };
+        assert!(e(&["initial.phi=[0.6, 0.4]"]).contains("initial.phi"));
+        assert!(e(&["initial.phi=[0.2]"]).contains("two fractions"));
+        assert!(e(&["model.n_s=0"]).contains("model.n_s"));
+        assert!(e(&["model.kappa_n=-1"]).contains("model.kappa_n"));
+        assert!(e(&["model.mobility=[[0.0, 0.0], [0.0, 0.0]]"]).contains("not zero"));
+        let m = e(&["model.bogus=1"]);
+        assert!(
+            m.contains("chi_ps") && m.contains("kappa_p") && !m.contains("omega"),
+            "{m}"
+        );
+        let m = e(&[
+            "initial.layers=[{ phi = [0.2, 0.1] }, { phi = [0.1, 0.8] }]",
+            "initial.kind=layers",
+        ]);
+        assert!(m.contains("initial.layers[0].y_max"), "{m}");
+        // Negative χ is allowed.
+        parse(
+            TERNARY_SCENE,
+            "t",
+            &set(&["model.chi_ps=-0.5", "model.chi_sn=-0.1"]),
+        )
+        .unwrap();
     }
 }

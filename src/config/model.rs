@@ -3,19 +3,24 @@
 
 use super::sections::{de, fields_of, sort, Layout, Source, Variant};
 use crate::error::Result;
-use crate::model::{self, FreeEnergy};
-use crate::validate::positive;
+use crate::model::{self, Composition, FloryHugginsTernary, FreeEnergy};
+use crate::validate::{finite, positive};
 use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
 
-/// The model of a scene. One variant today; a two-field model (two κ, a mobility matrix) is
-/// another.
+/// The model of a scene: one field with a binary free energy, or two fields (φ_P, φ_N) with the
+/// ternary Flory–Huggins free energy (`free_energy = "flory_huggins_ternary"`).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 #[serde(untagged)]
 pub enum ModelConfig {
     /// One concentration field c with a binary free energy.
     Binary(BinaryModel),
+    /// Polymer, solvent, non-solvent: two independent fields (φ_P, φ_N), φ_S = 1 − φ_P − φ_N.
+    Ternary(TernaryModel),
 }
+
+/// The tag of the ternary model.
+pub const TERNARY_TAG: &str = "flory_huggins_ternary";
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct BinaryModel {
@@ -143,6 +148,227 @@ impl Mobility {
     }
 }
 
+/// The ternary model: the free energy (its keys `n_p, n_s, n_n, chi_ps, chi_pn, chi_sn`), the
+/// gradient coefficients of φ_P and φ_N (no cross term: the gradient energy is
+/// κ_P/2 |∇φ_P|² + κ_N/2 |∇φ_N|²), and the 2×2 mobility of the independent fields.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TernaryModel {
+    pub free_energy: FloryHugginsTernary,
+    pub kappa_p: f64,
+    pub kappa_n: f64,
+    pub mobility: TernaryMobility,
+}
+
+/// The Onsager matrix M of the independent fields (φ_P, φ_N): the fluxes are
+/// J_a = −Σ_b M_ab ∇μ_b with the exchange potentials μ_b. Symmetric positive semi-definite.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TernaryMobility {
+    /// `mobility = m`: M = m I.
+    Scalar(f64),
+    /// `mobility = [[M_PP, M_PN], [M_NP, M_NN]]`: a constant matrix.
+    Matrix([[f64; 2]; 2]),
+    /// `mobility_p = m_P, mobility_n = m_N`: the polymer's and the small molecules' (solvent and
+    /// non-solvent alike) mobilities in M_ab = m_a φ_a δ_ab − m_a φ_a m_b φ_b / Σ_k m_k φ_k, the
+    /// (P, N) block of the three-component matrix whose rows sum to zero (k over P, S, N,
+    /// m_S = m_N). It is symmetric positive semi-definite for every composition.
+    Composition { m_p: f64, m_n: f64 },
+}
+
+impl TernaryMobility {
+    /// M at composition c.
+    pub fn at(&self, c: &Composition) -> [[f64; 2]; 2] {
+        match *self {
+            TernaryMobility::Scalar(m) => [[m, 0.0], [0.0, m]],
+            TernaryMobility::Matrix(m) => m,
+            TernaryMobility::Composition { m_p, m_n } => {
+                let (xp, xn) = (m_p * c.p.max(0.0), m_n * c.n.max(0.0));
+                let total = xp + xn + m_n * c.s.max(0.0);
+                if !(total > 0.0) {
+                    return [[0.0; 2]; 2];
+                }
+                [
+                    [xp - xp * xp / total, -xp * xn / total],
+                    [-xp * xn / total, xn - xn * xn / total],
+                ]
+            }
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        match *self {
+            TernaryMobility::Scalar(m) => positive(m, "model.mobility").map(drop),
+            TernaryMobility::Matrix(m) => {
+                for (i, row) in m.iter().enumerate() {
+                    for (j, &v) in row.iter().enumerate() {
+                        finite(v, &format!("model.mobility[{i}][{j}]"))?;
+                    }
+                }
+                let scale = m[0][0].abs().max(m[1][1].abs()).max(m[0][1].abs());
+                let ev = model::symmetric_eigenvalues([[m[0][0], m[0][1]], [m[0][1], m[1][1]]]);
+                let symmetric = (m[0][1] - m[1][0]).abs() <= 1e-12 * scale;
+                if !symmetric || ev[0] < -1e-12 * scale || !(ev[1] > 0.0) {
+                    return Err(crate::bad_input!(
+                        "key `model.mobility` = [[{}, {}], [{}, {}]]: the mobility matrix must be symmetric positive semi-definite and not zero (M_PN = M_NP, M_PP ≥ 0, M_NN ≥ 0, M_PP M_NN ≥ M_PN²){}",
+                        m[0][0],
+                        m[0][1],
+                        m[1][0],
+                        m[1][1],
+                        if symmetric {
+                            format!("; its eigenvalues are {:.6} and {:.6}", ev[0], ev[1])
+                        } else {
+                            "; it is not symmetric".to_string()
+                        }
+                    ));
+                }
+                Ok(())
+            }
+            TernaryMobility::Composition { m_p, m_n } => {
+                positive(m_p, "model.mobility_p")?;
+                positive(m_n, "model.mobility_n")?;
+                Ok(())
+            }
+        }
+    }
+}
+
+/// The keys a ternary model takes besides its free energy's.
+#[derive(Deserialize)]
+struct TernaryKeys {
+    kappa_p: f64,
+    kappa_n: f64,
+    /// A number or a 2×2 matrix: read by `TernaryModel::from_table`.
+    #[serde(default)]
+    mobility: Option<Value>,
+    #[serde(default)]
+    mobility_p: Option<f64>,
+    #[serde(default)]
+    mobility_n: Option<f64>,
+}
+
+/// How a ternary model is recorded: the free energy's tag and keys, then its own.
+#[derive(Serialize)]
+struct TernaryRecord<'a> {
+    free_energy: &'static str,
+    #[serde(flatten)]
+    energy: &'a FloryHugginsTernary,
+    kappa_p: f64,
+    kappa_n: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    mobility: Option<MobilityValue>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    mobility_p: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    mobility_n: Option<f64>,
+}
+
+#[derive(Serialize)]
+#[serde(untagged)]
+enum MobilityValue {
+    Scalar(f64),
+    Matrix([[f64; 2]; 2]),
+}
+
+impl Serialize for TernaryModel {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        let (mobility, mobility_p, mobility_n) = match self.mobility {
+            TernaryMobility::Scalar(m) => (Some(MobilityValue::Scalar(m)), None, None),
+            TernaryMobility::Matrix(m) => (Some(MobilityValue::Matrix(m)), None, None),
+            TernaryMobility::Composition { m_p, m_n } => (None, Some(m_p), Some(m_n)),
+        };
+        TernaryRecord {
+            free_energy: TERNARY_TAG,
+            energy: &self.free_energy,
+            kappa_p: self.kappa_p,
+            kappa_n: self.kappa_n,
+            mobility,
+            mobility_p,
+            mobility_n,
+        }
+        .serialize(s)
+    }
+}
+
+impl TernaryModel {
+    fn from_table(table: Table, src: &Source) -> Result<TernaryModel> {
+        let context = format!(" for model.free_energy = \"{TERNARY_TAG}\"");
+        let keys: TernaryKeys = de(table.clone(), "model", &context, src)?;
+        let free_energy: FloryHugginsTernary = de(table, "model", &context, src)?;
+        const KEY: &str = "model.mobility";
+        let forms = "a number m (M = m·I), a symmetric positive semi-definite 2×2 matrix [[M_PP, M_PN], [M_NP, M_NN]], or, instead of it, `model.mobility_p` and `model.mobility_n` (the composition-dependent form)";
+        let mobility = match (keys.mobility, keys.mobility_p, keys.mobility_n) {
+            (Some(v), None, None) => match v {
+                Value::Float(m) => TernaryMobility::Scalar(m),
+                Value::Integer(m) => TernaryMobility::Scalar(m as f64),
+                Value::Array(rows) => {
+                    let number = |v: &Value| match v {
+                        Value::Float(x) => Some(*x),
+                        Value::Integer(x) => Some(*x as f64),
+                        _ => None,
+                    };
+                    let m: Option<Vec<[f64; 2]>> = rows
+                        .iter()
+                        .map(|r| match r.as_array().map(|r| r.as_slice()) {
+                            Some([a, b]) => Some([number(a)?, number(b)?]),
+                            _ => None,
+                        })
+                        .collect();
+                    match m.as_deref() {
+                        Some([r0, r1]) => TernaryMobility::Matrix([*r0, *r1]),
+                        _ => {
+                            return Err(crate::bad_input!(
+                                "key `{KEY}`{} = {}: expected {forms}",
+                                src.locate(KEY),
+                                Value::Array(rows)
+                            ))
+                        }
+                    }
+                }
+                other => {
+                    return Err(crate::bad_input!(
+                        "key `{KEY}`{} = {other}: expected {forms}",
+                        src.locate(KEY)
+                    ))
+                }
+            },
+            (None, Some(m_p), Some(m_n)) => TernaryMobility::Composition { m_p, m_n },
+            (Some(_), _, _) => {
+                return Err(crate::bad_input!(
+                    "key `{KEY}`{} and `model.mobility_p`/`model.mobility_n` are both given: give either a constant `{KEY}` or `model.mobility_p` and `model.mobility_n` (the composition-dependent form)",
+                    src.locate(KEY)
+                ))
+            }
+            (None, Some(_), None) => {
+                return Err(crate::bad_input!(
+                    "key `model.mobility_n` is required with `model.mobility_p`{context}: the composition-dependent mobility takes both (polymer and small molecules)"
+                ))
+            }
+            (None, None, Some(_)) => {
+                return Err(crate::bad_input!(
+                    "key `model.mobility_p` is required with `model.mobility_n`{context}: the composition-dependent mobility takes both (polymer and small molecules)"
+                ))
+            }
+            (None, None, None) => {
+                return Err(crate::bad_input!(
+                    "key `{KEY}` is required{context}: {forms}"
+                ))
+            }
+        };
+        Ok(TernaryModel {
+            free_energy,
+            kappa_p: keys.kappa_p,
+            kappa_n: keys.kappa_n,
+            mobility,
+        })
+    }
+
+    fn validate(&self) -> Result<()> {
+        self.free_energy.validate()?;
+        positive(self.kappa_p, "model.kappa_p")?;
+        positive(self.kappa_n, "model.kappa_n")?;
+        self.mobility.validate()
+    }
+}
+
 /// The keys a binary model takes besides its free energy's.
 #[derive(Deserialize)]
 struct BinaryKeys {
@@ -215,7 +441,10 @@ impl ModelConfig {
         notes: &mut Vec<String>,
     ) -> Result<ModelConfig> {
         let binary = fields_of::<BinaryKeys>();
-        let variants = FreeEnergyConfig::variants(binary);
+        let mut variants = FreeEnergyConfig::variants(binary);
+        let mut ternary = Variant::new(TERNARY_TAG, fields_of::<FloryHugginsTernary>());
+        ternary.keys.extend(fields_of::<TernaryKeys>());
+        variants.push(ternary);
         let layout = Layout {
             section: "model",
             tag: Some("free_energy"),
@@ -224,6 +453,12 @@ impl ModelConfig {
         };
         let sorted = sort(table, &layout, src, notes)?;
         let tag = variants[sorted.variant].tag;
+        if tag == TERNARY_TAG {
+            return Ok(ModelConfig::Ternary(TernaryModel::from_table(
+                sorted.table,
+                src,
+            )?));
+        }
         let keys: BinaryKeys = de(
             sorted.table.clone(),
             "model",
@@ -237,11 +472,24 @@ impl ModelConfig {
         }))
     }
 
-    /// f0 of the (binary) model.
-    pub fn free_energy(&self) -> &dyn FreeEnergy {
+    /// f0 of a binary model; `None` for the ternary one.
+    pub fn free_energy(&self) -> Option<&dyn FreeEnergy> {
         match self {
-            ModelConfig::Binary(m) => m.free_energy.get(),
+            ModelConfig::Binary(m) => Some(m.free_energy.get()),
+            ModelConfig::Ternary(_) => None,
         }
+    }
+
+    /// The ternary model, if this is one.
+    pub fn ternary(&self) -> Option<&TernaryModel> {
+        match self {
+            ModelConfig::Ternary(m) => Some(m),
+            ModelConfig::Binary(_) => None,
+        }
+    }
+
+    pub fn is_ternary(&self) -> bool {
+        matches!(self, ModelConfig::Ternary(_))
     }
 
     pub(crate) fn validate(&self) -> Result<()> {
@@ -263,6 +511,7 @@ impl ModelConfig {
                 }
                 Ok(())
             }
+            ModelConfig::Ternary(m) => m.validate(),
         }
     }
 }

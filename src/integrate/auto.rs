@@ -159,8 +159,10 @@ pub fn for_scene(cfg: &SceneConfig) -> Option<(AutoChoice, String)> {
     let Scheme::Auto(params) = &cfg.time.scheme else {
         return None;
     };
-    let crate::config::ModelConfig::Binary(model) = &cfg.model;
-    let choice = AutoChoice::of(cfg.model.free_energy(), &model.mobility);
+    let crate::config::ModelConfig::Binary(model) = &cfg.model else {
+        return None;
+    };
+    let choice = AutoChoice::of(model.free_energy.get(), &model.mobility);
     let note = choice.note(params.step.order);
     Some((choice, note))
 }

@@ -1,17 +1,23 @@
 //! Homogeneous free energies f0(c) and the phase diagram they imply. A trait, because the paper
 //! names the regular solution (Eq. 5) and Flory–Huggins as alternatives, and the polynomial double
 //! well is the usual test case. One file per free energy: its parameters (the scene keys under
-//! `[model]`), their checks, and f0 with its derivatives.
+//! `[model]`), their checks, and f0 with its derivatives. The ternary Flory–Huggins model
+//! (`flory_huggins_ternary`, two fields) is not a `FreeEnergy`: it has its own 2×2 derivatives and
+//! its own phase diagram (`ternary_phase_diagram`).
 
 mod double_well;
 mod flory_huggins;
+mod flory_huggins_ternary;
 mod phase_diagram;
 mod regular_solution;
+pub mod ternary_phase_diagram;
 
 pub use double_well::DoubleWell;
 pub use flory_huggins::FloryHuggins;
+pub use flory_huggins_ternary::{symmetric_eigenvalues, Composition, FloryHugginsTernary};
 pub use phase_diagram::PhaseDiagram;
 pub use regular_solution::RegularSolution;
+pub use ternary_phase_diagram::{TernaryPhaseDiagram, TieLine};
 
 /// A homogeneous free-energy density f0(c) per unit volume.
 pub trait FreeEnergy: Send + Sync {

@@ -9,6 +9,7 @@
 //!
 //! * `chart`: log–log and linear line/point charts ([`loglog_png`], [`lines_png`]).
 //! * `field`: concentration fields as images ([`field_png`], [`field_series_png`]).
+//! * `ternary`: the ternary phase diagram on its triangle ([`ternary_png`]).
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -19,10 +20,12 @@ use plotters::prelude::*;
 
 mod chart;
 mod field;
+mod ternary;
 
 pub(crate) use chart::{lines_png, loglog_png};
 pub use chart::{LogLogSeries, PowerLaw};
 pub(crate) use field::field_series_png;
+pub(crate) use ternary::{ternary_png, TernaryFigure};
 
 /// The embedded font (DejaVu Sans).
 static FONT_BYTES: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
