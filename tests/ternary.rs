@@ -6,7 +6,7 @@
 mod common;
 use common::sphch;
 use sphch::model::ternary_phase_diagram::{
-    stability, tie_line_through, FamilyEnd, TernaryPhaseDiagram,
+    stability, tie_line_through, FamilyEnd, OnePhase, TernaryPhaseDiagram,
 };
 use sphch::model::{FloryHuggins, FloryHugginsTernary, PhaseDiagram};
 use std::path::{Path, PathBuf};
@@ -150,7 +150,7 @@ fn tie_lines_match_an_independent_common_tangent_plane() {
         Case {
             fe: nips(),
             phi0: [0.2, 0.4],
-            alpha: [6.437575078106100e-03, 5.364381527169459e-01],
+            alpha: [6.4375750781061e-3, 5.36438152716946e-1],
             beta: [4.872286158476271e-01, 1.975384852224858e-01],
             volumes: [0.5974084190746971, 0.40259158092530295],
         },
@@ -179,7 +179,7 @@ fn tie_lines_match_an_independent_common_tangent_plane() {
     );
     let want = [1.458699824897e-01, 2.841887525824e-01];
     assert!(
-        (crit[0][0] - want[0]).abs() < 5e-5 && (crit[0][1] - want[1]).abs() < 5e-5,
+        (crit[0][0] - want[0]).abs() < 1e-5 && (crit[0][1] - want[1]).abs() < 1e-5,
         "{:?} vs {want:?}",
         crit[0]
     );
@@ -204,6 +204,43 @@ fn tie_lines_match_an_independent_common_tangent_plane() {
         );
         let d = omega(a.p, a.s, a.n) - omega(b.p, b.s, b.n);
         assert!(d.abs() < 1e-9, "{tl:?}: Δω = {d}");
+    }
+}
+
+/// Where every pair is immiscible (N = 1, all χ = 3) three phases coexist around the centre:
+/// the three two-phase regions end on the sides of a three-phase triangle whose corners are the
+/// phases `flory` finds at φ = (⅓, ⅓, ⅓) (tests/fixtures/ternary_tie_lines.py: 0.81091684 of one
+/// component, 0.09454158 of each other), and no two-phase tie-line passes through the centre.
+#[test]
+fn three_phase_triangle_matches_flory() {
+    let fe = model([1.0, 1.0, 1.0], [3.0, 3.0, 3.0]);
+    assert_eq!(
+        tie_line_through(&fe, [1.0 / 3.0, 1.0 / 3.0]).unwrap_err(),
+        OnePhase::Unresolved
+    );
+    let pd = TernaryPhaseDiagram::of(&fe);
+    assert_eq!(pd.families.len(), 3);
+    let (rich, lean) = (0.81091684, 0.09454158);
+    for f in &pd.families {
+        let sides: Vec<_> = [
+            (f.ends[0], f.tie_lines.first()),
+            (f.ends[1], f.tie_lines.last()),
+        ]
+        .into_iter()
+        .filter(|(e, _)| *e == FamilyEnd::ThreePhase)
+        .collect();
+        assert_eq!(sides.len(), 1, "{:?}", f.ends);
+        let side = sides[0].1.unwrap();
+        for c in [side.alpha, side.beta] {
+            let mut v = [c.p, c.s, c.n];
+            v.sort_by(f64::total_cmp);
+            assert!(
+                (v[2] - rich).abs() < 1e-5
+                    && (v[0] - lean).abs() < 1e-5
+                    && (v[1] - lean).abs() < 1e-5,
+                "{c:?}"
+            );
+        }
     }
 }
 

@@ -323,6 +323,21 @@ pub fn ternary_report(cfg: &SceneConfig) -> Result<String> {
                     None => format!("the {edge} edge"),
                 }
             }
+            FamilyEnd::ThreePhase => {
+                let tl = if e == 0 {
+                    f.tie_lines.first()
+                } else {
+                    f.tie_lines.last()
+                };
+                match tl {
+                    Some(t) => format!(
+                        "a three-phase region (a third phase coexists beyond the tie-line {} / {})",
+                        composition(&t.alpha),
+                        composition(&t.beta)
+                    ),
+                    None => "a three-phase region".to_string(),
+                }
+            }
             FamilyEnd::Stopped => "a point where the continuation stopped".to_string(),
         };
         let _ = writeln!(

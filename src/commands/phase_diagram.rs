@@ -206,6 +206,20 @@ pub fn phase_diagram(cfg: &SceneConfig, out: &Path) -> Result<Vec<PathBuf>> {
             binodal: &binodal_curves(&pd),
             spinodal: &pd.spinodal,
             tie_lines: &some_tie_lines(&pd, 14),
+            three_phase: &pd
+                .families
+                .iter()
+                .flat_map(|f| {
+                    [
+                        (f.ends[0], f.tie_lines.first()),
+                        (f.ends[1], f.tie_lines.last()),
+                    ]
+                })
+                .filter_map(|(e, t)| match (e, t) {
+                    (FamilyEnd::ThreePhase, Some(t)) => Some((t.alpha.pn(), t.beta.pn())),
+                    _ => None,
+                })
+                .collect::<Vec<_>>(),
             critical: &pd.critical_points(),
             marks: &marks
                 .iter()

@@ -15,8 +15,11 @@
 //!   the three conditions and "the line through α and β passes through φ0" refines it; the result
 //!   is accepted only if its tangent plane lies below f on a fine grid over the simplex.
 //! * The binodal: pseudo-arclength continuation of the three conditions from a tie-line through
-//!   the most unstable composition of each unstable region, both ways, until the tie-line shrinks
-//!   to a point (a critical point: stop), lies on an edge (a binary subsystem) or runs to a vertex.
+//!   an unstable composition, both ways, until the tie-line shrinks to a point (a critical point:
+//!   stop), lies on an edge (a binary subsystem), stops being the lower envelope (a three-phase
+//!   region begins) or runs to a vertex. Seeds are the unstable points of a 60-division grid, most
+//!   unstable first, each unless a traced family already sweeps over it (or it lies near a seed
+//!   that found no two-phase tie-line, as inside a three-phase triangle).
 //! * The spinodal: zeros of φ_P φ_S φ_N det H (a cubic polynomial, see
 //!   [`FloryHugginsTernary::spinodal_polynomial_at`]) along lines parallel to the three edges,
 //!   found by sign changes and bisection to round-off.
@@ -79,14 +82,24 @@ impl TieLine {
         ]
     }
 
-    /// The least f − (tangent plane at α) over a fine grid of the simplex: ≥ 0 (to round-off)
-    /// when the tie-line is the lower envelope, negative when a lower state exists (a three-phase
-    /// region or a metastable pair).
+    /// The least f − (tangent plane at α) away from α and β: ≥ 0 (to round-off) when the
+    /// tie-line is the lower envelope, negative when a lower state exists (a third phase, or the
+    /// tie-line is metastable). The least value on a grid of 240 divisions per side, more than
+    /// 0.02 from both ends, refined by Newton to the stationary point of f − plane near it.
     pub fn envelope_gap(&self, fe: &FloryHugginsTernary) -> f64 {
+        self.envelope_gap_on(fe, 240)
+    }
+
+    /// [`TieLine::envelope_gap`] on a grid of `k` divisions per side.
+    fn envelope_gap_on(&self, fe: &FloryHugginsTernary, k: usize) -> f64 {
         let mu = fe.mu_at(&self.alpha);
         let omega = fe.grand_potential_at(&self.alpha);
-        let k = 240;
-        let mut least = f64::INFINITY;
+        let gap = |c: &Composition| fe.f_at(c) - omega - mu[0] * c.p - mu[1] * c.n;
+        let far = |c: &Composition| {
+            let d = |e: &Composition| (c.p - e.p).hypot(c.n - e.n);
+            d(&self.alpha) > 0.02 && d(&self.beta) > 0.02
+        };
+        let mut least = (f64::INFINITY, None);
         for i in 1..k {
             for j in 1..(k - i) {
                 let c = Composition {
@@ -94,10 +107,45 @@ impl TieLine {
                     n: j as f64 / k as f64,
                     s: (k - i - j) as f64 / k as f64,
                 };
-                least = least.min(fe.f_at(&c) - omega - mu[0] * c.p - mu[1] * c.n);
+                let g = gap(&c);
+                if g < least.0 && far(&c) {
+                    least = (g, Some(c));
+                }
             }
         }
-        least
+        let (mut value, Some(start)) = least else {
+            return 0.0;
+        };
+        // Newton on μ(y) = μ(α) in log-ratio coordinates: the stationary point of f − plane.
+        let mut y = start.log_ratios();
+        for _ in 0..40 {
+            let c = Composition::from_log_ratios(y);
+            let m = fe.mu_at(&c);
+            let r = [m[0] - mu[0], m[1] - mu[1]];
+            let j = hj(fe, &c);
+            let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
+            if !(det.abs() > 0.0) {
+                break;
+            }
+            let dy = [
+                (j[1][1] * r[0] - j[0][1] * r[1]) / det,
+                (j[0][0] * r[1] - j[1][0] * r[0]) / det,
+            ];
+            let big = dy[0].abs().max(dy[1].abs());
+            let scale = if big > 2.0 { 2.0 / big } else { 1.0 };
+            y = [y[0] - scale * dy[0], y[1] - scale * dy[1]];
+            if !(y[0].is_finite() && y[1].is_finite()) {
+                break;
+            }
+            let c = Composition::from_log_ratios(y);
+            if far(&c) {
+                value = value.min(gap(&c));
+            }
+            if big < 1e-12 {
+                break;
+            }
+        }
+        value
     }
 }
 
@@ -110,6 +158,11 @@ pub enum FamilyEnd {
     /// Both ends reached an edge (component 0 = P, 1 = S, 2 = N below 1e-10): the tie-line of
     /// a binary subsystem.
     Edge(usize),
+    /// The tie-lines stopped being the lower envelope (f dips below their tangent plane
+    /// elsewhere): a third phase coexists from here on, the side of a three-phase triangle. The
+    /// family's last tie-line is that side, found by bisecting the continuation step to where
+    /// the third phase touches the plane.
+    ThreePhase,
     /// The continuation stopped otherwise (a vertex, a turning the step control could not
     /// follow, or the step limit).
     Stopped,
@@ -120,6 +173,31 @@ pub enum FamilyEnd {
 pub struct Family {
     pub tie_lines: Vec<TieLine>,
     pub ends: [FamilyEnd; 2],
+}
+
+impl Family {
+    /// Whether φ lies in the part of the two-phase region the family's tie-lines sweep: between
+    /// two consecutive ones (in one of the two triangles of their quadrilateral).
+    pub fn covers(&self, phi: [f64; 2]) -> bool {
+        let in_triangle = |a: [f64; 2], b: [f64; 2], c: [f64; 2]| {
+            let cross = |o: [f64; 2], u: [f64; 2], v: [f64; 2]| {
+                (u[0] - o[0]) * (v[1] - o[1]) - (u[1] - o[1]) * (v[0] - o[0])
+            };
+            let (d1, d2, d3) = (cross(a, b, phi), cross(b, c, phi), cross(c, a, phi));
+            let neg = d1 < 0.0 || d2 < 0.0 || d3 < 0.0;
+            let pos = d1 > 0.0 || d2 > 0.0 || d3 > 0.0;
+            !(neg && pos)
+        };
+        self.tie_lines.windows(2).any(|w| {
+            let (a0, b0, a1, b1) = (
+                w[0].alpha.pn(),
+                w[0].beta.pn(),
+                w[1].alpha.pn(),
+                w[1].beta.pn(),
+            );
+            in_triangle(a0, b0, b1) || in_triangle(a0, b1, a1)
+        })
+    }
 }
 
 /// The phase diagram: binodal families and spinodal points.
@@ -193,10 +271,11 @@ fn solve4(mut m: Mat4, mut r: Vec4) -> Option<Vec4> {
         }
         m.swap(col, piv);
         r.swap(col, piv);
+        let pivot_row = m[col];
         for row in col + 1..4 {
-            let f = m[row][col] / m[col][col];
-            for k in col..4 {
-                m[row][k] -= f * m[col][k];
+            let f = m[row][col] / pivot_row[col];
+            for (a, b) in m[row].iter_mut().zip(&pivot_row).skip(col) {
+                *a -= f * b;
             }
             r[row] -= f * r[col];
         }
@@ -499,6 +578,33 @@ fn trace(fe: &FloryHugginsTernary, start: &TieLine, sign: f64) -> (Vec<TieLine>,
             h *= 0.5;
             continue;
         }
+        if tl.envelope_gap_on(fe, 150) < -1e-12 {
+            // A third phase dips below the tangent plane: bisect the step to where it touches.
+            let (mut lo, mut hi) = (0.0, h);
+            let mut last = None;
+            for _ in 0..40 {
+                let mid = 0.5 * (lo + hi);
+                let pred: Vec4 = std::array::from_fn(|k| x[k] + mid * t[k]);
+                match newton(fe, pred, &Extra::Arclength(&t, &pred), 20) {
+                    Some((xm, _)) => {
+                        let (a, b) = ends(&xm);
+                        let tm = TieLine { alpha: a, beta: b };
+                        if tm.envelope_gap_on(fe, 150) < -1e-12 {
+                            hi = mid;
+                        } else {
+                            lo = mid;
+                            last = Some(tm);
+                        }
+                    }
+                    None => hi = mid,
+                }
+                if hi - lo < 1e-10 {
+                    break;
+                }
+            }
+            out.extend(last);
+            return (out, FamilyEnd::ThreePhase);
+        }
         x = xn;
         t = tn;
         length = new_length;
@@ -526,20 +632,21 @@ impl TernaryPhaseDiagram {
     pub fn of(fe: &FloryHugginsTernary) -> TernaryPhaseDiagram {
         let spinodal = spinodal(fe, 300);
         let mut families: Vec<Family> = Vec::new();
-        for seed in unstable_seeds(fe, 200) {
-            // A seed inside a family already traced: its tie-line is close to one of them.
-            let Ok(start) = tie_line_through(fe, seed) else {
-                continue;
-            };
-            let known = families.iter().any(|f| {
-                f.tie_lines.iter().any(|tl| {
-                    let d = |x: &Composition, y: &Composition| (x.p - y.p).hypot(x.n - y.n);
-                    d(&tl.alpha, &start.alpha) + d(&tl.beta, &start.beta) < 0.02
-                })
-            });
-            if known {
+        // Seeds in a two-phase region already traced lie between two of its tie-lines; seeds
+        // near one that found no tie-line (a three-phase region) are not tried again.
+        let mut failed: Vec<[f64; 2]> = Vec::new();
+        for seed in unstable_seeds(fe, 60) {
+            if families.iter().any(|f| f.covers(seed))
+                || failed
+                    .iter()
+                    .any(|q| (q[0] - seed[0]).hypot(q[1] - seed[1]) < 0.08)
+            {
                 continue;
             }
+            let Ok(start) = tie_line_through(fe, seed) else {
+                failed.push(seed);
+                continue;
+            };
             let (mut back, end0) = trace(fe, &start, -1.0);
             let (fwd, end1) = trace(fe, &start, 1.0);
             back.reverse();
@@ -571,50 +678,21 @@ impl TernaryPhaseDiagram {
     }
 }
 
-/// The most unstable grid point (least eigenvalue of H) of each connected unstable region of a
-/// triangular grid with `k` divisions per side.
+/// The unstable points of a triangular grid with `k` divisions per side, the most unstable
+/// (least eigenvalue of H) first.
 fn unstable_seeds(fe: &FloryHugginsTernary, k: usize) -> Vec<[f64; 2]> {
-    let idx = |i: usize, j: usize| i * (k + 1) + j;
-    let mut value = vec![f64::INFINITY; (k + 1) * (k + 1)];
+    let mut seeds: Vec<(f64, [f64; 2])> = Vec::new();
     for i in 1..k {
         for j in 1..(k - i) {
             let phi = [i as f64 / k as f64, j as f64 / k as f64];
             let st = stability(fe, phi);
             if st.unstable() {
-                value[idx(i, j)] = st.eigenvalues[0];
+                seeds.push((st.eigenvalues[0], phi));
             }
         }
     }
-    let mut seen = vec![false; value.len()];
-    let mut seeds = Vec::new();
-    for i in 1..k {
-        for j in 1..(k - i) {
-            if seen[idx(i, j)] || !value[idx(i, j)].is_finite() {
-                continue;
-            }
-            let mut best = (value[idx(i, j)], i, j);
-            let mut stack = vec![(i, j)];
-            seen[idx(i, j)] = true;
-            while let Some((a, b)) = stack.pop() {
-                if value[idx(a, b)] < best.0 {
-                    best = (value[idx(a, b)], a, b);
-                }
-                for (da, db) in [(1i64, 0i64), (-1, 0), (0, 1), (0, -1), (1, -1), (-1, 1)] {
-                    let (na, nb) = (a as i64 + da, b as i64 + db);
-                    if na < 1 || nb < 1 || (na + nb) as usize >= k {
-                        continue;
-                    }
-                    let (na, nb) = (na as usize, nb as usize);
-                    if !seen[idx(na, nb)] && value[idx(na, nb)].is_finite() {
-                        seen[idx(na, nb)] = true;
-                        stack.push((na, nb));
-                    }
-                }
-            }
-            seeds.push([best.1 as f64 / k as f64, best.2 as f64 / k as f64]);
-        }
-    }
-    seeds
+    seeds.sort_by(|a, b| a.0.total_cmp(&b.0));
+    seeds.into_iter().map(|s| s.1).collect()
 }
 
 /// Points (φ_P, φ_N) of the spinodal: zeros of φ_P φ_S φ_N det H along `k − 1` lines parallel

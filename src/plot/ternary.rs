@@ -15,6 +15,8 @@ pub(crate) struct TernaryFigure<'a> {
     /// Points on the spinodal (drawn as dots: no order assumed).
     pub spinodal: &'a [[f64; 2]],
     pub tie_lines: &'a [([f64; 2], [f64; 2])],
+    /// Tie-lines that are sides of a three-phase triangle (drawn black).
+    pub three_phase: &'a [([f64; 2], [f64; 2])],
     pub critical: &'a [[f64; 2]],
     /// Marked compositions and their labels.
     pub marks: &'a [([f64; 2], String)],
@@ -176,6 +178,13 @@ pub(crate) fn ternary_png(path: &Path, fig: &TernaryFigure) -> Result<(), String
         for (a, b) in fig.tie_lines.iter().filter(|(a, b)| finite(a) && finite(b)) {
             line(root, vec![pixel(*a), pixel(*b)], TIE.stroke_width(1))?;
         }
+        for (a, b) in fig
+            .three_phase
+            .iter()
+            .filter(|(a, b)| finite(a) && finite(b))
+        {
+            line(root, vec![pixel(*a), pixel(*b)], black.stroke_width(2))?;
+        }
         for q in fig.spinodal.iter().filter(|q| finite(q)) {
             root.draw(&Circle::new(pixel(*q), 2, SPINODAL.filled()))
                 .map_err(|e| e.to_string())?;
@@ -237,6 +246,11 @@ pub(crate) fn ternary_png(path: &Path, fig: &TernaryFigure) -> Result<(), String
         ly += 24;
         line(root, vec![(lx, ly), (lx + 30, ly)], TIE.stroke_width(1))?;
         entry(root, ly, "tie-lines")?;
+        if !fig.three_phase.is_empty() {
+            ly += 24;
+            line(root, vec![(lx, ly), (lx + 30, ly)], black.stroke_width(2))?;
+            entry(root, ly, "side of a three-phase region")?;
+        }
         if !fig.critical.is_empty() {
             ly += 24;
             root.draw(&Circle::new((lx + 15, ly), 6, black.filled()))
@@ -280,6 +294,7 @@ mod tests {
                 binodal: &binodal,
                 spinodal: &spinodal,
                 tie_lines: &[([0.05, 0.05], [0.05, 0.6])],
+                three_phase: &[],
                 critical: &[[0.6, 0.2]],
                 marks: &marks,
             },
