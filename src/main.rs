@@ -123,7 +123,8 @@ fn main() -> ExitCode {
     }
     // On a worker of rayon's pool, so that the parallel loops of a step start from inside it
     // (a loop started from outside the pool hands its work over and waits to be woken).
-    let result = rayon::scope(move |_| match cli.command {
+    let result = rayon::scope(move |_| {
+        match cli.command {
         Command::Run {
             config,
             out,
@@ -195,6 +196,7 @@ fn main() -> ExitCode {
             }
         }),
         Command::Bench { quick } => commands::bench::run(quick).map(|r| print!("{r}")),
+    }
     });
     match result {
         Ok(()) => ExitCode::SUCCESS,
