@@ -10,7 +10,7 @@
 //! solver) unless every row of L equals the first one of its line shifted along the periodic
 //! axis, mirror-symmetric along it (real mode matrices), and each mode matrix is symmetric.
 
-use super::{Audit, LinearSolver, SolveStats};
+use super::{Audit, LinearSolver, Multiplier, SolveStats};
 use crate::operators::Laplacian;
 use rayon::prelude::*;
 use rustfft::num_complex::Complex64;
@@ -44,6 +44,12 @@ pub struct FourierBanded<'a> {
     lines: Vec<Complex64>,
     /// The same data mode-major: `spec[m·nf + f]`.
     spec: Vec<Complex64>,
+    /// One function of L applied to `spec` (`apply_pair`), mode-major like it.
+    spec2: Vec<Complex64>,
+    /// Banded Cholesky factors of `−L_m` (half-bandwidth w, laid out like `factors`), mode 0
+    /// with row `nf/2` pinned (`PIN` added to its diagonal), for `pseudo_inverse`; `None` if a
+    /// mode was not positive definite.
+    pinv: Option<Vec<f64>>,
     scratch: Vec<Complex64>,
     laplacian: &'a Laplacian,
     audit: Audit,
@@ -114,6 +120,7 @@ impl<'a> FourierBanded<'a> {
             .get_inplace_scratch_len()
             .max(inv.get_inplace_scratch_len());
         let n = np * nf;
+        let pinv = Self::factorise_minus_laplacian(&lm, nf, w, modes).ok();
         Ok(FourierBanded {
             np,
             nf,
@@ -134,6 +141,8 @@ impl<'a> FourierBanded<'a> {
             inv,
             lines: vec![Complex64::default(); n],
             spec: vec![Complex64::default(); n],
+            spec2: vec![Complex64::default(); n],
+            pinv,
             scratch: vec![Complex64::default(); scratch_len],
             laplacian,
             audit: Audit::default(),
@@ -303,6 +312,173 @@ impl<'a> FourierBanded<'a> {
             x[i] = s / g[i * (q + 1)];
         }
     }
+
+    /// Banded Cholesky factors of every `−L_m` (half-bandwidth w): the y-systems of the
+    /// pseudo-inverse. Mode 0 is singular (its null vector the constants, L's row sums being
+    /// zero) and is pinned: `−L_0 + σ e_p e_pᵀ` (p = nf/2, σ = −L_0(p, p)) is positive definite,
+    /// and for a mean-free r its solution z has z_p = 0 and −L_0 z = r exactly (sum the rows:
+    /// σ z_p = Σ r = 0). The other modes must be positive definite as they stand: a failed pivot
+    /// is an error.
+    fn factorise_minus_laplacian(
+        lm: &[f64],
+        nf: usize,
+        w: usize,
+        modes: usize,
+    ) -> Result<Vec<f64>, String> {
+        let band = 2 * w + 1;
+        let mut g = vec![0.0; modes * nf * (w + 1)];
+        g.par_chunks_mut(nf * (w + 1))
+            .enumerate()
+            .map(|(mode, g)| {
+                let l = &lm[mode * nf * band..(mode + 1) * nf * band];
+                let pin = nf / 2;
+                let sigma = if mode == 0 { -l[pin * band + w] } else { 0.0 };
+                let entry = |i: usize, k: usize| {
+                    let pinned = if k == 0 && i == pin { sigma } else { 0.0 };
+                    pinned - l[i * band + w - k]
+                };
+                Self::cholesky(nf, w, entry, g).map_err(|e| format!("−L of mode {mode}: {e}"))
+            })
+            .collect::<Result<(), String>>()?;
+        Ok(g)
+    }
+
+    /// Banded Cholesky factor, half-bandwidth q, of the SPD matrix with lower band
+    /// `entry(i, k) = A(i, i − k)`, into `g[i·(q+1) + (i − j)] = G(i, j)`.
+    fn cholesky(
+        nf: usize,
+        q: usize,
+        entry: impl Fn(usize, usize) -> f64,
+        g: &mut [f64],
+    ) -> Result<(), String> {
+        for j in 0..nf {
+            for i in j..(j + q + 1).min(nf) {
+                let mut s = entry(i, i - j);
+                let gi = &g[i * (q + 1)..(i + 1) * (q + 1)];
+                let gj = &g[j * (q + 1)..(j + 1) * (q + 1)];
+                for k in i.saturating_sub(q)..j {
+                    s -= gi[i - k] * gj[j - k];
+                }
+                if i == j {
+                    if !(s > 0.0) {
+                        return Err(format!("not positive definite (pivot {s:.3e} at row {j})"));
+                    }
+                    g[j * (q + 1)] = s.sqrt();
+                } else {
+                    g[i * (q + 1) + (i - j)] = s / g[j * (q + 1)];
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The transform of real `x` along the periodic axis into `spec`, mode-major.
+    fn forward(&mut self, x: &[f64]) {
+        let (np, nf) = (self.np, self.nf);
+        for f in 0..nf {
+            for p in 0..np {
+                self.lines[f * np + p] = Complex64::new(x[self.index(p, f)], 0.0);
+            }
+        }
+        self.fwd
+            .process_with_scratch(&mut self.lines, &mut self.scratch);
+        for f in 0..nf {
+            for m in 0..np {
+                self.spec[m * nf + f] = self.lines[f * np + m];
+            }
+        }
+    }
+
+    /// `y` from the modes m ≤ np/2 in `spec2` (the others their conjugates: y is real).
+    fn inverse_from_spec2(&mut self, y: &mut [f64]) {
+        let (np, nf, modes) = (self.np, self.nf, self.modes);
+        let (low, high) = self.spec2.split_at_mut(modes * nf);
+        for (k, x) in high.chunks_mut(nf).enumerate() {
+            let mirror = np - (modes + k);
+            for (v, u) in x.iter_mut().zip(&low[mirror * nf..(mirror + 1) * nf]) {
+                *v = u.conj();
+            }
+        }
+        for f in 0..nf {
+            for m in 0..np {
+                self.lines[f * np + m] = self.spec2[m * nf + f];
+            }
+        }
+        self.inv
+            .process_with_scratch(&mut self.lines, &mut self.scratch);
+        let scale = 1.0 / np as f64;
+        for f in 0..nf {
+            for p in 0..np {
+                y[self.index(p, f)] = self.lines[f * np + p].re * scale;
+            }
+        }
+    }
+
+    /// `spec2 = m(L) spec` on the modes m ≤ np/2; false (spec2 unspecified) if `m` needs a
+    /// factorisation that is not there.
+    fn multiply(&mut self, multiplier: Multiplier) -> bool {
+        let (nf, w, modes) = (self.nf, self.w, self.modes);
+        let band = 2 * w + 1;
+        let q = 2 * w;
+        let pinv = match (multiplier, &self.pinv) {
+            (Multiplier::PseudoInverse, None) => return false,
+            (_, p) => p.as_deref(),
+        };
+        let factor = match multiplier {
+            Multiplier::Solve | Multiplier::SolveMinusLaplacian => match self.factors.last() {
+                Some(f) => Some(&f.1[..]),
+                None => return false,
+            },
+            _ => None,
+        };
+        let lm = &self.lm;
+        self.spec2[..modes * nf]
+            .par_chunks_mut(nf)
+            .zip(self.spec[..modes * nf].par_chunks(nf))
+            .enumerate()
+            .for_each(|(m, (y, x))| {
+                let l = &lm[m * nf * band..(m + 1) * nf * band];
+                // y = −L_m x.
+                let minus_laplacian = |y: &mut [Complex64]| {
+                    for f in 0..nf {
+                        let mut s = Complex64::default();
+                        for d in f.saturating_sub(w)..(f + w + 1).min(nf) {
+                            s -= x[d] * l[f * band + w + d - f];
+                        }
+                        y[f] = s;
+                    }
+                };
+                match multiplier {
+                    Multiplier::MinusLaplacian => minus_laplacian(y),
+                    Multiplier::Solve | Multiplier::SolveMinusLaplacian => {
+                        if multiplier == Multiplier::Solve {
+                            y.copy_from_slice(x);
+                        } else {
+                            minus_laplacian(y);
+                        }
+                        let g = factor.expect("checked above");
+                        Self::substitute(&g[m * nf * (q + 1)..(m + 1) * nf * (q + 1)], q, y);
+                    }
+                    Multiplier::PseudoInverse => {
+                        let g = pinv.expect("checked above");
+                        let g = &g[m * nf * (w + 1)..(m + 1) * nf * (w + 1)];
+                        y.copy_from_slice(x);
+                        if m == 0 {
+                            // Drop the part outside the range (round-off for a mean-free rhs),
+                            // solve the pinned system, and return the mean-free solution.
+                            let mean = y.iter().sum::<Complex64>() / nf as f64;
+                            y.iter_mut().for_each(|v| *v -= mean);
+                            Self::substitute(g, w, y);
+                            let mean = y.iter().sum::<Complex64>() / nf as f64;
+                            y.iter_mut().for_each(|v| *v -= mean);
+                        } else {
+                            Self::substitute(g, w, y);
+                        }
+                    }
+                }
+            });
+        true
+    }
 }
 
 impl LinearSolver for FourierBanded<'_> {
@@ -381,6 +557,43 @@ impl LinearSolver for FourierBanded<'_> {
 
     fn name(&self) -> &'static str {
         "fourier-banded"
+    }
+
+    /// `y = (−L)⁺ rhs`, mode by mode: `−L_m` is positive definite for m ≠ 0 and mode 0 is solved
+    /// pinned and made mean-free. L is symmetric here (`new` checks it), so its range is the
+    /// mean-free vectors and V is uniform: mean-free is V-mean-free.
+    fn pseudo_inverse(&mut self, rhs: &[f64], x: &mut [f64]) -> bool {
+        if self.pinv.is_none() {
+            return false;
+        }
+        self.forward(rhs);
+        let done = self.multiply(Multiplier::PseudoInverse);
+        self.inverse_from_spec2(x);
+        done
+    }
+
+    fn apply_pair(
+        &mut self,
+        x: &[f64],
+        (m1, y1): (Multiplier, &mut [f64]),
+        second: Option<(Multiplier, &mut [f64])>,
+    ) -> bool {
+        let usable = |m: Multiplier| match m {
+            Multiplier::PseudoInverse => self.pinv.is_some(),
+            Multiplier::Solve | Multiplier::SolveMinusLaplacian => !self.factors.is_empty(),
+            Multiplier::MinusLaplacian => true,
+        };
+        if !usable(m1) || !second.as_ref().is_none_or(|(m2, _)| usable(*m2)) {
+            return false;
+        }
+        self.forward(x);
+        if let Some((m2, y2)) = second {
+            self.multiply(m2);
+            self.inverse_from_spec2(y2);
+        }
+        self.multiply(m1);
+        self.inverse_from_spec2(y1);
+        true
     }
 }
 
