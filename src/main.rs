@@ -60,7 +60,7 @@ enum Command {
         /// Where accuracy.csv goes.
         #[arg(long, default_value = "results/accuracy")]
         out: PathBuf,
-        /// Only T = 50 and fewer explicit runs.
+        /// Only T = 50 and fewer runs.
         #[arg(long)]
         quick: bool,
         /// Only the default kernel (support 3.1).
@@ -146,14 +146,16 @@ fn main() -> ExitCode {
         .map(|entries| {
             for e in entries {
                 println!(
-                    "{:<16} {:<24} {:>8} order {} errors {:?} F {:.2e} wall {:.3} s steps {}",
+                    "{:<16} {:<26} {:>8} order {} errors {:?} (extrapolated reference {:?}) F {:.2e} wall {:.3} s CPU {:.3} s steps {}",
                     e.kernel,
                     e.method,
                     e.parameter,
                     e.order,
                     e.errors,
+                    e.extrapolated_errors,
                     e.energy_error,
                     e.wall_s,
+                    e.cpu_s,
                     e.steps
                 );
             }

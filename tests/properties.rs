@@ -453,7 +453,8 @@ fn an_empty_collection_is_refused() {
     }
 }
 
-/// A study's `accuracy.csv` as `sphch accuracy` writes it (two kernels, three methods).
+/// A study's `accuracy.csv` as `sphch accuracy` wrote it before the extrapolated-reference and CPU
+/// columns (two kernels, three methods): it still draws.
 const ACCURACY_CSV: &str =
     "kernel,method,parameter,order,error_c_t50,error_c_t200,energy_error,wall_s,steps
 support 3.1,semi-implicit fixed,0.5,1,1.5e-2,3e-2,1e-4,0.2,100
@@ -505,7 +506,14 @@ fn a_study_csv_with_a_short_row_names_its_line() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Error against wall time and, for the fixed steps, against Δt; the second kernel's charts
+    // carry its name.
     for t in ["50", "200"] {
-        assert!(dir.path().join(format!("accuracy_t{t}.png")).exists());
+        for kind in ["t", "dt_t"] {
+            for suffix in ["", "_support_9_3"] {
+                let name = format!("accuracy_{kind}{t}{suffix}.png");
+                assert!(dir.path().join(&name).exists(), "{name}");
+            }
+        }
     }
 }

@@ -1,6 +1,7 @@
 //! `sphch accuracy`: the work-precision study. Every scheme runs the same scene from the same
 //! initial field; its pattern c(T) and free energy F(t) are compared with the explicit Δt = 0.001
-//! reference of the paper.
+//! reference of the paper: explicit Euler, the stabilised semi-implicit schemes and convex
+//! splitting, at fixed steps and adaptive.
 
 use crate::analysis::difference::{energy_error, pattern_error};
 use crate::config::{self, SceneConfig};
@@ -19,8 +20,35 @@ pub struct Trajectory {
     /// c at each of the requested times.
     pub fields: Vec<Vec<f64>>,
     pub wall_s: f64,
+    /// CPU time of the process (all threads) over the same span: on a shared machine the wall
+    /// time counts the other jobs too, this does not.
+    pub cpu_s: f64,
     pub steps: u64,
     pub rejected: u64,
+}
+
+/// CPU time of this process summed over its threads (Linux: `/proc/self/task/*/schedstat`, in
+/// nanoseconds); NaN where that is not available. The rayon pool's threads live as long as the
+/// process, so differences between two readings are the CPU time spent between them.
+pub(crate) fn cpu_seconds() -> f64 {
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return f64::NAN;
+    };
+    let mut ns = 0u64;
+    for task in tasks.flatten() {
+        let Ok(text) = std::fs::read_to_string(task.path().join("schedstat")) else {
+            return f64::NAN;
+        };
+        match text
+            .split_whitespace()
+            .next()
+            .and_then(|v| v.parse::<u64>().ok())
+        {
+            Some(v) => ns += v,
+            None => return f64::NAN,
+        }
+    }
+    ns as f64 * 1e-9
 }
 
 /// Run `cfg` in memory: F every `output.every`, c at `times` (each a multiple of output.every).
@@ -28,6 +56,7 @@ pub(crate) fn simulate(cfg: SceneConfig, times: &[f64]) -> Result<Trajectory> {
     let scene = Scene::build(cfg)?;
     let mut c = scene.initial_field()?;
     let start = Instant::now();
+    let cpu_start = cpu_seconds();
     let mut st = stepper(&scene, &c)?;
     let every = scene.config.output.every;
     let t_end = scene.config.time.t_end;
@@ -36,11 +65,12 @@ pub(crate) fn simulate(cfg: SceneConfig, times: &[f64]) -> Result<Trajectory> {
         energy: vec![(0.0, diagnostics::energy(&scene, &c, &mut lc))],
         fields: vec![],
         wall_s: 0.0,
+        cpu_s: 0.0,
         steps: 0,
         rejected: 0,
     };
     // Diagnostics are not the scheme's cost.
-    let mut diagnostics_s = 0.0;
+    let (mut diagnostics_s, mut diagnostics_cpu_s) = (0.0, 0.0);
     let n = (t_end / every).round() as u64;
     for k in 1..=n {
         let t_out = if k == n { t_end } else { k as f64 * every };
@@ -48,14 +78,17 @@ pub(crate) fn simulate(cfg: SceneConfig, times: &[f64]) -> Result<Trajectory> {
             out.rejected += st.step(&mut c, t_out)?.rejected;
         }
         let before = start.elapsed().as_secs_f64();
+        let cpu_before = cpu_seconds();
         out.energy
             .push((t_out, diagnostics::energy(&scene, &c, &mut lc)));
         if times.iter().any(|&t| (t - t_out).abs() < 1e-9 * t.max(1.0)) {
             out.fields.push(c.clone());
         }
         diagnostics_s += start.elapsed().as_secs_f64() - before;
+        diagnostics_cpu_s += cpu_seconds() - cpu_before;
     }
     out.wall_s = start.elapsed().as_secs_f64() - diagnostics_s;
+    out.cpu_s = cpu_seconds() - cpu_start - diagnostics_cpu_s;
     out.steps = st.steps();
     Ok(out)
 }
@@ -66,16 +99,28 @@ pub struct Entry {
     pub method: String,
     pub parameter: f64,
     pub order: u8,
+    /// Pattern error against the explicit Δt = 0.001 reference at each comparison time.
     pub errors: Vec<f64>,
+    /// The same against the Richardson extrapolation 2 c(0.001) − c(0.002) of the explicit runs,
+    /// which removes the reference's own first-order error (about 5.6e-4 at T = 50).
+    pub extrapolated_errors: Vec<f64>,
     pub energy_error: f64,
     pub wall_s: f64,
+    /// See [`Trajectory::cpu_s`].
+    pub cpu_s: f64,
     pub steps: u64,
 }
+
+/// Fixed steps of the implicit schemes: each divides the output interval of 10, so no step is
+/// shortened to land on an output time.
+const IMPLICIT_DTS: [f64; 10] = [0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0];
+/// The fixed steps the stabilised schemes had before convex splitting joined (kept as they were).
+const STABILISED_DTS: [f64; 4] = [0.01, 0.1, 1.0, 10.0];
 
 /// The study on the validation scene for both kernel readings, written to `dir`.
 /// `quick`: only T = 50 and fewer runs (minutes instead of an hour).
 /// `default_kernel_only`: skip the wide reading (its explicit reference alone takes 8 minutes).
-/// `log` hears which run starts, as the study takes about 25 minutes.
+/// `log` hears which run starts, as the study takes about an hour.
 pub fn study(
     dir: &Path,
     quick: bool,
@@ -111,53 +156,88 @@ pub fn study(
                 format!("time.dt={dt}"),
             ]
         };
+        let fixed = |scheme: &str, dt: f64, order: u8| {
+            vec![
+                format!("time.scheme={scheme}"),
+                "time.adaptive=false".into(),
+                format!("time.dt={dt}"),
+                format!("time.order={order}"),
+            ]
+        };
+        let adaptive = |scheme: &str, tol: f64| {
+            vec![
+                format!("time.scheme={scheme}"),
+                "time.adaptive=true".into(),
+                format!("time.tol={tol}"),
+                "time.order=2".into(),
+            ]
+        };
         log(&format!("{kernel}: reference, explicit dt = 0.001"));
         let reference = simulate(with(&explicit(0.001))?, &times)?;
+        // Explicit Euler at twice the reference step: a row of the study, and with the reference
+        // the Richardson extrapolation that the orders of the second-order schemes are read from.
+        log(&format!("{kernel}: explicit 0.002 (order 1)"));
+        let coarse = simulate(with(&explicit(0.002))?, &times)?;
+        let extrapolated: Vec<Vec<f64>> = reference
+            .fields
+            .iter()
+            .zip(&coarse.fields)
+            .map(|(r, c)| r.iter().zip(c).map(|(r, c)| 2.0 * r - c).collect())
+            .collect();
+        let entry = |method: &str, parameter: f64, order: u8, tr: &Trajectory| Entry {
+            kernel,
+            method: method.into(),
+            parameter,
+            order,
+            errors: errors_against(&tr.fields, &reference.fields),
+            extrapolated_errors: errors_against(&tr.fields, &extrapolated),
+            energy_error: energy_error(&tr.energy, &reference.energy),
+            wall_s: tr.wall_s,
+            cpu_s: tr.cpu_s,
+            steps: tr.steps,
+        };
+        entries.push(entry("explicit", 0.002, 1, &coarse));
+
         let limit = crate::stability::explicit_limit(&Scene::build(with(&explicit(0.001))?)?);
         let mut runs: Vec<(String, f64, u8, Vec<String>)> = Vec::new();
-        let mut dt = 0.002;
+        let mut dt = 0.004;
         while dt < limit && !(quick && dt > 0.01) {
             runs.push(("explicit".into(), dt, 1, explicit(dt)));
             dt *= 2.0;
         }
         for order in [1u8, 2] {
-            for dt in [0.01, 0.1, 1.0, 10.0] {
-                let fixed = vec![
-                    "time.scheme=semi_implicit".into(),
-                    "time.adaptive=false".into(),
-                    format!("time.dt={dt}"),
-                    format!("time.order={order}"),
-                ];
-                runs.push(("semi-implicit fixed".into(), dt, order, fixed));
+            for dt in STABILISED_DTS {
+                let extra = fixed("semi_implicit", dt, order);
+                runs.push(("semi-implicit fixed".into(), dt, order, extra));
             }
         }
         for tol in [1e-2, 1e-3, 1e-4, 1e-5, 1e-6] {
-            let adaptive = vec![
-                "time.scheme=semi_implicit".into(),
-                "time.adaptive=true".into(),
-                format!("time.tol={tol}"),
-                "time.order=2".into(),
-            ];
-            runs.push(("semi-implicit adaptive".into(), tol, 2, adaptive));
+            let extra = adaptive("semi_implicit", tol);
+            runs.push(("semi-implicit adaptive".into(), tol, 2, extra));
+        }
+        // Convex splitting: no stabilisation, so its own error shows at every step.
+        let (cs_dts, cs_tols): (&[f64], &[f64]) = if quick {
+            (&[0.5], &[1e-4])
+        } else {
+            (&IMPLICIT_DTS, &[1e-3, 1e-4, 1e-5, 1e-6])
+        };
+        for order in [1u8, 2] {
+            for &dt in cs_dts {
+                if quick && order == 1 {
+                    continue;
+                }
+                let extra = fixed("convex_splitting", dt, order);
+                runs.push(("convex splitting fixed".into(), dt, order, extra));
+            }
+        }
+        for &tol in cs_tols {
+            let extra = adaptive("convex_splitting", tol);
+            runs.push(("convex splitting adaptive".into(), tol, 2, extra));
         }
         for (method, parameter, order, extra) in runs {
             log(&format!("{kernel}: {method} {parameter} (order {order})"));
-            let entry = match simulate(with(&extra)?, &times) {
-                Ok(tr) => Entry {
-                    kernel,
-                    errors: tr
-                        .fields
-                        .iter()
-                        .zip(&reference.fields)
-                        .map(|(c, r)| pattern_error(c, r))
-                        .collect(),
-                    energy_error: energy_error(&tr.energy, &reference.energy),
-                    wall_s: tr.wall_s,
-                    steps: tr.steps,
-                    method,
-                    parameter,
-                    order,
-                },
+            let e = match simulate(with(&extra)?, &times) {
+                Ok(tr) => entry(&method, parameter, order, &tr),
                 // A scheme that breaks down is part of the result, not a failure of the study.
                 Err(Error::Numerical { .. }) => Entry {
                     kernel,
@@ -165,13 +245,15 @@ pub fn study(
                     parameter,
                     order,
                     errors: vec![f64::NAN; times.len()],
+                    extrapolated_errors: vec![f64::NAN; times.len()],
                     energy_error: f64::NAN,
                     wall_s: f64::NAN,
+                    cpu_s: f64::NAN,
                     steps: 0,
                 },
                 Err(e) => return Err(e),
             };
-            entries.push(entry);
+            entries.push(e);
         }
         entries.push(Entry {
             kernel,
@@ -179,13 +261,25 @@ pub fn study(
             parameter: 0.001,
             order: 1,
             errors: vec![0.0; times.len()],
+            // The reference's own error, as far as the extrapolation sees it.
+            extrapolated_errors: errors_against(&reference.fields, &extrapolated),
             energy_error: 0.0,
             wall_s: reference.wall_s,
+            cpu_s: reference.cpu_s,
             steps: reference.steps,
         });
+        // Written after each kernel, so the first half survives if the second is stopped.
+        write_csv(dir, &entries, &times)?;
     }
-    write_csv(dir, &entries, &times)?;
     Ok(entries)
+}
+
+fn errors_against(fields: &[Vec<f64>], references: &[Vec<f64>]) -> Vec<f64> {
+    fields
+        .iter()
+        .zip(references)
+        .map(|(c, r)| pattern_error(c, r))
+        .collect()
 }
 
 fn write_csv(dir: &Path, entries: &[Entry], times: &[f64]) -> Result<()> {
@@ -193,14 +287,46 @@ fn write_csv(dir: &Path, entries: &[Entry], times: &[f64]) -> Result<()> {
     for t in times {
         let _ = write!(s, ",error_c_t{t}");
     }
-    s.push_str(",energy_error,wall_s,steps\n");
+    for t in times {
+        let _ = write!(s, ",extrapolated_error_c_t{t}");
+    }
+    s.push_str(",energy_error,wall_s,cpu_s,steps\n");
     for e in entries {
         let _ = write!(s, "{},{},{},{}", e.kernel, e.method, e.parameter, e.order);
-        for v in &e.errors {
+        for v in e.errors.iter().chain(&e.extrapolated_errors) {
             let _ = write!(s, ",{v:e}");
         }
-        let _ = writeln!(s, ",{:e},{},{}", e.energy_error, e.wall_s, e.steps);
+        let _ = writeln!(
+            s,
+            ",{:e},{},{},{}",
+            e.energy_error, e.wall_s, e.cpu_s, e.steps
+        );
     }
     crate::io::write_atomic(&dir.join("accuracy.csv"), s.as_bytes())?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::cpu_seconds;
+
+    #[test]
+    fn cpu_time_advances_with_work() {
+        let start = cpu_seconds();
+        if start.is_nan() {
+            return; // not Linux
+        }
+        let wall = std::time::Instant::now();
+        let mut x = 1.0f64;
+        while cpu_seconds() - start < 0.05 {
+            for _ in 0..10_000 {
+                x = std::hint::black_box(x * 1.000_000_1);
+            }
+            assert!(
+                wall.elapsed().as_secs_f64() < 30.0,
+                "0.05 s of CPU time not seen in 30 s"
+            );
+        }
+        assert!(cpu_seconds() - start < 0.05 + wall.elapsed().as_secs_f64() * 2.0 + 0.1);
+    }
 }

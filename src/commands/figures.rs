@@ -1,7 +1,7 @@
 //! `sphch figures DIR`: the pictures users look at, made from what a run or a study wrote.
 //! A run directory gives the concentration time series (the paper's Fig. 1 / Fig. 3) and the
 //! interface length against t on log–log axes (Fig. 2); a study directory gives error against
-//! wall time.
+//! wall time and, for the fixed-step methods, error against Δt.
 
 use crate::bad_input;
 use crate::error::{Error, Result};
@@ -158,6 +158,11 @@ fn layer_figures(
     Ok(vec![path, layers])
 }
 
+/// The study's charts, one set per kernel reading (in the order the CSV lists them): for each
+/// comparison time T, `accuracy_t{T}.png` (error against wall time, every method) and
+/// `accuracy_dt_t{T}.png` (error against Δt for the fixed-step methods, with slopes 1 and 2 and
+/// the reference's own error). The first kernel's files have no suffix; the others add the
+/// kernel's name, `accuracy_t50_wide_h_3_1.png`.
 fn accuracy_figure(dir: &Path) -> Result<Vec<PathBuf>> {
     let csv = read_study_csv(&dir.join("accuracy.csv"))?;
     let (kernel, method, order) = (
@@ -166,56 +171,172 @@ fn accuracy_figure(dir: &Path) -> Result<Vec<PathBuf>> {
         csv.texts("order")?,
     );
     let wall = csv.numbers("wall_s")?;
+    let parameter = csv.numbers("parameter")?;
     let error_cols: Vec<&str> = csv
         .columns()
         .iter()
         .filter(|h| h.starts_with("error_c_t"))
         .map(String::as_str)
         .collect();
+    let mut kernels: Vec<&str> = Vec::new();
+    for k in &kernel {
+        if !kernels.contains(k) {
+            kernels.push(k);
+        }
+    }
+    let suffixes = kernel_suffixes(&kernels);
+    let label_of = |r: usize| {
+        if method[r].contains("fixed") {
+            format!("{} order {}", method[r], order[r])
+        } else {
+            method[r].to_string()
+        }
+    };
+    // Rows whose parameter is a fixed step.
+    let fixed_step = |r: usize| method[r].contains("fixed") || method[r] == "explicit";
     let mut out = Vec::new();
     for name in error_cols {
-        let errors = csv.numbers(name)?;
-        let mut groups: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
-        for r in 0..csv.len() {
-            if method[r].contains("reference") {
-                continue;
-            }
-            let label = format!(
-                "{}, {}{}",
-                kernel[r],
-                method[r],
-                if method[r].contains("fixed") {
-                    format!(" order {}", order[r])
-                } else {
-                    String::new()
-                }
-            );
-            let p = (wall[r], errors[r]);
-            match groups.iter_mut().find(|g| g.0 == label) {
-                Some(g) => g.1.push(p),
-                None => groups.push((label, vec![p])),
-            }
-        }
-        let series: Vec<LogLogSeries> = groups
-            .iter()
-            .map(|g| LogLogSeries {
-                label: &g.0,
-                points: &g.1,
-                line: true,
-            })
-            .collect();
         let t = name.trim_start_matches("error_c_t");
-        let path = dir.join(format!("accuracy_t{t}.png"));
-        loglog_png(
-            &path,
-            &format!("Pattern error at T = {t} against wall time"),
-            "wall time (s)",
-            "‖c − c_ref‖ / ‖c_ref − ⟨c_ref⟩‖",
-            &series,
-            &[],
-        )
-        .map_err(Error::Output)?;
-        out.push(path);
+        let errors = csv.numbers(name)?;
+        // Orders are read against the extrapolated reference where the study wrote it.
+        let extrapolated_name = format!("extrapolated_{name}");
+        let (dt_errors, dt_against) = if csv.has_column(&extrapolated_name) {
+            (
+                csv.numbers(&extrapolated_name)?,
+                "the extrapolated reference 2 c(0.001) − c(0.002)",
+            )
+        } else {
+            (errors.clone(), "explicit Δt = 0.001")
+        };
+        for (&k, suffix) in kernels.iter().zip(&suffixes) {
+            let rows = (0..csv.len()).filter(|&r| kernel[r] == k);
+            let wall_groups = group(
+                rows.clone()
+                    .filter(|&r| !method[r].contains("reference"))
+                    .map(|r| (label_of(r), (wall[r], errors[r]))),
+            );
+            let path = dir.join(format!("accuracy_t{t}{suffix}.png"));
+            loglog_png(
+                &path,
+                &format!("Pattern error at T = {t} against wall time ({k})"),
+                "wall time (s)",
+                "‖c − c_ref‖ / ‖c_ref − ⟨c_ref⟩‖",
+                &as_series(&wall_groups),
+                &[],
+            )
+            .map_err(Error::Output)?;
+            out.push(path);
+
+            let dt_groups = group(
+                rows.clone()
+                    .filter(|&r| fixed_step(r))
+                    .map(|r| (label_of(r), (parameter[r], dt_errors[r]))),
+            );
+            let pts = dt_groups
+                .iter()
+                .flat_map(|g| g.1.iter().copied())
+                .filter(|&(x, y)| x.is_finite() && y.is_finite() && x > 0.0 && y > 0.0);
+            // Through the smallest error, so that the slopes run below the data.
+            let anchor = pts.min_by(|a, b| a.1.total_cmp(&b.1));
+            let mut lines = Vec::new();
+            if let Some(through) = anchor {
+                lines.push(PowerLaw {
+                    label: "slope 1",
+                    slope: 1.0,
+                    through,
+                });
+                lines.push(PowerLaw {
+                    label: "slope 2",
+                    slope: 2.0,
+                    through,
+                });
+            }
+            let floor = rows
+                .clone()
+                .find(|&r| method[r].contains("reference"))
+                .map(|r| dt_errors[r]);
+            if let Some(floor) = floor.filter(|v| v.is_finite() && *v > 0.0) {
+                lines.push(PowerLaw {
+                    label: "the reference's own error",
+                    slope: 0.0,
+                    through: (1.0, floor),
+                });
+            }
+            let path = dir.join(format!("accuracy_dt_t{t}{suffix}.png"));
+            loglog_png(
+                &path,
+                &format!("Pattern error at T = {t} against the step ({k})"),
+                "Δt",
+                &format!("error against {dt_against}"),
+                &as_series(&dt_groups),
+                &lines,
+            )
+            .map_err(Error::Output)?;
+            out.push(path);
+        }
     }
     Ok(out)
+}
+
+/// Points by label, labels in order of first appearance.
+fn group(points: impl Iterator<Item = (String, (f64, f64))>) -> Vec<(String, Vec<(f64, f64)>)> {
+    let mut groups: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    for (label, p) in points {
+        match groups.iter_mut().find(|g| g.0 == label) {
+            Some(g) => g.1.push(p),
+            None => groups.push((label, vec![p])),
+        }
+    }
+    groups
+}
+
+fn as_series(groups: &[(String, Vec<(f64, f64)>)]) -> Vec<LogLogSeries<'_>> {
+    groups
+        .iter()
+        .map(|g| LogLogSeries {
+            label: &g.0,
+            points: &g.1,
+            line: true,
+        })
+        .collect()
+}
+
+/// File-name suffixes of the kernels: none for the first, `_` and the name's letters and digits
+/// (other characters as `_`) for the others, with a number added where two would coincide.
+fn kernel_suffixes(kernels: &[&str]) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for (i, k) in kernels.iter().enumerate() {
+        if i == 0 {
+            out.push(String::new());
+            continue;
+        }
+        let mut slug = String::new();
+        for ch in k.chars() {
+            if ch.is_ascii_alphanumeric() {
+                slug.push(ch.to_ascii_lowercase());
+            } else if !slug.is_empty() && !slug.ends_with('_') {
+                slug.push('_');
+            }
+        }
+        let slug = slug.trim_end_matches('_');
+        let mut suffix = format!("_{}", if slug.is_empty() { "kernel" } else { slug });
+        if out.contains(&suffix) {
+            suffix = format!("{suffix}_{}", i + 1);
+        }
+        out.push(suffix);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::kernel_suffixes;
+
+    #[test]
+    fn kernels_after_the_first_name_their_files() {
+        assert_eq!(
+            kernel_suffixes(&["support 3.1", "wide (h = 3.1)", "Wide-h-3.1", "()"]),
+            ["", "_wide_h_3_1", "_wide_h_3_1_3", "_kernel"]
+        );
+    }
 }
