@@ -111,6 +111,10 @@ pub struct Entry {
     pub steps: u64,
 }
 
+/// Explicit steps after the 0.002 of the extrapolation, up to the stability limit (0.0197 for the
+/// default kernel, 0.229 for the wide one): each divides the output interval of 10, as the
+/// explicit scheme requires.
+const EXPLICIT_DTS: [f64; 6] = [0.004, 0.008, 0.016, 0.04, 0.08, 0.2];
 /// Fixed steps of the implicit schemes: each divides the output interval of 10, so no step is
 /// shortened to land on an output time.
 const IMPLICIT_DTS: [f64; 10] = [0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0];
@@ -200,10 +204,10 @@ pub fn study(
 
         let limit = crate::stability::explicit_limit(&Scene::build(with(&explicit(0.001))?)?);
         let mut runs: Vec<(String, f64, u8, Vec<String>)> = Vec::new();
-        let mut dt = 0.004;
-        while dt < limit && !(quick && dt > 0.01) {
-            runs.push(("explicit".into(), dt, 1, explicit(dt)));
-            dt *= 2.0;
+        for dt in EXPLICIT_DTS {
+            if dt < limit && !(quick && dt > 0.01) {
+                runs.push(("explicit".into(), dt, 1, explicit(dt)));
+            }
         }
         for order in [1u8, 2] {
             for dt in STABILISED_DTS {

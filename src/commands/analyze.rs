@@ -318,6 +318,7 @@ fn figure(path: &Path, name: &str, m: &[Measures], fit: &CoarseningFit) -> Resul
             label: "t^(-1/3)",
             slope: -1.0 / 3.0,
             through: (mid, 1.15 * fit.canny.eval(mid)),
+            span: None,
         }],
     )
     .map_err(Error::Output)

@@ -88,6 +88,7 @@ fn run_figures(dir: &Path) -> Result<Vec<PathBuf>> {
                 label: "t^(-1/3)",
                 slope: -1.0 / 3.0,
                 through: mid,
+                span: None,
             }],
         )
         .map_err(Error::Output)?;
@@ -160,8 +161,8 @@ fn layer_figures(
 
 /// The study's charts, one set per kernel reading (in the order the CSV lists them): for each
 /// comparison time T, `accuracy_t{T}.png` (error against wall time, every method) and
-/// `accuracy_dt_t{T}.png` (error against Δt for the fixed-step methods, with slopes 1 and 2 and
-/// the reference's own error). The first kernel's files have no suffix; the others add the
+/// `accuracy_dt_t{T}.png` (error against Δt for the fixed-step methods, with slope-1 and slope-2
+/// guides and the reference's own error). The first kernel's files have no suffix; the others add the
 /// kernel's name, `accuracy_t50_wide_h_3_1.png`.
 fn accuracy_figure(dir: &Path) -> Result<Vec<PathBuf>> {
     let csv = read_study_csv(&dir.join("accuracy.csv"))?;
@@ -236,20 +237,19 @@ fn accuracy_figure(dir: &Path) -> Result<Vec<PathBuf>> {
                 .iter()
                 .flat_map(|g| g.1.iter().copied())
                 .filter(|&(x, y)| x.is_finite() && y.is_finite() && x > 0.0 && y > 0.0);
-            // Through the smallest error, so that the slopes run below the data.
+            // Slope guides from the smallest error, a factor 3 below it, each over two decades
+            // of error.
             let anchor = pts.min_by(|a, b| a.1.total_cmp(&b.1));
             let mut lines = Vec::new();
-            if let Some(through) = anchor {
-                lines.push(PowerLaw {
-                    label: "slope 1",
-                    slope: 1.0,
-                    through,
-                });
-                lines.push(PowerLaw {
-                    label: "slope 2",
-                    slope: 2.0,
-                    through,
-                });
+            if let Some((x, y)) = anchor {
+                for (label, slope, decades) in [("slope 1", 1.0, 2.0), ("slope 2", 2.0, 1.0)] {
+                    lines.push(PowerLaw {
+                        label,
+                        slope,
+                        through: (x, y / 3.0),
+                        span: Some((x, x * 10f64.powf(decades))),
+                    });
+                }
             }
             let floor = rows
                 .clone()
@@ -260,6 +260,7 @@ fn accuracy_figure(dir: &Path) -> Result<Vec<PathBuf>> {
                     label: "the reference's own error",
                     slope: 0.0,
                     through: (1.0, floor),
+                    span: None,
                 });
             }
             let path = dir.join(format!("accuracy_dt_t{t}{suffix}.png"));

@@ -24,12 +24,14 @@ pub struct LogLogSeries<'a> {
 }
 
 /// A straight reference line in log–log space, y = through.1 · (x / through.0)^slope, drawn dashed
-/// over the x range of the data.
+/// over `span` (x from, x to; clipped to the data's x range), or over the x range of the data if
+/// `span` is `None`.
 #[derive(Clone, Copy, Debug)]
 pub struct PowerLaw<'a> {
     pub label: &'a str,
     pub slope: f64,
     pub through: (f64, f64),
+    pub span: Option<(f64, f64)>,
 }
 
 /// A log–log line/point chart (900 × 650) with a legend box and axis labels. Points with a
@@ -76,10 +78,14 @@ fn loglog_chart(
         .flat_map(|s| s.points.iter().copied())
         .filter(|&(x, y)| valid(x, y));
     let data_x = Bounds::of(data.clone().map(|p| p.0));
-    // Reference lines, clipped to the data's x range.
+    // Reference lines over their span or the data's x range.
     let mut ref_lines: Vec<(usize, [(f64, f64); 2])> = Vec::new();
-    if let Some((xa, xb)) = data_x {
+    if let Some(data_span) = data_x {
         for (i, l) in lines.iter().enumerate() {
+            let (xa, xb) = match l.span {
+                Some((a, b)) => (a.max(data_span.0), b.min(data_span.1)),
+                None => data_span,
+            };
             let (x0, y0) = l.through;
             if !(valid(x0, y0) && l.slope.is_finite()) {
                 continue;
@@ -836,6 +842,7 @@ mod tests {
                 label: "t^(1/3)",
                 slope: 1.0 / 3.0,
                 through: (1.0, 1.0),
+                span: None,
             }],
         )
         .unwrap();
@@ -862,21 +869,25 @@ mod tests {
                 label: "nan slope",
                 slope: f64::NAN,
                 through: (1.0, 1.0),
+                span: None,
             },
             PowerLaw {
                 label: "bad anchor",
                 slope: 1.0,
                 through: (-1.0, 1.0),
+                span: None,
             },
             PowerLaw {
                 label: "huge",
                 slope: 1e6,
                 through: (1.0, 1.0),
+                span: None,
             },
             PowerLaw {
                 label: "",
                 slope: -1.0,
                 through: (2.0, 3.0),
+                span: None,
             },
         ];
         let cases: Vec<(&str, Vec<LogLogSeries>)> = vec![
@@ -1052,12 +1063,21 @@ mod tests {
             label: "",
             slope: f64::NAN,
             through: (1.0, 1.0),
+            span: None,
         };
         // The third reference line (its colour is its position in the list): y = 30/x.
         let law = PowerLaw {
             label: "",
             slope: -1.0,
             through: (10.0, 3.0),
+            span: None,
+        };
+        // The fourth, y = 0.2 over x in [3, 200], which the data clip to [3, 90].
+        let short = PowerLaw {
+            label: "",
+            slope: 0.0,
+            through: (1.0, 0.2),
+            span: Some((3.0, 200.0)),
         };
         let area = loglog_chart(
             &path,
@@ -1076,7 +1096,7 @@ mod tests {
                     line: false,
                 },
             ],
-            &[skipped(), skipped(), law],
+            &[skipped(), skipped(), law, short],
         )
         .unwrap();
         let (w, h, rgb) = read_rgb(&path);
@@ -1097,6 +1117,16 @@ mod tests {
         // Dashed 10 on, 6 off, over the data's x range.
         let law_pts = [(1.0, 30.0), (90.0, 30.0 / 90.0)];
         assert_curve("power law", &area, img, REF_COLORS[2], &law_pts, 3.0, 0.5);
+        let short_pts = [(3.0, 0.2), (90.0, 0.2)];
+        assert_curve(
+            "spanned law",
+            &area,
+            img,
+            REF_COLORS[3],
+            &short_pts,
+            3.0,
+            0.5,
+        );
     }
 
     #[test]
