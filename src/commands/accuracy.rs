@@ -123,8 +123,9 @@ const STABILISED_DTS: [f64; 4] = [0.01, 0.1, 1.0, 10.0];
 
 /// The study on the validation scene for both kernel readings, written to `dir`.
 /// `quick`: only T = 50 and fewer runs (minutes instead of an hour).
-/// `default_kernel_only`: skip the wide reading (its explicit reference alone takes 8 minutes).
-/// `log` hears which run starts, as the study takes about an hour.
+/// `default_kernel_only`: skip the wide reading (23 of the 35 minutes the study took on the
+/// shared 2-core machine; its explicit reference alone takes 4–5).
+/// `log` hears which run starts.
 pub fn study(
     dir: &Path,
     quick: bool,
