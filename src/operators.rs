@@ -384,6 +384,70 @@ impl<'a> MobilityLaplacian<'a> {
         &self.mobility
     }
 
+    /// The diagonals of `K_M = −L_M` and of `K_M K` (K = −L, the unit operator; V taken
+    /// symmetric in the second, so exact on a uniform lattice and close with Shepard volumes),
+    /// and of `K` and `K²` (the same approximation): what a preconditioner needs to compare a
+    /// row of the variable-coefficient Newton matrix with its constant-coefficient version.
+    pub fn diagonals(&self, km: &mut [f64], kmk: &mut [f64], k: &mut [f64], kk: &mut [f64]) {
+        let (offsets, cols, base) = (
+            self.base.row_offsets(),
+            self.base.col_indices(),
+            self.base.values(),
+        );
+        for i in 0..self.mobility.len() {
+            let (mut s1, mut s2, mut k1, mut k2) = (0.0, 0.0, 0.0, 0.0);
+            for p in offsets[i]..offsets[i + 1] {
+                if cols[p] != i {
+                    let (m, a) = (self.values[p], base[p]);
+                    s1 += m;
+                    s2 += m * a;
+                    k1 += a;
+                    k2 += a * a;
+                }
+            }
+            km[i] = s1;
+            kmk[i] = s1 * k1 + s2;
+            k[i] = k1;
+            kk[i] = k1 * k1 + k2;
+        }
+    }
+
+    /// `y_i = Σ_j |(L_M)_ij| (u_i + u_j)` for u ≥ 0: a bound on the round-off that errors u
+    /// in the entries of x carry into `L_M x`.
+    pub fn apply_abs(&self, u: &[f64], y: &mut [f64]) {
+        let (offsets, cols, vals) = (
+            self.base.row_offsets(),
+            self.base.col_indices(),
+            &self.values[..],
+        );
+        for (i, yi) in y.iter_mut().enumerate() {
+            let ui = u[i];
+            let mut s = 0.0;
+            for p in offsets[i]..offsets[i + 1] {
+                s += vals[p].abs() * (u[cols[p]] + ui);
+            }
+            *yi = s;
+        }
+    }
+
+    /// `y = L_M x` row after row: bitwise `apply`, for the vector loops of the Newton–Krylov
+    /// solver, where on 10⁴ particles the parallel scheduler costs more than it gains.
+    pub fn apply_serial(&self, x: &[f64], y: &mut [f64]) {
+        let (offsets, cols, vals) = (
+            self.base.row_offsets(),
+            self.base.col_indices(),
+            &self.values[..],
+        );
+        for (i, yi) in y.iter_mut().enumerate() {
+            let xi = x[i];
+            let mut s = 0.0;
+            for p in offsets[i]..offsets[i + 1] {
+                s += vals[p] * (x[cols[p]] - xi);
+            }
+            *yi = s;
+        }
+    }
+
     /// `y = L_M x`, summed over differences `x_j − x_i` (exactly zero on a constant x).
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
         let (offsets, cols, vals) = (

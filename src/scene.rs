@@ -3,7 +3,7 @@
 //! free energy and the initial field.
 
 use crate::bad_input;
-use crate::config::{InitialConfig, Mobility, ModelConfig, SceneConfig, Scheme};
+use crate::config::{InitialConfig, Mobility, ModelConfig, SceneConfig};
 use crate::error::Result;
 use crate::geometry::Lattice;
 use crate::kernel::{Kernel, QuinticSpline};
@@ -75,11 +75,6 @@ impl Scene {
         let periodic_x = (lattice.dim() == 2 && lattice.is_periodic(0))
             .then_some([lattice.counts[0], lattice.counts[1]]);
         let laplacian = Laplacian::new(matrix, periodic_x);
-        if !mobility_law.is_constant() && matches!(config.time.scheme, Scheme::ConvexSplitting(_)) {
-            return Err(bad_input!(
-                "key `model.mobility` = {{ kind = \"degenerate\", ... }} with `time.scheme` = \"convex_splitting\": that scheme takes a constant mobility only; use a constant `model.mobility`, or `time.scheme` = \"semi_implicit\" or \"explicit\""
-            ));
-        }
         Ok(Scene {
             kappa,
             mobility: mobility_law.reference(),

@@ -306,7 +306,8 @@ fn single_mode_grows_at_the_rate_of_the_mobility_at_c0() {
     }
 }
 
-/// `sphch check` with a bad `model.mobility`: exit 2, the key named and what is valid.
+/// `sphch check` with a bad `model.mobility`: exit 2, the key named and what is valid; a good
+/// one with convex splitting: exit 0.
 #[test]
 fn bad_mobility_keys_are_refused_with_the_key_named() {
     let cases: [(&str, &[&str]); 6] = [
@@ -353,11 +354,9 @@ fn bad_mobility_keys_are_refused_with_the_key_named() {
         ])
         .output()
         .unwrap();
+    // Convex splitting takes a degenerate mobility (tests/convex_splitting_mobility.rs).
     let err = String::from_utf8_lossy(&r.stderr);
-    assert_eq!(r.status.code(), Some(2), "{err}");
-    for n in ["model.mobility", "time.scheme", "semi_implicit", "constant"] {
-        assert!(err.contains(n), "`{n}` missing from: {err}");
-    }
+    assert_eq!(r.status.code(), Some(0), "{err}");
     let r = sphch()
         .args(["check", "--set", DEGENERATE])
         .output()

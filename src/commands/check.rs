@@ -116,7 +116,7 @@ pub fn report(scene: &Scene) -> Result<String> {
                 .collect();
             let _ = writeln!(
                 s,
-                "mobility: degenerate M(c) = {m0} c(1−c), {}; largest M_ref = {:.5} (the explicit limit and the implicit part use it)",
+                "mobility: degenerate M(c) = {m0} c(1−c), {}; largest M_ref = {:.5} (the explicit limit, the semi-implicit scheme's implicit part and convex splitting's Douglas–Dupont term use it)",
                 at.join(", "),
                 scene.mobility
             );

@@ -39,6 +39,27 @@
 //! separated; Flory–Huggins N = 100 to t = 1000, 43.9 s against SBDF2's 4.1 s; kBT = 0.05 to
 //! t = 1000, 592 s (459 s with the fused FFT passes). The threshold stands.
 //!
+//! **A degenerate mobility** (M = m0 c(1−c), convex splitting by Newton–GMRES,
+//! `convex_splitting_mobility`) has its own threshold, `q > 70`. Measured with m0 = 4 (M_ref = 1)
+//! on the validation scene, adaptive order 2, tol 5e-6, one run each, whole process, on a quiet
+//! machine (load ≈ 1):
+//!
+//! | case | q | SBDF2 | convex splitting |
+//! |---|---|---|---|
+//! | kBT = 0.21, t = 200 | 18.0 | 4.7 s, 1 859 steps | 26.0 s, 1 032 steps |
+//! | kBT = 0.21, t = 3000 | 18.0 | 12.8 s, 4 676 steps | — |
+//! | kBT = 0.18, t = 1000 | 33.5 | 10.6 s, 3 882 steps, 30 rejected | — |
+//! | kBT = 0.16, t = 1000 | 58.2 | 14.3 s, 5 521 steps, 133 rejected | — |
+//! | kBT = 0.15, t = 200 | 81.5 | exit 3 at t = 152 (c left (0, 1)) | 33.9 s, 1 119 steps |
+//! | kBT = 0.12, t = 200 | 326 | exit 3 at t = 41 (c became NaN) | 69.3 s, 1 138 steps |
+//! | kBT = 0.05, t = 100 | 1.3·10⁷ | refused (would freeze) | 79.3 s, 868 steps, separated |
+//!
+//! (kBT = 0.15 with m0 = 1 completes with SBDF2 to t = 500 in 5.7 s: the edge is near q = 82, not
+//! sharp.) SBDF2 treats L_M μ − M_ref L(S − κL)c explicitly, and where M ≪ M_ref at the phases'
+//! edges that lets c overshoot past 0 from a shallower quench on than with a constant M. 70 is
+//! about the geometric mean of 58 (completed, with many rejections) and 82 (failed); between 70
+//! and 160 a degenerate mobility gets convex splitting and a constant one SBDF2.
+//!
 //! The double well (no convex–concave split) and a convex f0 (no phase diagram) always get the
 //! semi-implicit scheme.
 
@@ -47,6 +68,8 @@ use crate::model::{FreeEnergy, PhaseDiagram};
 
 /// Above this `q` auto picks convex splitting (for a free energy that has the split).
 pub const DEEP_QUENCH: f64 = 160.0;
+/// The same with a degenerate mobility, where SBDF2 fails from a shallower quench on.
+pub const DEEP_QUENCH_DEGENERATE: f64 = 70.0;
 
 /// The schemes auto picks between.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -79,7 +102,8 @@ pub fn stiffness(fe: &dyn FreeEnergy) -> Option<(f64, f64, f64)> {
 }
 
 impl AutoChoice {
-    /// The choice for a free energy and a mobility (convex splitting takes a constant one).
+    /// The choice for a free energy and a mobility (the threshold on q depends on whether M is
+    /// constant).
     pub fn of(fe: &dyn FreeEnergy, mobility: &Mobility) -> AutoChoice {
         let semi = |stiffness, reason| AutoChoice {
             picked: Picked::SemiImplicit,
@@ -104,23 +128,26 @@ impl AutoChoice {
                 format!("{numbers}, but this free energy has no convex–concave split"),
             );
         }
-        if q > DEEP_QUENCH && !mobility.is_constant() {
-            semi(
-                Some(q),
-                format!("{numbers}, above {DEEP_QUENCH}, but convex splitting takes a constant model.mobility only"),
+        let (threshold, which) = if mobility.is_constant() {
+            (DEEP_QUENCH, "")
+        } else {
+            (
+                DEEP_QUENCH_DEGENERATE,
+                " (the threshold for a degenerate mobility)",
             )
-        } else if q > DEEP_QUENCH {
+        };
+        if q > threshold {
             AutoChoice {
                 picked: Picked::ConvexSplitting,
                 stiffness: Some(q),
                 reason: format!(
-                    "{numbers}, above {DEEP_QUENCH}: a deep quench, where the stabilised scheme fails or crawls"
+                    "{numbers}, above {threshold}{which}: a deep quench, where the stabilised scheme fails or crawls"
                 ),
             }
         } else {
             semi(
                 Some(q),
-                format!("{numbers}, not above {DEEP_QUENCH}: the stabilised scheme is faster"),
+                format!("{numbers}, not above {threshold}{which}: the stabilised scheme is faster"),
             )
         }
     }
@@ -203,6 +230,36 @@ mod tests {
         assert_eq!(
             (one_phase.picked, one_phase.stiffness),
             (Picked::SemiImplicit, None)
+        );
+    }
+
+    /// A degenerate mobility moves the threshold down to 70: kBT = 0.15 (q = 82), where SBDF2
+    /// failed with M = 4 c(1−c), gets convex splitting; kBT = 0.16 (q = 58) keeps SBDF2.
+    #[test]
+    fn a_degenerate_mobility_picks_convex_splitting_from_a_shallower_quench() {
+        let rs = |kbt| RegularSolution { omega: 1.0, kbt };
+        let degenerate = Mobility::Degenerate { m0: 4.0 };
+        let pick_m = |kbt, m: &Mobility| AutoChoice::of(&rs(kbt), m).picked;
+        assert_eq!(pick_m(0.15, &degenerate), Picked::ConvexSplitting);
+        assert_eq!(pick_m(0.15, &Mobility::Constant(1.0)), Picked::SemiImplicit);
+        for kbt in [0.21, 0.16] {
+            assert_eq!(
+                pick_m(kbt, &degenerate),
+                Picked::SemiImplicit,
+                "kBT = {kbt}"
+            );
+        }
+        for kbt in [0.12, 0.05] {
+            assert_eq!(
+                pick_m(kbt, &degenerate),
+                Picked::ConvexSplitting,
+                "kBT = {kbt}"
+            );
+        }
+        let why = AutoChoice::of(&rs(0.15), &degenerate).reason;
+        assert!(
+            why.contains("above 70 (the threshold for a degenerate mobility)"),
+            "{why}"
         );
     }
 

@@ -27,6 +27,10 @@
 //! (k = ω²/((1+ω)γ₀)); that increment's K⁺ image is the converged K⁺(c − cⁿ) the previous step
 //! carried along (CG carries K⁺ of its iterates), kept in the state as `d`.
 //!
+//! A degenerate mobility (`model.mobility = { kind = "degenerate" }`) replaces M L by the pair
+//! operator L_M and is solved by Newton–GMRES in the primal form: `convex_splitting_mobility`,
+//! with its own account of what carries over. The constant-mobility path here is unchanged.
+//!
 //! Adaptive steps use step doubling (one step of Δt against two of Δt/2, three solves), chosen by
 //! measurement: on 50 × 50 to t = 1500 at the default tolerance, doubling took 3 757 steps and
 //! 44 s; the embedded estimate (BDF1 against BDF2 from the same state, two solves a step, error
@@ -37,6 +41,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::controller::Controller;
+use super::convex_splitting_mobility::{MobilityNewton, StepParams, StepStart};
 use super::{check_field, ConvexSplittingState, StepReport, StepperState, TimeStepper};
 use crate::config::StepControl;
 use crate::error::{Error, Result};
@@ -169,6 +174,8 @@ pub struct ConvexSplitting<'a> {
     /// Newton's start for the first half step.
     guess: Vec<f64>,
     work: Work,
+    /// The Newton–GMRES solver of a variable mobility (`None`: constant M, the H⁻¹ form above).
+    variable: Option<MobilityNewton<'a>>,
 }
 
 impl<'a> ConvexSplitting<'a> {
@@ -177,11 +184,6 @@ impl<'a> ConvexSplitting<'a> {
         if !fe.has_convex_split() {
             return Err(crate::bad_input!(
                 "key `time.scheme` = \"convex_splitting\" needs a logarithmic free energy (regular_solution or flory_huggins)"
-            ));
-        }
-        if !scene.mobility_law.is_constant() {
-            return Err(crate::bad_input!(
-                "key `time.scheme` = \"convex_splitting\" takes a constant `model.mobility` only"
             ));
         }
         let mut solver = crate::linsolve::for_scene(scene, &scene.config.solver)?;
@@ -219,6 +221,7 @@ impl<'a> ConvexSplitting<'a> {
             double: (z(), z()),
             guess: z(),
             work: Work::new(n),
+            variable: MobilityNewton::new(scene),
         })
     }
 
@@ -611,6 +614,9 @@ impl<'a> ConvexSplitting<'a> {
     /// The step's result: into `self.double` (adaptive: two half steps, with `self.full` the
     /// single step) or `self.full` (fixed step).
     fn attempt(&mut self, c: &[f64], dt: f64) -> std::result::Result<SolveCost, String> {
+        if self.variable.is_some() {
+            return self.attempt_variable(c, dt);
+        }
         let p = self.params();
         let scene = self.scene;
         let solver = &mut *self.solver;
@@ -661,6 +667,60 @@ impl<'a> ConvexSplitting<'a> {
                 &mid,
                 0.5 * dt,
                 (&mut self.double.0, &mut self.double.1),
+            )?;
+            cost.newton += c1.newton + c2.newton;
+            cost.krylov += c1.krylov + c2.krylov;
+        }
+        Ok(cost)
+    }
+
+    /// `attempt` under a variable mobility: the same steps, solved by `MobilityNewton`. The H⁻¹
+    /// images `d` are not used there and stay zero.
+    fn attempt_variable(&mut self, c: &[f64], dt: f64) -> std::result::Result<SolveCost, String> {
+        let p = StepParams {
+            order: self.order,
+            newton_tol: self.newton_tol,
+            max_krylov: self.max_cg,
+            dd: self.dd,
+            total_volume: self.total_volume,
+        };
+        let scene = self.scene;
+        let solver = &mut *self.solver;
+        let mn = self.variable.as_mut().expect("a variable mobility");
+        let prev = self.now_dt.map(|d| (&self.prev_c[..], d));
+        let start = StepStart {
+            c,
+            prev,
+            guess: None,
+        };
+        let mut cost = mn.solve_step(scene, solver, &p, start, dt, &mut self.full.0)?;
+        if self.controller.is_some() {
+            for i in 0..c.len() {
+                self.guess[i] = 0.5 * (c[i] + self.full.0[i]);
+            }
+            let c1 = mn.solve_step(
+                scene,
+                solver,
+                &p,
+                StepStart {
+                    c,
+                    prev,
+                    guess: Some(&self.guess),
+                },
+                0.5 * dt,
+                &mut self.half.0,
+            )?;
+            let c2 = mn.solve_step(
+                scene,
+                solver,
+                &p,
+                StepStart {
+                    c: &self.half.0,
+                    prev: Some((c, 0.5 * dt)),
+                    guess: Some(&self.full.0),
+                },
+                0.5 * dt,
+                &mut self.double.0,
             )?;
             cost.newton += c1.newton + c2.newton;
             cost.krylov += c1.krylov + c2.krylov;
@@ -867,11 +927,20 @@ impl TimeStepper for ConvexSplitting<'_> {
             Some(c) => format!("adaptive, tol = {}", c.tol()),
             None => format!("dt = {}", self.fixed_dt),
         };
-        format!(
-            "convex splitting order {} ({mode}), Newton tol = {:e}, PCG with the {} solver",
-            self.order,
-            self.newton_tol,
-            self.solver.name()
-        )
+        match &self.variable {
+            None => format!(
+                "convex splitting order {} ({mode}), Newton tol = {:e}, PCG with the {} solver",
+                self.order,
+                self.newton_tol,
+                self.solver.name()
+            ),
+            Some(_) => format!(
+                "convex splitting order {} ({mode}), variable mobility (M at {}), Newton tol = {:e}, GMRES with the {} solver as preconditioner",
+                self.order,
+                if self.order == 2 { "the extrapolated c" } else { "c^n" },
+                self.newton_tol,
+                self.solver.name()
+            ),
+        }
     }
 }

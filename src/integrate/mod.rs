@@ -4,6 +4,7 @@
 pub mod auto;
 pub mod controller;
 pub mod convex_splitting;
+mod convex_splitting_mobility;
 pub mod explicit;
 pub mod semi_implicit;
 

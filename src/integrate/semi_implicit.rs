@@ -402,7 +402,7 @@ pub(crate) fn phase_stabilization(scene: &Scene, range: (f64, f64)) -> (f64, (f6
 /// [0.32, 0.48]. So the bound is where silent wrong answers begin. With fixed steps it means at
 /// least 1/tol steps per e-fold of the pattern. Deep quenches of logarithmic free energies need
 /// the convex-splitting scheme, whose stability does not rest on S (`time.scheme = "auto"`
-/// picks it from q > 160, well before this bound).
+/// picks it from q > 160, or q > 70 with a degenerate mobility, well before this bound).
 fn refuse_frozen(scene: &Scene, s: f64, params: &SemiImplicitConfig) -> Result<()> {
     let fe = &*scene.free_energy;
     let Some((_, _, drive)) = super::auto::stiffness(fe) else {

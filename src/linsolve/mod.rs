@@ -4,6 +4,7 @@
 
 pub mod fft;
 pub mod fourier_banded;
+pub mod gmres;
 pub mod pcg;
 pub mod sparse;
 

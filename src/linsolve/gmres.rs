@@ -1,0 +1,264 @@
+//! Restarted flexible GMRES (FGMRES, Saad 1993) with right preconditioning, for the Newton
+//! systems of the convex-splitting scheme under a variable mobility, which are not symmetric in
+//! any inner product the code has at hand.
+//!
+//! Solves `A x = b` from x = 0: each cycle builds an orthonormal basis v₀ … v_m of the Krylov
+//! space of `A P⁻¹` by modified Gram–Schmidt in the weighted inner product `⟨a, b⟩ = Σ w_i a_i b_i`
+//! (the particle volumes), keeps the preconditioned vectors z_j = P⁻¹ v_j (so P⁻¹ may change
+//! between applications, an inner iterative solve included), reduces the Hessenberg matrix with
+//! Givens rotations, whose last entry is the residual norm, and moves x by `Z y` at the end of the
+//! cycle. A restart starts again from the true residual `b − A x`. Every work vector is
+//! allocated in `new`; `solve` allocates nothing.
+
+// Index loops over several equally long vectors read more plainly than zipped iterators here.
+#![allow(clippy::needless_range_loop)]
+
+/// Outcome of one solve.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct GmresStats {
+    /// Operator applications (one per Krylov vector; restarts add one each).
+    pub iterations: u64,
+    /// ‖b − A x‖ / ‖b‖ at the end, in the weighted norm (the recurrence's estimate).
+    pub relative: f64,
+    pub converged: bool,
+}
+
+pub struct Gmres {
+    restart: usize,
+    /// v₀ … v_m.
+    v: Vec<Vec<f64>>,
+    /// z_j = P⁻¹ v_j.
+    z: Vec<Vec<f64>>,
+    /// Hessenberg matrix, column j holding h_{0..=j+1, j}: (m+1) × m, column-major.
+    h: Vec<f64>,
+    cs: Vec<f64>,
+    sn: Vec<f64>,
+    g: Vec<f64>,
+    y: Vec<f64>,
+}
+
+fn wdot(w: &[f64], a: &[f64], b: &[f64]) -> f64 {
+    let mut s = 0.0;
+    for i in 0..a.len() {
+        s += w[i] * a[i] * b[i];
+    }
+    s
+}
+
+impl Gmres {
+    /// Work space for systems of `n` unknowns and Krylov spaces of up to `restart` vectors.
+    pub fn new(n: usize, restart: usize) -> Gmres {
+        let m = restart.max(1);
+        Gmres {
+            restart: m,
+            v: (0..=m).map(|_| vec![0.0; n]).collect(),
+            z: (0..m).map(|_| vec![0.0; n]).collect(),
+            h: vec![0.0; (m + 1) * m],
+            cs: vec![0.0; m],
+            sn: vec![0.0; m],
+            g: vec![0.0; m + 1],
+            y: vec![0.0; m],
+        }
+    }
+
+    pub fn restart(&self) -> usize {
+        self.restart
+    }
+
+    /// Solve `A x = b` from x = 0 until the residual is `tol` of ‖b‖ (weighted norm) or
+    /// `max_iterations` operator applications are spent. `apply(u, out)` writes `A u`,
+    /// `precondition(r, out)` writes (an approximation of) `P⁻¹ r`; either may fail, which ends
+    /// the solve with its error. An unconverged result is returned with `converged = false`: the
+    /// caller judges it.
+    #[allow(clippy::too_many_arguments)]
+    pub fn solve<A, P>(
+        &mut self,
+        weights: &[f64],
+        mut apply: A,
+        mut precondition: P,
+        b: &[f64],
+        tol: f64,
+        max_iterations: usize,
+        x: &mut [f64],
+    ) -> Result<GmresStats, String>
+    where
+        A: FnMut(&[f64], &mut [f64]) -> Result<(), String>,
+        P: FnMut(&[f64], &mut [f64]) -> Result<(), String>,
+    {
+        let n = b.len();
+        if self.v[0].len() != n || x.len() != n || weights.len() != n {
+            return Err(format!(
+                "GMRES: work space for {} unknowns, system of {n}",
+                self.v[0].len()
+            ));
+        }
+        let m = self.restart;
+        x.iter_mut().for_each(|x| *x = 0.0);
+        let bnorm = wdot(weights, b, b).sqrt();
+        let mut stats = GmresStats {
+            iterations: 0,
+            relative: 0.0,
+            converged: true,
+        };
+        if !bnorm.is_finite() {
+            return Err("GMRES: non-finite right-hand side".into());
+        }
+        if bnorm == 0.0 {
+            return Ok(stats);
+        }
+        stats.converged = false;
+        stats.relative = 1.0;
+        self.v[0].copy_from_slice(b);
+        let mut beta = bnorm;
+        loop {
+            // v₀ = r/β, g = β e₀.
+            let inv = 1.0 / beta;
+            self.v[0].iter_mut().for_each(|v| *v *= inv);
+            self.g.iter_mut().for_each(|g| *g = 0.0);
+            self.g[0] = beta;
+            let mut k = 0;
+            while k < m && (stats.iterations as usize) < max_iterations {
+                let j = k;
+                precondition(&self.v[j], &mut self.z[j])?;
+                let (head, tail) = self.v.split_at_mut(j + 1);
+                let w = &mut tail[0];
+                apply(&self.z[j], w)?;
+                stats.iterations += 1;
+                let col = &mut self.h[j * (m + 1)..(j + 1) * (m + 1)];
+                for i in 0..=j {
+                    let hij = wdot(weights, w, &head[i]);
+                    col[i] = hij;
+                    let vi = &head[i];
+                    for p in 0..n {
+                        w[p] -= hij * vi[p];
+                    }
+                }
+                let hn = wdot(weights, w, w).sqrt();
+                col[j + 1] = hn;
+                if !hn.is_finite() {
+                    return Err("GMRES: non-finite Krylov vector".into());
+                }
+                if hn > 0.0 {
+                    let inv = 1.0 / hn;
+                    w.iter_mut().for_each(|v| *v *= inv);
+                }
+                // The previous rotations on the new column, then the one that zeroes h_{j+1,j}.
+                for i in 0..j {
+                    let (a, c) = (col[i], col[i + 1]);
+                    col[i] = self.cs[i] * a + self.sn[i] * c;
+                    col[i + 1] = -self.sn[i] * a + self.cs[i] * c;
+                }
+                let (a, c) = (col[j], col[j + 1]);
+                let r = a.hypot(c);
+                let (cs, sn) = if r == 0.0 { (1.0, 0.0) } else { (a / r, c / r) };
+                self.cs[j] = cs;
+                self.sn[j] = sn;
+                col[j] = r;
+                col[j + 1] = 0.0;
+                self.g[j + 1] = -sn * self.g[j];
+                self.g[j] *= cs;
+                k += 1;
+                stats.relative = self.g[j + 1].abs() / bnorm;
+                if stats.relative <= tol || hn == 0.0 {
+                    break;
+                }
+            }
+            // y = H⁻¹ g (upper triangular k × k), x += Z y.
+            for i in (0..k).rev() {
+                let mut s = self.g[i];
+                for l in i + 1..k {
+                    s -= self.h[l * (m + 1) + i] * self.y[l];
+                }
+                let d = self.h[i * (m + 1) + i];
+                self.y[i] = if d != 0.0 { s / d } else { 0.0 };
+            }
+            for l in 0..k {
+                let (yl, zl) = (self.y[l], &self.z[l]);
+                for p in 0..n {
+                    x[p] += yl * zl[p];
+                }
+            }
+            if stats.relative <= tol {
+                stats.converged = true;
+                return Ok(stats);
+            }
+            if (stats.iterations as usize) >= max_iterations || k == 0 {
+                return Ok(stats);
+            }
+            // Restart from the true residual.
+            let (r, rest) = self.v.split_at_mut(1);
+            apply(x, &mut rest[0])?;
+            stats.iterations += 1;
+            for p in 0..n {
+                r[0][p] = b[p] - rest[0][p];
+            }
+            beta = wdot(weights, &r[0], &r[0]).sqrt();
+            stats.relative = beta / bnorm;
+            if !beta.is_finite() {
+                return Err("GMRES: non-finite residual".into());
+            }
+            if stats.relative <= tol || beta == 0.0 {
+                stats.converged = true;
+                return Ok(stats);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A non-symmetric tridiagonal system against its solution by elimination, with restarts,
+    /// a weighted inner product and Jacobi preconditioning.
+    #[test]
+    fn solves_a_nonsymmetric_system_with_restarts() {
+        let n = 60;
+        let (lo, di, up) = (-1.3, 4.0, -0.4);
+        let mul = |u: &[f64], out: &mut [f64]| {
+            for i in 0..n {
+                let mut s = (di + 0.01 * i as f64) * u[i];
+                if i > 0 {
+                    s += lo * u[i - 1];
+                }
+                if i + 1 < n {
+                    s += up * u[i + 1];
+                }
+                out[i] = s;
+            }
+        };
+        let want: Vec<f64> = (0..n).map(|i| (0.3 * i as f64).sin() + 0.1).collect();
+        let mut b = vec![0.0; n];
+        mul(&want, &mut b);
+        let w: Vec<f64> = (0..n).map(|i| 1.0 + (i % 3) as f64).collect();
+        let mut g = Gmres::new(n, 7);
+        let mut x = vec![0.0; n];
+        let st = g
+            .solve(
+                &w,
+                |u, o| {
+                    mul(u, o);
+                    Ok(())
+                },
+                |r, z| {
+                    for i in 0..n {
+                        z[i] = r[i] / (di + 0.01 * i as f64);
+                    }
+                    Ok(())
+                },
+                &b,
+                1e-12,
+                500,
+                &mut x,
+            )
+            .unwrap();
+        assert!(st.converged, "{st:?}");
+        assert!(st.iterations > 7, "restarted: {st:?}");
+        let err = x
+            .iter()
+            .zip(&want)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 1e-10, "error {err}");
+    }
+}
