@@ -1,7 +1,8 @@
 //! The quantities recorded in timeseries.csv: the discrete free energy, mass and interface length.
 
 use crate::analysis::interface::contour_length;
-use crate::scene::Scene;
+use crate::model::Composition;
+use crate::scene::{Scene, TernaryScene};
 use rayon::prelude::*;
 
 /// The discrete free energy whose variational derivative is μ:
@@ -44,4 +45,38 @@ pub(crate) fn interface_length(scene: &Scene, c: &[f64], level: f64) -> f64 {
         [l.is_periodic(0), l.is_periodic(1)],
         level,
     )
+}
+
+/// The ternary model's discrete free energy (the variational derivatives are the exchange
+/// potentials): `E = Σ_i V_i [f(φ_i) − (κ_P/2) φ_P,i (L φ_P)_i − (κ_N/2) φ_N,i (L φ_N)_i]` for the
+/// 2N vector `phi`; `lphi` (2N) scratch. Summed in a fixed order.
+pub fn ternary_energy(scene: &TernaryScene, phi: &[f64], lphi: &mut [f64]) -> f64 {
+    let n = scene.len();
+    scene.laplacian.apply(&phi[..n], &mut lphi[..n]);
+    scene.laplacian.apply(&phi[n..], &mut lphi[n..]);
+    let [kp, kn] = scene.kappa;
+    (0..n)
+        .map(|i| {
+            let f = scene
+                .free_energy
+                .f_at(&Composition::from_pn([phi[i], phi[n + i]]));
+            scene.volume[i]
+                * (f - 0.5 * kp * phi[i] * lphi[i] - 0.5 * kn * phi[n + i] * lphi[n + i])
+        })
+        .sum()
+}
+
+/// The exchange potentials (μ_P, μ_N) = f'(φ) − κ L φ of the 2N vector `phi` into `mu` (2N);
+/// `lphi` (2N) scratch.
+pub fn ternary_potentials(scene: &TernaryScene, phi: &[f64], lphi: &mut [f64], mu: &mut [f64]) {
+    let n = scene.len();
+    scene.laplacian.apply(&phi[..n], &mut lphi[..n]);
+    scene.laplacian.apply(&phi[n..], &mut lphi[n..]);
+    for i in 0..n {
+        let m = scene
+            .free_energy
+            .mu_at(&Composition::from_pn([phi[i], phi[n + i]]));
+        mu[i] = m[0] - scene.kappa[0] * lphi[i];
+        mu[n + i] = m[1] - scene.kappa[1] * lphi[n + i];
+    }
 }

@@ -8,13 +8,14 @@ use crate::checkpoint::{self, Checkpoint};
 use crate::config::{self, SceneConfig, Scheme};
 use crate::diagnostics;
 use crate::error::{Error, Result};
+use crate::integrate::ternary::{check_simplex, TernaryConvexSplitting};
 use crate::integrate::{
     self, auto, convex_splitting::ConvexSplitting, explicit::Explicit, semi_implicit::SemiImplicit,
     TimeStepper,
 };
 use crate::interrupt;
 use crate::io::{truncate_csv_rows, write_atomic, write_vtu, CsvWriter, PvdCollection, RunDir};
-use crate::scene::Scene;
+use crate::scene::{Particles, Scene, TernaryScene};
 use crate::stability;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -38,8 +39,10 @@ pub struct RunSummary {
     pub t: f64,
     pub wall_s: f64,
     pub energy: f64,
+    /// The range of c (binary) or of φ_P (ternary), named by `range_of`.
     pub c_min: f64,
     pub c_max: f64,
+    pub range_of: &'static str,
 }
 
 /// A directory holds a run if it has a config.toml or timeseries.csv.
@@ -121,6 +124,111 @@ pub fn stepper<'a>(scene: &'a Scene, c: &[f64]) -> Result<Box<dyn TimeStepper + 
     })
 }
 
+/// What the driver needs of a scene's model: the binary one (`Scene`, one field c) or the ternary
+/// one (`TernaryScene`, the 2N vector of φ_P then φ_N). Everything else it does is the same.
+trait Model {
+    fn particles(&self) -> &Particles;
+    fn stepper(&self, c: &[f64]) -> Result<Box<dyn TimeStepper + '_>>;
+    fn columns(&self) -> &'static [&'static str];
+    /// At an output time: the field checked (a failure names the step and time), its energy and
+    /// the row's model columns (those between `energy` and `wall_s`).
+    fn measure(&self, c: &[f64], step: u64, t: f64) -> Result<Measured>;
+    /// A snapshot's point data.
+    fn snapshot(&self, c: &[f64]) -> Vec<(&'static str, Vec<f64>)>;
+}
+
+struct Measured {
+    energy: f64,
+    columns: Vec<f64>,
+    range: (f64, f64),
+    range_of: &'static str,
+}
+
+impl Model for Scene {
+    fn particles(&self) -> &Particles {
+        self
+    }
+
+    fn stepper(&self, c: &[f64]) -> Result<Box<dyn TimeStepper + '_>> {
+        stepper(self, c)
+    }
+
+    fn columns(&self) -> &'static [&'static str] {
+        &COLUMNS
+    }
+
+    fn measure(&self, c: &[f64], step: u64, t: f64) -> Result<Measured> {
+        let (c_min, c_max) = integrate::check_field(c, self.free_energy.is_logarithmic(), step, t)?;
+        let mut lc = vec![0.0; c.len()];
+        Ok(Measured {
+            energy: diagnostics::energy(self, c, &mut lc),
+            columns: vec![
+                diagnostics::mass(self, c),
+                diagnostics::interface_length(self, c, self.config.output.interface_level),
+                c_min,
+                c_max,
+            ],
+            range: (c_min, c_max),
+            range_of: "c",
+        })
+    }
+
+    fn snapshot(&self, c: &[f64]) -> Vec<(&'static str, Vec<f64>)> {
+        let (mut lc, mut mu) = (vec![0.0; c.len()], vec![0.0; c.len()]);
+        integrate::chemical_potential(self, c, &mut lc, &mut mu);
+        vec![("c", c.to_vec()), ("mu", mu)]
+    }
+}
+
+impl Model for TernaryScene {
+    fn particles(&self) -> &Particles {
+        self
+    }
+
+    fn stepper(&self, _c: &[f64]) -> Result<Box<dyn TimeStepper + '_>> {
+        Ok(Box::new(TernaryConvexSplitting::for_scene(self)?))
+    }
+
+    fn columns(&self) -> &'static [&'static str] {
+        &crate::io::rundir::TERNARY_TIMESERIES_COLUMNS
+    }
+
+    fn measure(&self, phi: &[f64], step: u64, t: f64) -> Result<Measured> {
+        check_simplex(phi).map_err(|cause| Error::Numerical { step, t, cause })?;
+        let n = self.len();
+        let mut lphi = vec![0.0; phi.len()];
+        let range = |f: &dyn Fn(usize) -> f64| {
+            (0..n).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), i| {
+                (lo.min(f(i)), hi.max(f(i)))
+            })
+        };
+        let p = range(&|i| phi[i]);
+        let m = range(&|i| phi[n + i]);
+        let s = range(&|i| 1.0 - phi[i] - phi[n + i]);
+        let mass = |f: &[f64]| f.iter().zip(&self.volume).map(|(x, v)| x * v).sum::<f64>();
+        Ok(Measured {
+            energy: diagnostics::ternary_energy(self, phi, &mut lphi),
+            columns: vec![mass(&phi[..n]), mass(&phi[n..]), p.0, p.1, m.0, m.1, s.0],
+            range: p,
+            range_of: "phi_p",
+        })
+    }
+
+    fn snapshot(&self, phi: &[f64]) -> Vec<(&'static str, Vec<f64>)> {
+        let n = self.len();
+        let (mut lphi, mut mu) = (vec![0.0; phi.len()], vec![0.0; phi.len()]);
+        diagnostics::ternary_potentials(self, phi, &mut lphi, &mut mu);
+        let solvent: Vec<f64> = (0..n).map(|i| 1.0 - phi[i] - phi[n + i]).collect();
+        vec![
+            ("phi_p", phi[..n].to_vec()),
+            ("phi_s", solvent),
+            ("phi_n", phi[n..].to_vec()),
+            ("mu_p", mu[..n].to_vec()),
+            ("mu_n", mu[n..].to_vec()),
+        ]
+    }
+}
+
 /// The text of DIR/config.toml: the resolved scene, headed by a comment that says what
 /// `time.scheme = "auto"` picked (the scheme stays "auto", so a rerun picks again, the same).
 fn config_text(cfg: &SceneConfig) -> Result<String> {
@@ -132,14 +240,17 @@ fn config_text(cfg: &SceneConfig) -> Result<String> {
     Ok(text)
 }
 
-/// Run a scene to its end. Bad input is refused before anything is written; so is a ternary
-/// scene, whose time stepping is not built yet.
+/// Run a scene to its end. Bad input is refused before anything is written.
 pub fn run(cfg: SceneConfig, opts: &RunOptions, monitor: &mut dyn Monitor) -> Result<RunSummary> {
     let wall = Instant::now();
+    if cfg.model.is_ternary() {
+        let scene = TernaryScene::build(cfg)?;
+        let phi = scene.initial_field()?;
+        return run_model(&scene, phi, opts, monitor, wall);
+    }
     let scene = Scene::build(cfg)?;
-    let mut c = scene.initial_field()?;
-    let cfg = &scene.config;
-    if let (Scheme::Explicit(e), false) = (&cfg.time.scheme, opts.force) {
+    let c = scene.initial_field()?;
+    if let (Scheme::Explicit(e), false) = (&scene.config.time.scheme, opts.force) {
         let limit = stability::explicit_limit(&scene);
         let dt = e.dt;
         if dt > limit {
@@ -148,23 +259,35 @@ pub fn run(cfg: SceneConfig, opts: &RunOptions, monitor: &mut dyn Monitor) -> Re
             ));
         }
     }
-    let mut stepper = stepper(&scene, &c)?;
+    run_model(&scene, c, opts, monitor, wall)
+}
+
+fn run_model(
+    scene: &dyn Model,
+    mut c: Vec<f64>,
+    opts: &RunOptions,
+    monitor: &mut dyn Monitor,
+    wall: Instant,
+) -> Result<RunSummary> {
+    let cfg = &scene.particles().config;
+    let mut stepper = scene.stepper(&c)?;
     let dir = choose_dir(cfg, opts)?;
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     for stale in ["error.txt", checkpoint::FILE] {
         let _ = std::fs::remove_file(dir.join(stale));
     }
     write_atomic(&dir.join("config.toml"), config_text(cfg)?.as_bytes())?;
+    let columns = scene.columns();
     let start = Start {
-        csv: CsvWriter::create(&dir.join("timeseries.csv"), &COLUMNS)?,
+        csv: CsvWriter::create(&dir.join("timeseries.csv"), columns)?,
         pvd: PvdCollection::new(pvd_path(&dir, cfg)),
         counters: Counters::default(),
         wall_offset: 0.0,
         resumed: false,
-        columns: COLUMNS.len(),
+        columns: columns.len(),
     };
     monitor.start(&stepper.describe(), cfg.time.t_end);
-    let result = advance(&scene, &mut *stepper, &mut c, &dir, monitor, wall, start);
+    let result = advance(scene, &mut *stepper, &mut c, &dir, monitor, wall, start);
     record_failure(&dir, &result)?;
     result
 }
@@ -197,11 +320,7 @@ pub struct ResumeOptions {
 pub fn resume(dir: &Path, opts: &ResumeOptions, monitor: &mut dyn Monitor) -> Result<RunSummary> {
     let wall = Instant::now();
     let rundir = RunDir::open(dir)?;
-    let config_path = rundir.config_path();
     let mut cfg = rundir.config().clone();
-    if cfg.model.is_ternary() {
-        return Err(crate::scene::ternary_stepping_not_built());
-    }
     let ck = checkpoint::read(dir)?;
     let rewrite_config = match opts.t_end {
         Some(t) => {
@@ -224,18 +343,55 @@ pub fn resume(dir: &Path, opts: &ResumeOptions, monitor: &mut dyn Monitor) -> Re
             dir.display()
         ));
     }
-    let scene = Scene::build(cfg)?;
-    let cfg = &scene.config;
-    if ck.c.len() != scene.len() {
+    let resumed = Resumed {
+        dir,
+        rundir: &rundir,
+        ck: &ck,
+        rewrite_config,
+        wall,
+    };
+    if cfg.model.is_ternary() {
+        resume_model(&TernaryScene::build(cfg)?, 2, resumed, monitor)
+    } else {
+        resume_model(&Scene::build(cfg)?, 1, resumed, monitor)
+    }
+}
+
+/// What `resume` checked before the scene was built.
+struct Resumed<'r> {
+    dir: &'r Path,
+    rundir: &'r RunDir,
+    ck: &'r Checkpoint,
+    rewrite_config: bool,
+    wall: Instant,
+}
+
+/// `resume` with the scene built: `fields` values per particle.
+fn resume_model(
+    scene: &dyn Model,
+    fields: usize,
+    r: Resumed,
+    monitor: &mut dyn Monitor,
+) -> Result<RunSummary> {
+    let Resumed {
+        dir,
+        rundir,
+        ck,
+        rewrite_config,
+        wall,
+    } = r;
+    let config_path = rundir.config_path();
+    let cfg = &scene.particles().config;
+    if ck.c.len() != fields * scene.particles().len() {
         return Err(bad_input!(
-            "{}: the checkpoint holds {} particles, config.toml's scene {}",
+            "{}: the checkpoint holds {} values, config.toml's scene {} particles × {fields} fields",
             checkpoint::path(dir).display(),
             ck.c.len(),
-            scene.len()
+            scene.particles().len()
         ));
     }
     let mut c = ck.c.clone();
-    let mut stepper = stepper(&scene, &c)?;
+    let mut stepper = scene.stepper(&c)?;
     stepper
         .restore_state(&ck.stepper, &c)
         .map_err(|e| bad_input!("{}: {e}", checkpoint::path(dir).display()))?;
@@ -274,7 +430,7 @@ pub fn resume(dir: &Path, opts: &ResumeOptions, monitor: &mut dyn Monitor) -> Re
     }
     let _ = std::fs::remove_file(dir.join("error.txt"));
     let start = Start {
-        csv: CsvWriter::append(&csv_path, &COLUMNS[..columns])?,
+        csv: CsvWriter::append(&csv_path, &scene.columns()[..columns])?,
         pvd,
         counters: Counters {
             rejected: ck.rejected,
@@ -297,7 +453,7 @@ pub fn resume(dir: &Path, opts: &ResumeOptions, monitor: &mut dyn Monitor) -> Re
         ),
         cfg.time.t_end,
     );
-    let result = advance(&scene, &mut *stepper, &mut c, dir, monitor, wall, start);
+    let result = advance(scene, &mut *stepper, &mut c, dir, monitor, wall, start);
     record_failure(dir, &result)?;
     result
 }
@@ -378,7 +534,7 @@ fn save_checkpoint(
 /// Step through the output schedule from the stepper's time. Checkpoints go at output times
 /// (after their row and snapshot), so writing them never changes the steps taken.
 fn advance(
-    scene: &Scene,
+    scene: &dyn Model,
     stepper: &mut dyn TimeStepper,
     c: &mut [f64],
     dir: &Path,
@@ -386,9 +542,7 @@ fn advance(
     wall: Instant,
     start: Start,
 ) -> Result<RunSummary> {
-    let cfg = &scene.config;
-    let n = scene.len();
-    let (mut lc, mut mu) = (vec![0.0; n], vec![0.0; n]);
+    let cfg = &scene.particles().config;
     let Start {
         mut csv,
         mut pvd,
@@ -425,6 +579,7 @@ fn advance(
         energy: f64::NAN,
         c_min: 0.0,
         c_max: 0.0,
+        range_of: "c",
     };
     for (i, &(t_out, row, snapshot)) in schedule.iter().enumerate().skip(first) {
         let eps = eps(t_out);
@@ -452,14 +607,12 @@ fn advance(
         } else {
             stepper.time()
         };
-        let (c_min, c_max) =
-            integrate::check_field(c, scene.free_energy.is_logarithmic(), stepper.steps(), t)?;
-        let energy = diagnostics::energy(scene, c, &mut lc);
-        if !energy.is_finite() {
+        let m = scene.measure(c, stepper.steps(), t)?;
+        if !m.energy.is_finite() {
             return Err(Error::Numerical {
                 step: stepper.steps(),
                 t,
-                cause: format!("the free energy is {energy}"),
+                cause: format!("the free energy is {}", m.energy),
             });
         }
         summary = RunSummary {
@@ -468,33 +621,28 @@ fn advance(
             rejected: k.rejected,
             t,
             wall_s: wall_s(),
-            energy,
-            c_min,
-            c_max,
+            energy: m.energy,
+            c_min: m.range.0,
+            c_max: m.range.1,
+            range_of: m.range_of,
         };
         if row {
-            csv.row(
-                &[
-                    stepper.steps() as f64,
-                    t,
-                    k.last_dt,
-                    energy,
-                    diagnostics::mass(scene, c),
-                    diagnostics::interface_length(scene, c, cfg.output.interface_level),
-                    c_min,
-                    c_max,
-                    summary.wall_s,
-                    k.rejected as f64,
-                    k.iterations as f64,
-                    k.newton as f64,
-                ][..columns],
-            )?;
+            let mut values = vec![stepper.steps() as f64, t, k.last_dt, m.energy];
+            values.extend(&m.columns);
+            values.extend([
+                summary.wall_s,
+                k.rejected as f64,
+                k.iterations as f64,
+                k.newton as f64,
+            ]);
+            csv.row(&values[..columns])?;
             k.rows += 1;
         }
         if snapshot {
-            integrate::chemical_potential(scene, c, &mut lc, &mut mu);
             let file = format!("{}_{:06}.vtu", cfg.name, pvd.entries().len());
-            write_vtu(&dir.join(&file), &scene.positions, &[("c", c), ("mu", &mu)])?;
+            let data = scene.snapshot(c);
+            let fields: Vec<(&str, &[f64])> = data.iter().map(|(k, v)| (*k, &v[..])).collect();
+            write_vtu(&dir.join(&file), &scene.particles().positions, &fields)?;
             pvd.add(t, &file)?;
         }
         if t >= next_ck - eps || i + 1 == schedule.len() {

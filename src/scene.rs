@@ -3,17 +3,18 @@
 //! free energy and the initial field.
 
 use crate::bad_input;
-use crate::config::{InitialConfig, Mobility, ModelConfig, SceneConfig};
+use crate::config::{InitialConfig, Mobility, ModelConfig, SceneConfig, TernaryMobility};
 use crate::error::Result;
 use crate::geometry::Lattice;
 use crate::kernel::{Kernel, QuinticSpline};
-use crate::model::FreeEnergy;
+use crate::model::{FloryHugginsTernary, FreeEnergy};
 use crate::neighbors::{self, NeighborList};
 use crate::operators::{self, Laplacian, Stencil};
 use rand::{Rng, SeedableRng};
 use std::path::Path;
 
-pub struct Scene {
+/// What every scene is made of, whatever its model: the particles and their operators.
+pub struct Particles {
     pub config: SceneConfig,
     pub lattice: Lattice,
     pub positions: Vec<[f64; 3]>,
@@ -25,6 +26,11 @@ pub struct Scene {
     pub laplacian: Laplacian,
     /// Interior lattice stencil: its symbol gives growth rates and stability limits.
     pub stencil: Stencil,
+}
+
+/// A binary scene: the particles and the model of one field c.
+pub struct Scene {
+    pub particles: Particles,
     pub free_energy: Box<dyn FreeEnergy>,
     pub kappa: f64,
     /// M for a constant mobility; for a variable one the reference M_ref = max M, the
@@ -34,28 +40,40 @@ pub struct Scene {
     pub mobility_law: Mobility,
 }
 
+/// A scene is its particles plus a model: the particles' fields read through.
+impl std::ops::Deref for Scene {
+    type Target = Particles;
+    fn deref(&self) -> &Particles {
+        &self.particles
+    }
+}
+
+/// A ternary scene (`model.free_energy = "flory_huggins_ternary"`): the particles and the model of
+/// the two fields (φ_P, φ_N).
+pub struct TernaryScene {
+    pub particles: Particles,
+    pub free_energy: FloryHugginsTernary,
+    /// κ_P, κ_N.
+    pub kappa: [f64; 2],
+    pub mobility: TernaryMobility,
+}
+
+impl std::ops::Deref for TernaryScene {
+    type Target = Particles;
+    fn deref(&self) -> &Particles {
+        &self.particles
+    }
+}
+
 pub fn kernel(cfg: &SceneConfig) -> QuinticSpline {
     let support = cfg.kernel.support_in_spacings() * cfg.domain.spacing;
     QuinticSpline::with_support(support, cfg.dim())
 }
 
-/// The refusal of a ternary scene by everything that would step it: the two-field time stepping
-/// is issue #11, item 3.
-pub fn ternary_stepping_not_built() -> crate::error::Error {
-    bad_input!(
-        "key `model.free_energy` = \"flory_huggins_ternary\": the ternary time stepping is not built yet (issue #11, item 3), so this scene cannot be run; `sphch check` and `sphch phase-diagram` work on it"
-    )
-}
-
-impl Scene {
-    /// The particles, operators and model of a binary scene; a ternary one is refused (see
-    /// [`ternary_stepping_not_built`]).
-    pub fn build(config: SceneConfig) -> Result<Scene> {
-        let ModelConfig::Binary(model) = &config.model else {
-            return Err(ternary_stepping_not_built());
-        };
-        let (free_energy, kappa, mobility_law) =
-            (model.free_energy.boxed(), model.kappa, model.mobility);
+impl Particles {
+    /// The lattice, neighbour lists, volumes (the Shepard pass only where a free surface exists)
+    /// and the Laplacian.
+    pub fn build(config: SceneConfig) -> Particles {
         let lattice = config.domain.lattice();
         let kernel = kernel(&config);
         let positions = lattice.positions();
@@ -75,10 +93,7 @@ impl Scene {
         let periodic_x = (lattice.dim() == 2 && lattice.is_periodic(0))
             .then_some([lattice.counts[0], lattice.counts[1]]);
         let laplacian = Laplacian::new(matrix, periodic_x);
-        Ok(Scene {
-            kappa,
-            mobility: mobility_law.reference(),
-            mobility_law,
+        Particles {
             config,
             lattice,
             positions,
@@ -87,8 +102,7 @@ impl Scene {
             volume,
             laplacian,
             stencil,
-            free_energy,
-        })
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -97,6 +111,26 @@ impl Scene {
 
     pub fn is_empty(&self) -> bool {
         self.lattice.is_empty()
+    }
+}
+
+impl Scene {
+    /// The particles, operators and model of a binary scene; a ternary one is a [`TernaryScene`].
+    pub fn build(config: SceneConfig) -> Result<Scene> {
+        let ModelConfig::Binary(model) = &config.model else {
+            return Err(bad_input!(
+                "key `model.free_energy` = \"flory_huggins_ternary\": a ternary scene where a binary one is needed"
+            ));
+        };
+        let (free_energy, kappa, mobility_law) =
+            (model.free_energy.boxed(), model.kappa, model.mobility);
+        Ok(Scene {
+            particles: Particles::build(config),
+            free_energy,
+            kappa,
+            mobility: mobility_law.reference(),
+            mobility_law,
+        })
     }
 
     /// The operator `L_M` of a variable mobility, or `None` when M is constant (then `M L`).
@@ -107,18 +141,8 @@ impl Scene {
 
     /// The field at t = 0 (reads the initial file, whose errors name the line).
     pub fn initial_field(&self) -> Result<Vec<f64>> {
-        // One draw per particle in index order, so a layered and a uniform field share their noise.
-        let noisy = |amp: f64, seed: u64, c0: &dyn Fn(usize) -> f64| -> Vec<f64> {
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-            (0..self.len())
-                .map(|i| {
-                    if amp > 0.0 {
-                        c0(i) + rng.gen_range(-amp..=amp)
-                    } else {
-                        c0(i)
-                    }
-                })
-                .collect()
+        let noisy = |amp: f64, seed: u64, c0: &dyn Fn(usize) -> f64| {
+            noisy_field(self.len(), 1, amp, seed, &|i, _| c0(i))
         };
         Ok(match &self.config.initial {
             InitialConfig::UniformNoise(u) => noisy(u.amplitude, u.seed, &|_| u.c0),
@@ -129,7 +153,75 @@ impl Scene {
                 read_field_csv(&f.path, &self.lattice, self.free_energy.is_logarithmic())?
             }
             InitialConfig::TernaryUniformNoise(_) | InitialConfig::TernaryLayers(_) => {
-                return Err(ternary_stepping_not_built())
+                return Err(bad_input!(
+                    "key `initial.phi`: a ternary start given to a binary scene; give `initial.c0`"
+                ))
+            }
+        })
+    }
+}
+
+/// `fields` fields of `n` particles one after the other, each value its nominal one plus uniform
+/// noise in [−amp, amp]: one draw per particle and field in index order (particle-major), so a
+/// layered and a uniform field share their noise.
+fn noisy_field(
+    n: usize,
+    fields: usize,
+    amp: f64,
+    seed: u64,
+    nominal: &dyn Fn(usize, usize) -> f64,
+) -> Vec<f64> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut out = vec![0.0; n * fields];
+    for i in 0..n {
+        for f in 0..fields {
+            let noise = if amp > 0.0 {
+                rng.gen_range(-amp..=amp)
+            } else {
+                0.0
+            };
+            out[f * n + i] = nominal(i, f) + noise;
+        }
+    }
+    out
+}
+
+impl TernaryScene {
+    /// The particles, operators and model of a ternary scene.
+    pub fn build(config: SceneConfig) -> Result<TernaryScene> {
+        let ModelConfig::Ternary(model) = &config.model else {
+            return Err(bad_input!(
+                "key `model.free_energy`: a binary scene where a ternary one (\"flory_huggins_ternary\") is needed"
+            ));
+        };
+        let (free_energy, kappa, mobility) = (
+            model.free_energy.clone(),
+            [model.kappa_p, model.kappa_n],
+            model.mobility,
+        );
+        Ok(TernaryScene {
+            particles: Particles::build(config),
+            free_energy,
+            kappa,
+            mobility,
+        })
+    }
+
+    /// The fields at t = 0, (φ_P, φ_N) one after the other (length 2N).
+    pub fn initial_field(&self) -> Result<Vec<f64>> {
+        let n = self.len();
+        Ok(match &self.config.initial {
+            InitialConfig::TernaryUniformNoise(u) => {
+                noisy_field(n, 2, u.amplitude, u.seed, &|_, f| u.phi[f])
+            }
+            InitialConfig::TernaryLayers(l) => noisy_field(n, 2, l.amplitude, l.seed, &|i, f| {
+                l.layers[l.band_index(self.positions[i][1])].phi[f]
+            }),
+            InitialConfig::File(f) => read_ternary_csv(&f.path, &self.lattice)?.concat(),
+            InitialConfig::UniformNoise(_) | InitialConfig::Layers(_) => {
+                return Err(bad_input!(
+                    "key `initial.c0`: a binary start given to a ternary scene; give `initial.phi = [φ_P, φ_N]`"
+                ))
             }
         })
     }

@@ -9,13 +9,27 @@ use std::path::Path;
 use std::process::Output;
 use std::time::{Duration, Instant};
 
-fn run(out: &Path, sets: &[String]) -> Output {
+/// The scene file of a resume test (`None`: the embedded validation scene) and its name.
+#[derive(Clone, Copy)]
+struct SceneFile<'a>(Option<&'a str>, &'a str);
+
+const VALIDATION: SceneFile = SceneFile(None, "validation");
+
+fn run_scene(file: SceneFile, out: &Path, sets: &[String]) -> Output {
     let mut cmd = sphch();
-    cmd.args(["run", "--quiet", "--out"]).arg(out);
+    cmd.arg("run");
+    if let Some(f) = file.0 {
+        cmd.arg(Path::new(env!("CARGO_MANIFEST_DIR")).join(f));
+    }
+    cmd.args(["--quiet", "--out"]).arg(out);
     for s in sets {
         cmd.args(["--set", s]);
     }
     cmd.output().unwrap()
+}
+
+fn run(out: &Path, sets: &[String]) -> Output {
+    run_scene(VALIDATION, out, sets)
 }
 
 fn resume(dir: &Path, t_end: Option<f64>) -> Output {
@@ -62,8 +76,8 @@ fn rows(dir: &Path) -> Vec<Vec<String>> {
         .collect()
 }
 
-fn pvd_times(dir: &Path) -> Vec<f64> {
-    PvdCollection::load(&dir.join("validation.pvd"))
+fn pvd_times(dir: &Path, name: &str) -> Vec<f64> {
+    PvdCollection::load(&dir.join(format!("{name}.pvd")))
         .unwrap()
         .entries()
         .iter()
@@ -71,17 +85,17 @@ fn pvd_times(dir: &Path) -> Vec<f64> {
         .collect()
 }
 
-/// The last snapshot's point data (c and mu).
-fn final_fields(dir: &Path) -> Vec<(String, Vec<f64>)> {
-    let pvd = PvdCollection::load(&dir.join("validation.pvd")).unwrap();
+/// The last snapshot's point data (c and mu, or the ternary fields).
+fn final_fields(dir: &Path, name: &str) -> Vec<(String, Vec<f64>)> {
+    let pvd = PvdCollection::load(&dir.join(format!("{name}.pvd"))).unwrap();
     let last = &pvd.entries().last().unwrap().1;
     read_vtu(&dir.join(last)).unwrap().1
 }
 
 /// Same build, same thread count: the fields must agree bitwise (which implies the 1e-12 the
 /// README promises across thread counts).
-fn assert_same_final(a: &Path, b: &Path, what: &str) {
-    let (fa, fb) = (final_fields(a), final_fields(b));
+fn assert_same_final(a: &Path, b: &Path, name: &str, what: &str) {
+    let (fa, fb) = (final_fields(a, name), final_fields(b, name));
     assert_eq!(fa.len(), fb.len());
     for ((na, va), (nb, vb)) in fa.iter().zip(&fb) {
         assert_eq!(na, nb);
@@ -108,27 +122,38 @@ fn assert_strictly_increasing(t: &[f64], what: &str) {
 /// put the T/2 checkpoint back into the finished directory (as if the run had been killed right
 /// after writing it) and add a torn row: `resume` drops what came after and re-reaches it.
 fn resume_matches_uninterrupted(base: &[&str], t: f64, what: &str) {
+    resume_matches_uninterrupted_in(VALIDATION, base, t, what)
+}
+
+fn resume_matches_uninterrupted_in(file: SceneFile, base: &[&str], t: f64, what: &str) {
+    let name = file.1;
     let dir = tempfile::tempdir().unwrap();
     let (full, half) = (dir.path().join("full"), dir.path().join("half"));
-    ok(&run(&full, &scene(base, t)), what);
-    ok(&run(&half, &scene(base, t / 2.0)), what);
+    ok(&run_scene(file, &full, &scene(base, t)), what);
+    ok(&run_scene(file, &half, &scene(base, t / 2.0)), what);
     let ck_half = std::fs::read(half.join("checkpoint.bin")).unwrap();
     let rows_half = rows(&half);
     ok(&resume(&half, Some(t)), what);
     assert!(std::fs::read_to_string(half.join("config.toml"))
         .unwrap()
         .contains(&format!("t_end = {t:?}")));
-    assert_same_final(&full, &half, what);
+    assert_same_final(&full, &half, name, what);
     assert_eq!(rows(&full), rows(&half), "{what}: time series");
-    let times = pvd_times(&half);
+    let times = pvd_times(&half, name);
     assert_strictly_increasing(&times, what);
     assert_eq!(times.last(), Some(&t));
     // wall_s counts the whole run: it never goes back.
     let text = std::fs::read_to_string(half.join("timeseries.csv")).unwrap();
+    let column = text
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|h| h == "wall_s");
     let wall: Vec<f64> = text
         .lines()
         .skip(1)
-        .map(|l| l.split(',').nth(8).unwrap().parse().unwrap())
+        .map(|l| l.split(',').nth(column.unwrap()).unwrap().parse().unwrap())
         .collect();
     assert!(wall.windows(2).all(|w| w[0] <= w[1]), "{what}: {wall:?}");
 
@@ -141,13 +166,13 @@ fn resume_matches_uninterrupted(base: &[&str], t: f64, what: &str) {
     std::io::Write::write_all(&mut f, b"99999,1.5,0.25,3").unwrap();
     drop(f);
     ok(&resume(&half, None), what);
-    assert_same_final(&full, &half, &format!("{what}, second resume"));
+    assert_same_final(&full, &half, name, &format!("{what}, second resume"));
     assert_eq!(
         rows(&full),
         rows(&half),
         "{what}: time series, second resume"
     );
-    assert_eq!(times, pvd_times(&half), "{what}: snapshots");
+    assert_eq!(times, pvd_times(&half, name), "{what}: snapshots");
     assert!(rows_half.len() < rows(&half).len());
 }
 
@@ -162,6 +187,22 @@ fn resumed_adaptive_sbdf2_equals_the_uninterrupted_run_periodic_fft() {
         ],
         256.0,
         "periodic adaptive SBDF2",
+    );
+}
+
+/// The ternary scene: two fields in the checkpoint, its own columns and snapshot arrays.
+#[test]
+fn resumed_ternary_run_equals_the_uninterrupted_run() {
+    resume_matches_uninterrupted_in(
+        SceneFile(Some("configs/ternary-periodic.toml"), "ternary-periodic"),
+        &[
+            "domain.particles=[24,24]",
+            "output.every=4.0",
+            "output.vtk_times=[8.0]",
+            "output.checkpoint_every=8.0",
+        ],
+        24.0,
+        "ternary",
     );
 }
 
@@ -271,7 +312,7 @@ fn sigterm_writes_a_checkpoint_and_resume_finishes_the_run_exactly() {
     assert!(!cut.join("error.txt").exists());
     let before = rows(&cut); // asserts every row is complete
     assert!(before.len() >= 2 && before.len() < 61, "{}", before.len());
-    assert_eq!(pvd_times(&cut), vec![0.0]);
+    assert_eq!(pvd_times(&cut, "validation"), vec![0.0]);
 
     let r = resume(&cut, None);
     ok(&r, "resume after SIGTERM");
@@ -289,8 +330,13 @@ fn sigterm_writes_a_checkpoint_and_resume_finishes_the_run_exactly() {
         "uninterrupted",
     );
     assert_eq!(rows(&full), rows(&cut), "time series");
-    assert_eq!(pvd_times(&cut), vec![0.0, 3000.0]);
-    assert_same_final(&full, &cut, "interrupted by SIGTERM and resumed");
+    assert_eq!(pvd_times(&cut, "validation"), vec![0.0, 3000.0]);
+    assert_same_final(
+        &full,
+        &cut,
+        "validation",
+        "interrupted by SIGTERM and resumed",
+    );
 }
 
 #[test]
@@ -356,5 +402,5 @@ fn resume_refuses_what_it_cannot_continue() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("config.toml"));
     // And the extension works after all that.
     ok(&resume(&d, Some(8.0)), "extension");
-    assert_eq!(pvd_times(&d), vec![0.0, 4.0, 8.0]);
+    assert_eq!(pvd_times(&d, "validation"), vec![0.0, 4.0, 8.0]);
 }

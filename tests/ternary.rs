@@ -313,7 +313,9 @@ fn check_prints_the_spinodal_test_and_the_tie_line() {
         "{out}"
     );
     assert!(
-        out.contains("critical point") && out.contains("not built yet"),
+        out.contains("critical point")
+            && out.contains("time stepping: convex splitting of the two fields")
+            && out.contains("adaptive (tol = 0.000005)"),
         "{out}"
     );
     // A layered start: each band and the mean, which lies in the two-phase region.
@@ -549,44 +551,66 @@ fn bad_ternary_input_is_refused_naming_the_key() {
     assert!(!out.exists());
 }
 
-/// (d) `sphch run` and `sphch resume` refuse a ternary scene: exit 2, no run directory.
+/// (d) `sphch run` on a ternary scene writes its own columns and arrays; a scheme that cannot hold
+/// the simplex is refused with exit 2 before anything is written.
 #[test]
-fn run_and_resume_refuse_a_ternary_scene_and_write_nothing() {
+fn run_writes_the_ternary_columns_and_refuses_the_stabilised_schemes() {
     let dir = tempfile::tempdir().unwrap();
     let scene = scene_file();
     let out = dir.path().join("run");
-    let o = run_cli(
-        &[
-            "run",
-            scene.to_str().unwrap(),
-            "--quiet",
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        dir.path(),
-    );
+    let args = |extra: &[&str]| {
+        let mut v = vec![
+            "run".to_string(),
+            scene.to_str().unwrap().to_string(),
+            "--quiet".into(),
+            "--out".into(),
+            out.to_str().unwrap().to_string(),
+        ];
+        for s in [
+            "domain.particles=[24,24]",
+            "time.t_end=10",
+            "output.every=5",
+        ]
+        .iter()
+        .chain(extra)
+        {
+            v.push("--set".into());
+            v.push(s.to_string());
+        }
+        v
+    };
+    let run = |extra: &[&str]| {
+        let a = args(extra);
+        let refs: Vec<&str> = a.iter().map(String::as_str).collect();
+        run_cli(&refs, dir.path())
+    };
+    for scheme in [
+        &["time.scheme=explicit", "time.dt=0.001"][..],
+        &["time.scheme=semi_implicit"][..],
+    ] {
+        let o = run(scheme);
+        let (_, err) = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(
+            err.contains("time.scheme") && err.contains("convex_splitting"),
+            "{err}"
+        );
+        assert!(!out.exists(), "{scheme:?} wrote a run directory");
+    }
+    let o = run(&["output.vtk_times=[]"]);
     let (_, err) = text(&o);
-    assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(
-        err.contains("model.free_energy") && err.contains("not built yet"),
-        "{err}"
+    assert!(o.status.success(), "{err}");
+    let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    assert_eq!(
+        csv.lines().next().unwrap(),
+        "step,t,dt,energy,mass_p,mass_n,phi_p_min,phi_p_max,phi_n_min,phi_n_max,phi_s_min,wall_s,rejected,solver_iterations,newton_iterations"
     );
-    assert!(!out.exists());
-    let o = run_cli(&["run", scene.to_str().unwrap(), "--quiet"], dir.path());
-    assert_eq!(o.status.code(), Some(2));
-    assert!(
-        !dir.path().join("runs").exists(),
-        "a default run directory was made"
-    );
-    // A directory holding a ternary config.toml (as a run would have left it).
-    let fake = dir.path().join("fake");
-    std::fs::create_dir(&fake).unwrap();
-    let cfg = sphch::config::load(Some(&scene), &[]).unwrap().scene;
-    std::fs::write(fake.join("config.toml"), cfg.to_toml().unwrap()).unwrap();
-    let o = run_cli(&["resume", fake.to_str().unwrap(), "--quiet"], dir.path());
-    let (_, err) = text(&o);
-    assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("not built yet"), "{err}");
-    let names: Vec<_> = std::fs::read_dir(&fake).unwrap().collect();
-    assert_eq!(names.len(), 1, "resume wrote into the directory");
+    assert_eq!(csv.lines().count(), 4, "{csv}");
+    let (points, data) = sphch::io::read_vtu(&out.join("ternary-periodic_000001.vtu")).unwrap();
+    let names: Vec<&str> = data.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, ["phi_p", "phi_s", "phi_n", "mu_p", "mu_n"]);
+    for i in 0..points.len() {
+        let sum = data[0].1[i] + data[1].1[i] + data[2].1[i];
+        assert!((sum - 1.0).abs() < 1e-15, "fractions sum to {sum}");
+    }
 }

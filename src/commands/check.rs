@@ -83,10 +83,7 @@ pub fn report(scene: &Scene) -> Result<String> {
     } else {
         let _ = writeln!(s, "phase diagram: f0 is convex, a single phase");
     }
-    let crate::config::ModelConfig::Binary(model) = &cfg.model else {
-        return Err(crate::scene::ternary_stepping_not_built());
-    };
-    let auto = crate::integrate::auto::AutoChoice::of(fe, &model.mobility);
+    let auto = crate::integrate::auto::AutoChoice::of(fe, &scene.mobility_law);
     let _ = writeln!(
         s,
         "scheme: {}; time.scheme = \"auto\" {} \"{}\": {}",
@@ -399,9 +396,18 @@ pub fn ternary_report(cfg: &SceneConfig) -> Result<String> {
             }
         }
     }
+    let a = fe.stabilization();
     let _ = writeln!(
         s,
-        "time stepping: not built yet for the ternary model (issue #11, item 3): `sphch run` refuses this scene; `sphch phase-diagram` draws its diagram"
+        "time stepping: convex splitting of the two fields (the entropy{} implicit, the χ part{} explicit), order {}, {}; `sphch phase-diagram` draws the diagram",
+        if a > 0.0 { format!(" + A|φ|², A = {a:.4},") } else { String::new() },
+        if a > 0.0 { " − A|φ|²" } else { "" },
+        cfg.time.scheme.convex_splitting_control().map_or(2, |t| t.order),
+        match cfg.time.scheme.convex_splitting_control() {
+            Some(t) if t.adaptive => format!("adaptive (tol = {})", t.tol),
+            Some(t) => format!("fixed dt = {}", t.dt.unwrap_or(f64::NAN)),
+            None => "refused: a ternary scene needs time.scheme = \"convex_splitting\" or \"auto\"".to_string(),
+        }
     );
     Ok(s)
 }

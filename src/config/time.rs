@@ -30,6 +30,18 @@ pub enum Scheme {
     Auto(SemiImplicitConfig),
 }
 
+impl Scheme {
+    /// The step control convex splitting runs with: its own, or auto's (which picks it where the
+    /// stabilised schemes fail); `None` for the explicit and semi-implicit schemes.
+    pub fn convex_splitting_control(&self) -> Option<&StepControl> {
+        match self {
+            Scheme::ConvexSplitting(s) => Some(s),
+            Scheme::Auto(a) => Some(&a.step),
+            Scheme::Explicit(_) | Scheme::SemiImplicit(_) => None,
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 pub struct ExplicitConfig {
     pub dt: f64,

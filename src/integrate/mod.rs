@@ -7,6 +7,8 @@ pub mod convex_splitting;
 mod convex_splitting_mobility;
 pub mod explicit;
 pub mod semi_implicit;
+pub mod ternary;
+mod ternary_newton;
 
 use crate::error::{Error, Result};
 use crate::scene::Scene;

@@ -36,6 +36,35 @@ pub const TIMESERIES_COLUMNS: [&str; 12] = [
     "newton_iterations",
 ];
 
+/// The columns of a ternary run's `timeseries.csv`: each species' mass and the fractions' ranges
+/// in place of `mass`, `interface`, `c_min`, `c_max`.
+pub const TERNARY_TIMESERIES_COLUMNS: [&str; 15] = [
+    "step",
+    "t",
+    "dt",
+    "energy",
+    "mass_p",
+    "mass_n",
+    "phi_p_min",
+    "phi_p_max",
+    "phi_n_min",
+    "phi_n_max",
+    "phi_s_min",
+    "wall_s",
+    "rejected",
+    "solver_iterations",
+    "newton_iterations",
+];
+
+/// The columns of a scene's `timeseries.csv`.
+pub fn timeseries_columns(cfg: &SceneConfig) -> &'static [&'static str] {
+    if cfg.model.is_ternary() {
+        &TERNARY_TIMESERIES_COLUMNS
+    } else {
+        &TIMESERIES_COLUMNS
+    }
+}
+
 /// Runs written before `newton_iterations` existed have the first 11 columns; resume keeps them.
 pub(crate) const LEGACY_COLUMNS: usize = 11;
 
@@ -221,16 +250,16 @@ impl RunDir {
         let path = self.timeseries_path();
         let table = read_csv_rows(&path, Some(rows))?;
         let n = table.columns().len();
-        if !(n == TIMESERIES_COLUMNS.len() || n == LEGACY_COLUMNS)
-            || table.columns() != &TIMESERIES_COLUMNS[..n]
-        {
+        let expected = timeseries_columns(&self.config);
+        let legacy = !self.config.model.is_ternary() && n == LEGACY_COLUMNS;
+        if !(n == expected.len() || legacy) || table.columns() != &expected[..n] {
             return Err(malformed(
                 &path,
                 Some(1),
                 format!(
                     "header is `{}`, expected `{}`",
                     table.columns().join(","),
-                    TIMESERIES_COLUMNS.join(",")
+                    expected.join(",")
                 ),
             )
             .into());

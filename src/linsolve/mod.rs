@@ -10,7 +10,7 @@ pub mod sparse;
 
 use crate::config::{SolverConfig, SolverKind};
 use crate::operators::Laplacian;
-use crate::scene::Scene;
+use crate::scene::Particles;
 use fft::FftSolver;
 use fourier_banded::FourierBanded;
 
@@ -61,7 +61,7 @@ pub enum Multiplier {
 /// The solver `solver.kind` asks for, or an error if it does not fit the scene's domain. `auto` picks: FFT on a fully periodic 2D lattice, Fourier-banded with one
 /// periodic axis, sparse Cholesky otherwise.
 pub(crate) fn for_scene<'a>(
-    scene: &'a Scene,
+    scene: &'a Particles,
     solver: &SolverConfig,
 ) -> crate::error::Result<Box<dyn LinearSolver + 'a>> {
     let l = &scene.lattice;

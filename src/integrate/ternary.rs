@@ -1,0 +1,291 @@
+//! Convex splitting for the ternary model (issue #11): the time stepper of a `TernaryScene`, on the
+//! 2N vector (φ_P at every particle, then φ_N). Each step is solved by `ternary_newton`; orders
+//! 1 and 2, fixed or adaptive steps (step doubling, as the binary scheme, whose measurements chose
+//! it), the variable-step BDF2 ratio limit of the controller, steps landing on output times.
+
+use super::controller::Controller;
+use super::ternary_newton::{inside_simplex, StepParams, StepStart, TernaryNewton};
+use super::{ConvexSplittingState, StepReport, StepperState, TimeStepper};
+use crate::config::{StepControl, TernaryMobility};
+use crate::error::{Error, Result};
+use crate::linsolve::LinearSolver;
+use crate::model::symmetric_eigenvalues;
+use crate::scene::TernaryScene;
+
+pub struct TernaryConvexSplitting<'a> {
+    scene: &'a TernaryScene,
+    newton: TernaryNewton<'a>,
+    /// One preconditioner solver per field.
+    solvers: [Box<dyn LinearSolver + 'a>; 2],
+    params: StepParams,
+    controller: Option<Controller>,
+    fixed_dt: f64,
+    t: f64,
+    steps: u64,
+    now_dt: Option<f64>,
+    last_dt: Option<f64>,
+    prev: Vec<f64>,
+    /// Results of an attempt: the full step, the first half step, the two half steps.
+    full: Vec<f64>,
+    half: Vec<f64>,
+    double: Vec<f64>,
+    guess: Vec<f64>,
+}
+
+impl<'a> TernaryConvexSplitting<'a> {
+    /// The stepper `time.scheme` asks for: convex splitting (or `auto`, which picks it: the
+    /// stabilised schemes do not hold φ inside the simplex).
+    pub fn for_scene(scene: &'a TernaryScene) -> Result<Self> {
+        match scene.config.time.scheme.convex_splitting_control() {
+            Some(t) => Self::new(scene, t),
+            None => Err(crate::bad_input!(
+                "key `time.scheme`: a ternary scene is stepped by \"convex_splitting\" (or \"auto\", which picks it), the only scheme here that keeps every fraction inside the simplex"
+            )),
+        }
+    }
+
+    pub fn new(scene: &'a TernaryScene, t: &StepControl) -> Result<Self> {
+        let solver = || crate::linsolve::for_scene(scene, &scene.config.solver);
+        let solvers = [solver()?, solver()?];
+        let n = 2 * scene.len();
+        let ell = symmetric_eigenvalues(scene.free_energy.cave_hessian())[0].abs();
+        // The reference mobility of the Douglas–Dupont term: the largest eigenvalue of a
+        // constant M; for M(φ), the largest value its diagonal takes, m_a/4.
+        let m_ref = match scene.mobility {
+            TernaryMobility::Scalar(m) => m,
+            TernaryMobility::Matrix(m) => {
+                symmetric_eigenvalues([[m[0][0], m[0][1]], [m[0][1], m[1][1]]])[1]
+            }
+            TernaryMobility::Composition { m_p, m_n } => 0.25 * m_p.max(m_n),
+        };
+        let controller = t.adaptive.then(|| {
+            Controller::new(
+                t.tol,
+                t.dt_min,
+                t.dt_max,
+                t.dt_initial.or(t.dt).unwrap_or(1e-3),
+            )
+        });
+        let z = || vec![0.0; n];
+        Ok(TernaryConvexSplitting {
+            scene,
+            newton: TernaryNewton::new(scene),
+            solvers,
+            params: StepParams {
+                order: t.order,
+                newton_tol: scene.config.solver.newton_tol,
+                max_krylov: scene.config.solver.max_iterations,
+                dd: ell * ell / 16.0,
+                m_ref,
+                total_volume: scene.volume.iter().sum(),
+            },
+            controller,
+            fixed_dt: t.dt.unwrap_or(f64::NAN),
+            t: 0.0,
+            steps: 0,
+            now_dt: None,
+            last_dt: None,
+            prev: z(),
+            full: z(),
+            half: z(),
+            double: z(),
+            guess: z(),
+        })
+    }
+
+    /// One attempt of `dt` from `phi`: into `full`, and when adaptive also the two half steps
+    /// into `half` and `double` (starting from what the full step found).
+    fn attempt(&mut self, phi: &[f64], dt: f64) -> std::result::Result<(u64, u64), String> {
+        let (scene, p) = (self.scene, &self.params);
+        let prev = self.now_dt.map(|d| (&self.prev[..], d));
+        let start = StepStart {
+            phi,
+            prev,
+            guess: None,
+        };
+        let solvers = &mut self.solvers;
+        let mut cost = self
+            .newton
+            .solve_step(scene, solvers, p, start, dt, &mut self.full)?;
+        if self.controller.is_some() {
+            for ((g, &a), &b) in self.guess.iter_mut().zip(phi).zip(&self.full) {
+                *g = 0.5 * (a + b);
+            }
+            let first = StepStart {
+                phi,
+                prev,
+                guess: Some(&self.guess),
+            };
+            let c1 = self
+                .newton
+                .solve_step(scene, solvers, p, first, 0.5 * dt, &mut self.half)?;
+            let second = StepStart {
+                phi: &self.half,
+                prev: Some((phi, 0.5 * dt)),
+                guess: Some(&self.full),
+            };
+            let c2 =
+                self.newton
+                    .solve_step(scene, solvers, p, second, 0.5 * dt, &mut self.double)?;
+            cost.newton += c1.newton + c2.newton;
+            cost.krylov += c1.krylov + c2.krylov;
+        }
+        Ok((cost.newton, cost.krylov))
+    }
+
+    fn fail(&self, cause: String) -> Error {
+        Error::Numerical {
+            step: self.steps,
+            t: self.t,
+            cause,
+        }
+    }
+}
+
+/// Every value finite and every fraction positive, or the first particle where not.
+pub(crate) fn check_simplex(phi: &[f64]) -> std::result::Result<(), String> {
+    if inside_simplex(phi) {
+        return Ok(());
+    }
+    let n = phi.len() / 2;
+    let i = (0..n)
+        .find(|&i| !(phi[i] > 0.0 && phi[n + i] > 0.0 && 1.0 - phi[i] - phi[n + i] > 0.0))
+        .unwrap_or(0);
+    Err(format!(
+        "the composition left the simplex at particle {i}: phi_p = {}, phi_n = {}, phi_s = {}",
+        phi[i],
+        phi[n + i],
+        1.0 - phi[i] - phi[n + i]
+    ))
+}
+
+impl TimeStepper for TernaryConvexSplitting<'_> {
+    fn time(&self) -> f64 {
+        self.t
+    }
+
+    fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    fn step(&mut self, phi: &mut [f64], t_stop: f64) -> Result<StepReport> {
+        let mut report = StepReport::default();
+        loop {
+            let remaining = t_stop - self.t;
+            let dt = match &mut self.controller {
+                Some(ctl) => ctl.propose(remaining, self.last_dt),
+                None => self.fixed_dt.min(remaining),
+            };
+            if let Some(ctl) = &self.controller {
+                if dt < ctl.dt_min() {
+                    return Err(self.fail(format!(
+                        "the adaptive step fell to {dt:.3e}, below time.dt_min = {:.3e}, after {} rejections; last cause: {}",
+                        ctl.dt_min(),
+                        report.rejected,
+                        ctl.last_reason()
+                    )));
+                }
+            }
+            let adaptive = self.controller.is_some();
+            let outcome = self.attempt(phi, dt).and_then(|cost| {
+                check_simplex(if adaptive { &self.double } else { &self.full }).map(|_| cost)
+            });
+            let (newton, krylov) = match (outcome, &mut self.controller) {
+                (Ok(v), _) => v,
+                (Err(e), Some(ctl)) => {
+                    ctl.reject_failure(e);
+                    report.rejected += 1;
+                    continue;
+                }
+                (Err(e), None) => return Err(self.fail(format!("with fixed dt = {dt}: {e}"))),
+            };
+            report.newton_iterations += newton;
+            report.solver_iterations += krylov;
+            if let Some(ctl) = &mut self.controller {
+                let p = if self.params.order == 2 && self.now_dt.is_some() {
+                    2
+                } else {
+                    1
+                };
+                let (estimate, order) = (1.0 / ((1 << p) - 1) as f64, (p + 1) as f64);
+                if !ctl.accept(&self.full, &self.double, estimate, order, dt) {
+                    report.rejected += 1;
+                    continue;
+                }
+            }
+            // Accept: shift the history. Adaptive steps end on the second half step.
+            if adaptive {
+                std::mem::swap(&mut self.prev, &mut self.half);
+                phi.copy_from_slice(&self.double);
+            } else {
+                self.prev.copy_from_slice(phi);
+                phi.copy_from_slice(&self.full);
+            }
+            self.now_dt = Some(if adaptive { 0.5 * dt } else { dt });
+            self.last_dt = Some(dt);
+            self.t = if (t_stop - (self.t + dt)).abs() <= 1e-12 * t_stop.abs().max(1.0) {
+                t_stop
+            } else {
+                self.t + dt
+            };
+            self.steps += 1;
+            report.dt = dt;
+            return Ok(report);
+        }
+    }
+
+    fn save_state(&self) -> StepperState {
+        StepperState::ConvexSplitting(ConvexSplittingState {
+            t: self.t,
+            steps: self.steps,
+            now_dt: self.now_dt,
+            last_dt: self.last_dt,
+            prev_c: self.prev.clone(),
+            d: Vec::new(),
+            controller: self.controller.as_ref().map(Controller::save_state),
+        })
+    }
+
+    fn restore_state(&mut self, state: &StepperState, phi: &[f64]) -> Result<()> {
+        let StepperState::ConvexSplitting(s) = state else {
+            return Err(crate::bad_input!(
+                "the checkpoint is of another scheme, but a ternary scene is stepped by convex splitting"
+            ));
+        };
+        let n = self.prev.len();
+        if s.prev_c.len() != n || phi.len() != n {
+            return Err(crate::bad_input!(
+                "the checkpoint holds {} values, the ternary scene {n} (two fields)",
+                s.prev_c.len()
+            ));
+        }
+        match (&mut self.controller, &s.controller) {
+            (Some(ctl), Some(cs)) => ctl.restore_state(cs),
+            (None, None) => {}
+            _ => {
+                return Err(crate::bad_input!(
+                    "key `time.adaptive` differs from the run the checkpoint was written by"
+                ))
+            }
+        }
+        self.t = s.t;
+        self.steps = s.steps;
+        self.now_dt = s.now_dt;
+        self.last_dt = s.last_dt;
+        self.prev.copy_from_slice(&s.prev_c);
+        Ok(())
+    }
+
+    fn describe(&self) -> String {
+        let mode = match &self.controller {
+            Some(c) => format!("adaptive, tol = {}", c.tol()),
+            None => format!("dt = {}", self.fixed_dt),
+        };
+        format!(
+            "ternary convex splitting order {} ({mode}), Newton tol = {:e}, GMRES with the {} solver per field as preconditioner",
+            self.params.order,
+            self.params.newton_tol,
+            self.solvers[0].name()
+        )
+    }
+}

@@ -1,0 +1,758 @@
+//! The Newton–GMRES solve of one convex-splitting step of the ternary model (issue #11): the two
+//! fields (φ_P, φ_N) of `model::FloryHugginsTernary`, one vector of 2N values (φ_P at every
+//! particle, then φ_N).
+//!
+//! **The step.** With the exchange potentials μ_a = f_vex,a(φ) + g_a − κ'_a L φ_a (a = P, N) and
+//! the fluxes' operator (L_M μ)_a = Σ_b L_{M_ab} μ_b (the seed's Eq. 17 per pair of fields, with
+//! the pair mean of M):
+//!
+//! - order 1: `(φ − φⁿ)/Δt = L_M μ(φ)`, g = f_cave'(φⁿ), M at φⁿ;
+//! - order 2: variable-step BDF2 as the binary scheme (`convex_splitting_mobility`), the concave
+//!   part at the extrapolation (1+ω)φⁿ − ωφⁿ⁻¹, the Douglas–Dupont term A Δt M_ref L(φ − φⁿ) with
+//!   A = ℓ²/16, ℓ the largest |eigenvalue| of f_cave's constant Hessian.
+//!
+//! f_vex is the entropy plus A_χ|φ|² (`FloryHugginsTernary::stabilization`, zero when the χ part is
+//! concave), f_cave the rest; f_cave's Hessian is constant, so its explicit part is exact for a
+//! linear extrapolation.
+//!
+//! **Why it is energy stable at order 1 for any Δt.** V L_{M_ab} is symmetric, and
+//! Σ_ab ⟨u_a, L_{M_ab} u_b⟩ = −½ Σ_ij V_i w_ij Σ_ab M̄_ab,ij (u_a,j − u_a,i)(u_b,j − u_b,i) ≤ 0
+//! because every pair mean M̄_ij of positive semi-definite matrices is positive semi-definite
+//! (both mobility forms are, at every composition inside the simplex). With a = φ − φⁿ = Δt L_M μ,
+//! ⟨μ, a⟩ = Δt Σ_ab ⟨μ_a, L_{M_ab} μ_b⟩ ≤ 0, and ⟨μ, a⟩ ≥ F(φ) − F(φⁿ) (f_vex and the κ terms
+//! convex, f_cave concave), so F never rises. Positivity: the entropy's gradient is singular on
+//! every edge of the simplex while the rest is bounded, so the step's solution lies strictly
+//! inside (the argument of Chen, Wang, Wang & Wise, and of Dong, Wang, Wise & Zhang for the
+//! ternary form); the damped Newton below never leaves the simplex.
+//!
+//! **Newton in the primal form.** `r(φ) = (φ − b)/τ − L_M μ(φ)`, Jacobian
+//! `J z = z/τ − L_M (H z − κ' L z)` with H the 2×2 Hessian of f_vex at each particle. GMRES
+//! (`linsolve::gmres`, V-weighted) solves `J δ = −r`, right-preconditioned per field by the
+//! constant-coefficient operator `I/τ − L (h̄_a − m̄_a κ'_a L)` of each field, h̄_a the V-mean of
+//! M_aa H_aa at φⁿ and m̄_a the V-mean of M_aa, which the scene's solver inverts (one solver per
+//! field). The preconditioner leaves out the coupling of the fields: it is of
+//! second order in the wavenumber only (M H), while the fourth-order part, M K, is diagonal for
+//! a diagonal M. Particles where J's diagonal exceeds the preconditioner's tenfold (a fraction
+//! near 0 next to an interface) get the inverse of their own 2×2 block of J instead.
+//!
+//! **The damped update.** Steps that move no fraction (φ_P, φ_S, φ_N) by more than a quarter of
+//! its distance to 0 and 1 are taken whole. Otherwise along the curve φ_i(θ) = σ(y_i + θΔy_i + λ(θ)),
+//! y the log-ratios (ln φ_P/φ_S, ln φ_N/φ_S), Δy_i the image of δ_i under the inverse of
+//! dφ/dy (capped at 8 in each component), σ the map back to the simplex and λ ∈ R² restoring
+//! both masses: its tangent at θ = 0 is δ where no cap binds, and every φ stays inside the
+//! simplex. Armijo backtracking on the residual's V-norm; where it fails, the straight step cut to
+//! 0.99 of the distance to the simplex's edges.
+//!
+//! **Converged**: max |δ_k| / (φ_k (1 − φ_k)) ≤ `solver.newton_tol` over the three fractions
+//! (changes within four ulps count as zero), or stagnation at round-off, as in the binary scheme.
+
+// Index loops over several equally long vectors read more plainly than zipped iterators here.
+#![allow(clippy::needless_range_loop)]
+
+use super::convex_splitting::SolveCost;
+use crate::config::TernaryMobility;
+use crate::linsolve::gmres::Gmres;
+use crate::linsolve::LinearSolver;
+use crate::model::Composition;
+use crate::operators::{Laplacian, MobilityLaplacian};
+use crate::scene::TernaryScene;
+
+const MAX_NEWTON: u32 = 60;
+/// Largest relative change of a fraction for which the full Newton step is taken.
+const STRAIGHT: f64 = 0.25;
+const TO_BOUNDARY: f64 = 0.99;
+const GMRES_FORCING: f64 = 1e-2;
+const VERIFY_FORCING: f64 = 1e-3;
+const JACOBI_FACTOR: f64 = 10.0;
+/// The largest change of a log-ratio per Newton iteration at one particle.
+const LOG_RATIO_STEP: f64 = 8.0;
+const RESTART: usize = 40;
+/// Preconditioner constants on a ladder 2^(k/4), so that a direct solver's cache is reused.
+const LADDER: f64 = 4.0;
+
+/// The fluxes' operator (L_M μ)_a = Σ_b L_{M_ab} μ_b.
+enum Flux<'a> {
+    /// A constant M: M_ab L.
+    Constant([[f64; 2]; 2]),
+    /// M(φ): the pair operators of M_PP, M_PN, M_NN.
+    Variable(Box<[MobilityLaplacian<'a>; 3]>),
+}
+
+impl Flux<'_> {
+    /// `out = L_M mu` (both 2N); `t` scratch of 2N.
+    fn apply(&self, lap: &Laplacian, mu: &[f64], out: &mut [f64], t: &mut [f64]) {
+        let n = mu.len() / 2;
+        let (mp, mn) = mu.split_at(n);
+        let (op, on) = out.split_at_mut(n);
+        let (tp, tn) = t.split_at_mut(n);
+        match self {
+            Flux::Constant(m) => {
+                lap.apply_serial(mp, tp);
+                lap.apply_serial(mn, tn);
+                for i in 0..n {
+                    op[i] = m[0][0] * tp[i] + m[0][1] * tn[i];
+                    on[i] = m[1][0] * tp[i] + m[1][1] * tn[i];
+                }
+            }
+            Flux::Variable(ops) => {
+                ops[0].apply_serial(mp, op);
+                ops[1].apply_serial(mn, tp);
+                ops[1].apply_serial(mp, on);
+                ops[2].apply_serial(mn, tn);
+                for i in 0..n {
+                    op[i] += tp[i];
+                    on[i] += tn[i];
+                }
+            }
+        }
+    }
+}
+
+/// The step's constants.
+pub(crate) struct StepParams {
+    pub order: u8,
+    pub newton_tol: f64,
+    pub max_krylov: usize,
+    /// Douglas–Dupont A (order 2) and the reference mobility it is scaled by.
+    pub dd: f64,
+    pub m_ref: f64,
+    pub total_volume: f64,
+}
+
+/// The state a step starts from: φ (2N), the level before it with the step from there (order 2),
+/// and a start for Newton better than the history's extrapolation.
+pub(crate) struct StepStart<'h> {
+    pub phi: &'h [f64],
+    pub prev: Option<(&'h [f64], f64)>,
+    pub guess: Option<&'h [f64]>,
+}
+
+/// The Newton–GMRES solver of a ternary step, with its work space (allocated once).
+pub(crate) struct TernaryNewton<'a> {
+    flux: Flux<'a>,
+    gmres: Gmres,
+    /// V twice, the weights of GMRES's inner product on 2N vectors.
+    v2: Vec<f64>,
+    /// M_PP, M_PN, M_NN at each particle (variable mobility), 3N.
+    m: Vec<f64>,
+    /// Diagonals of K_{M_ab} and K_{M_ab} K for ab = PP, PN, NN (3N each), of K and K² (N each).
+    km: Vec<f64>,
+    kmk: Vec<f64>,
+    kd: Vec<f64>,
+    kkd: Vec<f64>,
+    /// H of f_vex at each particle: H_PP, H_PN, H_NN (3N).
+    h: Vec<f64>,
+    /// The inverse 2×2 blocks of the Jacobi particles (4N; zero elsewhere) and their flags.
+    jinv: Vec<f64>,
+    jacobi: Vec<bool>,
+    // 2N vectors.
+    x: Vec<f64>,
+    b: Vec<f64>,
+    g: Vec<f64>,
+    mu: Vec<f64>,
+    r: Vec<f64>,
+    rhs: Vec<f64>,
+    delta: Vec<f64>,
+    xt: Vec<f64>,
+    rt: Vec<f64>,
+    t1: Vec<f64>,
+    t2: Vec<f64>,
+    t3: Vec<f64>,
+    sr: Vec<f64>,
+    y: Vec<f64>,
+    dy: Vec<f64>,
+}
+
+impl<'a> TernaryNewton<'a> {
+    pub(crate) fn new(scene: &'a TernaryScene) -> Self {
+        let n = scene.len();
+        let flux = match scene.mobility {
+            TernaryMobility::Scalar(m) => Flux::Constant([[m, 0.0], [0.0, m]]),
+            TernaryMobility::Matrix(m) => Flux::Constant(m),
+            TernaryMobility::Composition { .. } => Flux::Variable(Box::new(
+                [0, 1, 2].map(|_| MobilityLaplacian::new(&scene.laplacian)),
+            )),
+        };
+        let z = |k: usize| vec![0.0; k * n];
+        let mut kd = z(1);
+        let mut kkd = z(1);
+        unit_diagonals(&scene.laplacian, &mut kd, &mut kkd);
+        TernaryNewton {
+            flux,
+            gmres: Gmres::new(2 * n, RESTART),
+            v2: [&scene.volume[..], &scene.volume[..]].concat(),
+            m: z(3),
+            km: z(3),
+            kmk: z(3),
+            kd,
+            kkd,
+            h: z(3),
+            jinv: z(4),
+            jacobi: vec![false; n],
+            x: z(2),
+            b: z(2),
+            g: z(2),
+            mu: z(2),
+            r: z(2),
+            rhs: z(2),
+            delta: z(2),
+            xt: z(2),
+            rt: z(2),
+            t1: z(2),
+            t2: z(2),
+            t3: z(2),
+            sr: z(2),
+            y: z(2),
+            dy: z(2),
+        }
+    }
+
+    /// M at φ (2N): the pair operators and the diagonals of K_{M_ab}, K_{M_ab} K.
+    fn refresh_mobility(&mut self, scene: &TernaryScene, phi: &[f64]) {
+        let n = scene.len();
+        match &mut self.flux {
+            Flux::Constant(m) => {
+                for (k, mab) in [m[0][0], m[0][1], m[1][1]].into_iter().enumerate() {
+                    for i in 0..n {
+                        self.m[k * n + i] = mab;
+                        self.km[k * n + i] = mab * self.kd[i];
+                        self.kmk[k * n + i] = mab * self.kkd[i];
+                    }
+                }
+            }
+            Flux::Variable(ops) => {
+                for i in 0..n {
+                    let m = scene
+                        .mobility
+                        .at(&Composition::from_pn([phi[i], phi[n + i]]));
+                    self.m[i] = m[0][0];
+                    self.m[n + i] = m[0][1];
+                    self.m[2 * n + i] = m[1][1];
+                }
+                let (t1, t2) = (&mut self.t1[..n], &mut self.t2[..n]);
+                for (k, op) in ops.iter_mut().enumerate() {
+                    op.refresh(&self.m[k * n..(k + 1) * n], |m| m);
+                    let (km, kmk) = (
+                        &mut self.km[k * n..(k + 1) * n],
+                        &mut self.kmk[k * n..(k + 1) * n],
+                    );
+                    op.diagonals(km, kmk, t1, t2);
+                }
+            }
+        }
+    }
+
+    /// `r = (x − b)/τ − L_M μ(x)`, with μ(x) into `mu`.
+    #[allow(clippy::too_many_arguments)]
+    fn residual(
+        scene: &TernaryScene,
+        flux: &Flux,
+        (tau, kappa): (f64, [f64; 2]),
+        x: &[f64],
+        b: &[f64],
+        g: &[f64],
+        mu: &mut [f64],
+        r: &mut [f64],
+        t: (&mut [f64], &mut [f64]),
+    ) {
+        let n = scene.len();
+        let fe = &scene.free_energy;
+        let (lx, t) = t;
+        scene.laplacian.apply_serial(&x[..n], &mut lx[..n]);
+        scene.laplacian.apply_serial(&x[n..], &mut lx[n..]);
+        for i in 0..n {
+            let v = fe.vex_mu_at(&Composition::from_pn([x[i], x[n + i]]));
+            mu[i] = v[0] + g[i] - kappa[0] * lx[i];
+            mu[n + i] = v[1] + g[n + i] - kappa[1] * lx[n + i];
+        }
+        flux.apply(&scene.laplacian, mu, r, t);
+        for i in 0..2 * n {
+            r[i] = (x[i] - b[i]) / tau - r[i];
+        }
+    }
+
+    /// One step of length `dt` into `out` (2N).
+    pub(crate) fn solve_step(
+        &mut self,
+        scene: &TernaryScene,
+        solvers: &mut [Box<dyn LinearSolver + 'a>; 2],
+        p: &StepParams,
+        from: StepStart,
+        dt: f64,
+        out: &mut [f64],
+    ) -> std::result::Result<SolveCost, String> {
+        let StepStart { phi, prev, guess } = from;
+        let fe = &scene.free_energy;
+        let n = scene.len();
+        let v = &scene.volume[..];
+        let lap = &scene.laplacian;
+        let prev = prev.filter(|_| p.order == 2);
+        // τ, k (b − φⁿ = k (φⁿ − φⁿ⁻¹)), the extrapolation weight ω, the Douglas–Dupont Δt A M_ref.
+        let (tau, k, w, dd_t) = match prev {
+            None => (dt, 0.0, 0.0, 0.0),
+            Some((_, dt_prev)) => {
+                let r = dt / dt_prev;
+                let g0 = (1.0 + 2.0 * r) / (1.0 + r);
+                (dt / g0, r * r / ((1.0 + r) * g0), r, p.dd * dt * p.m_ref)
+            }
+        };
+        let kappa = [scene.kappa[0] + dd_t, scene.kappa[1] + dd_t];
+        let pp = prev.map(|q| q.0).unwrap_or(phi);
+        // M at φⁿ, or at the extrapolation where it stays well inside the simplex.
+        for i in 0..n {
+            let now = Composition::from_pn([phi[i], phi[n + i]]);
+            let ex = Composition::from_pn([
+                phi[i] + w * (phi[i] - pp[i]),
+                phi[n + i] + w * (phi[n + i] - pp[n + i]),
+            ]);
+            let c = if half_inside(&ex, &now) { ex } else { now };
+            self.xt[i] = c.p;
+            self.xt[n + i] = c.n;
+        }
+        let m_at = std::mem::take(&mut self.xt);
+        self.refresh_mobility(scene, &m_at);
+        self.xt = m_at;
+        // g = f_cave'(extrapolated φ) + Δt A M_ref L φⁿ.
+        lap.apply_serial(&phi[..n], &mut self.t1[..n]);
+        lap.apply_serial(&phi[n..], &mut self.t1[n..]);
+        for i in 0..n {
+            let ex = [
+                phi[i] + w * (phi[i] - pp[i]),
+                phi[n + i] + w * (phi[n + i] - pp[n + i]),
+            ];
+            let cave = fe.cave_mu_at(&Composition::from_pn(ex));
+            self.g[i] = cave[0] + dd_t * self.t1[i];
+            self.g[n + i] = cave[1] + dd_t * self.t1[n + i];
+        }
+        // b, and Newton's start: the guess, the extrapolation when it stays well inside, or φⁿ.
+        let r = prev.map_or(0.0, |(_, dt_prev)| dt / dt_prev);
+        let mut extrapolate = r > 0.0;
+        for i in 0..2 * n {
+            self.b[i] = phi[i] + k * (phi[i] - pp[i]);
+            self.x[i] = phi[i] + r * (phi[i] - pp[i]);
+        }
+        for i in 0..n {
+            let now = Composition::from_pn([phi[i], phi[n + i]]);
+            extrapolate &= half_inside(&Composition::from_pn([self.x[i], self.x[n + i]]), &now);
+        }
+        match guess {
+            Some(gs) => self.x.copy_from_slice(gs),
+            None if !extrapolate => self.x.copy_from_slice(phi),
+            None => {}
+        }
+        // The per-field preconditioner constants: V-means of M_aa H_aa(φⁿ) and of M_aa.
+        let mut md = [0.0; 2];
+        let mut mm = [0.0; 2];
+        for i in 0..n {
+            let hv = fe.vex_hessian_at(&Composition::from_pn([phi[i], phi[n + i]]));
+            for a in 0..2 {
+                let maa = self.m[2 * a * n + i];
+                md[a] += v[i] * maa * hv[a][a];
+                mm[a] += v[i] * maa;
+            }
+        }
+        let ladder = |x: f64| 2f64.powf((x.log2() * LADDER).round() / LADDER);
+        let md = md.map(|x| ladder(x / p.total_volume));
+        let mm = mm.map(|x| ladder(x / p.total_volume));
+        for a in 0..2 {
+            solvers[a].prepare(tau * md[a], tau * mm[a] * kappa[a])?;
+        }
+
+        let mut cost = SolveCost::default();
+        let params = (tau, kappa);
+        Self::residual(
+            scene,
+            &self.flux,
+            params,
+            &self.x,
+            &self.b,
+            &self.g,
+            &mut self.mu,
+            &mut self.r,
+            (&mut self.t1, &mut self.t2),
+        );
+        let mut stalls = 0;
+        let mut last_err = f64::INFINITY;
+        loop {
+            if cost.newton >= MAX_NEWTON as u64 {
+                return Err(format!(
+                    "Newton did not converge in {MAX_NEWTON} iterations (solver.newton_tol = {:e})",
+                    p.newton_tol
+                ));
+            }
+            cost.newton += 1;
+            let forcing = if last_err * last_err <= p.newton_tol {
+                VERIFY_FORCING
+            } else {
+                (GMRES_FORCING * 0.1f64.powi(((cost.newton - 1) / 6) as i32)).max(1e-10)
+            };
+            self.jacobi_blocks(scene, tau, kappa, md, mm);
+            for i in 0..2 * n {
+                self.rhs[i] = -self.r[i];
+            }
+            let rnorm = wnorm(&self.v2, &self.r);
+            let any_jacobi = self.jacobi.iter().any(|&j| j);
+            let (flux, h, t1, t2, t3) = (
+                &self.flux,
+                &self.h,
+                &mut self.t1,
+                &mut self.t2,
+                &mut self.t3,
+            );
+            let apply = |z: &[f64], out: &mut [f64]| {
+                lap.apply_serial(&z[..n], &mut t1[..n]);
+                lap.apply_serial(&z[n..], &mut t1[n..]);
+                for i in 0..n {
+                    let (zp, zn) = (z[i], z[n + i]);
+                    t2[i] = h[i] * zp + h[n + i] * zn - kappa[0] * t1[i];
+                    t2[n + i] = h[n + i] * zp + h[2 * n + i] * zn - kappa[1] * t1[n + i];
+                }
+                flux.apply(lap, t2, out, t3);
+                for i in 0..2 * n {
+                    out[i] = z[i] / tau - out[i];
+                }
+                Ok(())
+            };
+            let (jacobi, jinv, sr) = (&self.jacobi, &self.jinv, &mut self.sr);
+            let precondition = |y: &[f64], out: &mut [f64]| {
+                for i in 0..n {
+                    let keep = !jacobi[i];
+                    sr[i] = if keep { y[i] } else { 0.0 };
+                    sr[n + i] = if keep { y[n + i] } else { 0.0 };
+                }
+                let (sp, sn) = sr.split_at(n);
+                let (op, on) = out.split_at_mut(n);
+                solvers[0].solve(sp, op)?;
+                solvers[1].solve(sn, on)?;
+                out.iter_mut().for_each(|o| *o *= tau);
+                if any_jacobi {
+                    for i in 0..n {
+                        if jacobi[i] {
+                            let j = &jinv[4 * i..4 * i + 4];
+                            out[i] = j[0] * y[i] + j[1] * y[n + i];
+                            out[n + i] = j[2] * y[i] + j[3] * y[n + i];
+                        }
+                    }
+                }
+                Ok(())
+            };
+            let st = self.gmres.solve(
+                &self.v2,
+                apply,
+                precondition,
+                &self.rhs,
+                forcing,
+                p.max_krylov,
+                &mut self.delta,
+            )?;
+            cost.krylov += st.iterations;
+            // Σ V δ_a = 0 for each field, restored in proportion to φ_a φ_S (round-off sized).
+            project_mass(v, &self.x, &mut self.delta);
+            // err: the convergence measure (changes within four ulps count as zero); big: whether
+            // the whole step is safe.
+            let (mut err, mut big): (f64, f64) = (0.0, 0.0);
+            for i in 0..n {
+                let (xp, xn) = (self.x[i], self.x[n + i]);
+                let (dp, dn) = (self.delta[i], self.delta[n + i]);
+                for (x, d) in [(xp, dp), (xn, dn), (1.0 - xp - xn, -dp - dn)] {
+                    let sx = x * (1.0 - x);
+                    err = err.max((d.abs() - 4.0 * f64::EPSILON * x).max(0.0) / sx);
+                    big = big.max(d.abs() / sx);
+                }
+            }
+            if !err.is_finite() {
+                return Err("Newton produced a non-finite update".into());
+            }
+            if err <= p.newton_tol {
+                if big <= STRAIGHT {
+                    for i in 0..2 * n {
+                        self.x[i] += self.delta[i];
+                    }
+                }
+                break;
+            }
+            let (theta, accepted) = self.damped_update(scene, params, rnorm, big);
+            if !accepted {
+                if err * err <= p.newton_tol {
+                    break;
+                }
+                return Err(format!(
+                    "the line search on the Newton residual failed (GMRES relative residual {:.2e})",
+                    st.relative
+                ));
+            }
+            let mut applied: f64 = 0.0;
+            for i in 0..2 * n {
+                applied = applied.max((self.xt[i] - self.x[i]).abs());
+            }
+            std::mem::swap(&mut self.x, &mut self.xt);
+            std::mem::swap(&mut self.r, &mut self.rt);
+            if !inside_simplex(&self.x) {
+                return Err("Newton left the simplex despite damping".into());
+            }
+            last_err = err;
+            // Stagnation at round-off, as in the binary scheme.
+            let rn_new = wnorm(&self.v2, &self.r);
+            let flat = theta == 1.0 && rn_new > 0.9 * rnorm && err * err <= p.newton_tol;
+            if (theta == 1.0 && applied <= 16.0 * f64::EPSILON) || flat {
+                stalls += 1;
+                if stalls >= 2 {
+                    break;
+                }
+            } else {
+                stalls = 0;
+            }
+        }
+        // Exact mass: remove the updates' round-off.
+        for i in 0..2 * n {
+            self.delta[i] = phi[i] - self.x[i];
+        }
+        let (mut missing, mut weight) = ([0.0; 2], [0.0; 2]);
+        for i in 0..n {
+            let s = 1.0 - self.x[i] - self.x[n + i];
+            for a in 0..2 {
+                missing[a] += v[i] * self.delta[a * n + i];
+                weight[a] += v[i] * self.x[a * n + i] * s;
+            }
+        }
+        for i in 0..n {
+            let s = 1.0 - self.x[i] - self.x[n + i];
+            for a in 0..2 {
+                let j = a * n + i;
+                out[j] = self.x[j] + missing[a] / weight[a] * self.x[j] * s;
+            }
+        }
+        Ok(cost)
+    }
+
+    /// H of f_vex at the iterate, and the Jacobi particles: where a diagonal of J's 2×2 block
+    /// exceeds the preconditioner's by `JACOBI_FACTOR`, the block's inverse.
+    fn jacobi_blocks(
+        &mut self,
+        scene: &TernaryScene,
+        tau: f64,
+        kappa: [f64; 2],
+        md: [f64; 2],
+        mm: [f64; 2],
+    ) {
+        let n = scene.len();
+        let fe = &scene.free_energy;
+        for i in 0..n {
+            let hv = fe.vex_hessian_at(&Composition::from_pn([self.x[i], self.x[n + i]]));
+            let h = [hv[0][0], hv[0][1], hv[1][1]];
+            for k in 0..3 {
+                self.h[k * n + i] = h[k];
+            }
+            // (K_M H)_ab + κ'_b (K_M K)_ab with K_M = [[PP, PN], [PN, NN]] row i's diagonals.
+            let km = [self.km[i], self.km[n + i], self.km[2 * n + i]];
+            let kmk = [self.kmk[i], self.kmk[n + i], self.kmk[2 * n + i]];
+            let kmat = [[km[0], km[1]], [km[1], km[2]]];
+            let kkmat = [[kmk[0], kmk[1]], [kmk[1], kmk[2]]];
+            let hm = [[h[0], h[1]], [h[1], h[2]]];
+            let mut j = [[0.0; 2]; 2];
+            for a in 0..2 {
+                for b in 0..2 {
+                    j[a][b] =
+                        kmat[a][0] * hm[0][b] + kmat[a][1] * hm[1][b] + kappa[b] * kkmat[a][b];
+                }
+                j[a][a] += 1.0 / tau;
+            }
+            let pdiag = |a: usize| 1.0 / tau + md[a] * self.kd[i] + mm[a] * kappa[a] * self.kkd[i];
+            let stiff = j[0][0] > JACOBI_FACTOR * pdiag(0) || j[1][1] > JACOBI_FACTOR * pdiag(1);
+            let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
+            self.jacobi[i] = stiff && det.is_finite() && det != 0.0;
+            if self.jacobi[i] {
+                let inv = [j[1][1] / det, -j[0][1] / det, -j[1][0] / det, j[0][0] / det];
+                self.jinv[4 * i..4 * i + 4].copy_from_slice(&inv);
+            }
+        }
+    }
+
+    /// From `x` along `delta` into `xt` (with its residual `rt`): whole when small (`big`), else
+    /// the curved update in log-ratios with Armijo backtracking, else the straight step cut to
+    /// the edges. Returns θ and whether the residual fell.
+    fn damped_update(
+        &mut self,
+        scene: &TernaryScene,
+        params: (f64, [f64; 2]),
+        rnorm: f64,
+        big: f64,
+    ) -> (f64, bool) {
+        let n = scene.len();
+        let v = &scene.volume[..];
+        let residual_at_xt = |s: &mut Self| {
+            Self::residual(
+                scene,
+                &s.flux,
+                params,
+                &s.xt,
+                &s.b,
+                &s.g,
+                &mut s.mu,
+                &mut s.rt,
+                (&mut s.t1, &mut s.t2),
+            );
+            wnorm(&s.v2, &s.rt)
+        };
+        if big <= STRAIGHT {
+            for i in 0..2 * n {
+                self.xt[i] = self.x[i] + self.delta[i];
+            }
+            residual_at_xt(self);
+            return (1.0, true);
+        }
+        // The curved update: y, Δy = (dφ/dy)⁻¹ δ capped, and both masses.
+        let mut m0 = [0.0; 2];
+        for i in 0..n {
+            let c = Composition::from_pn([self.x[i], self.x[n + i]]);
+            let y = c.log_ratios();
+            let j = c.jacobian_of_log_ratios();
+            let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
+            let (dp, dn) = (self.delta[i], self.delta[n + i]);
+            let mut dy = [
+                (j[1][1] * dp - j[0][1] * dn) / det,
+                (-j[1][0] * dp + j[0][0] * dn) / det,
+            ];
+            let largest = dy[0].abs().max(dy[1].abs());
+            if largest > LOG_RATIO_STEP {
+                dy = dy.map(|d| d * LOG_RATIO_STEP / largest);
+            }
+            self.y[i] = y[0];
+            self.y[n + i] = y[1];
+            self.dy[i] = dy[0];
+            self.dy[n + i] = dy[1];
+            m0[0] += v[i] * c.p;
+            m0[1] += v[i] * c.n;
+        }
+        let mut theta: f64 = 1.0;
+        for _ in 0..30 {
+            self.along_curve(v, theta, m0);
+            let rn = residual_at_xt(self);
+            if rn <= (1.0 - 1e-4 * theta) * rnorm {
+                return (theta, true);
+            }
+            theta *= 0.5;
+        }
+        // The straight step cut to 0.99 of the distance to the edges.
+        theta = 1.0;
+        for i in 0..n {
+            let (xp, xn) = (self.x[i], self.x[n + i]);
+            let (dp, dn) = (self.delta[i], self.delta[n + i]);
+            for (x, d) in [(xp, dp), (xn, dn), (1.0 - xp - xn, -dp - dn)] {
+                if d < 0.0 {
+                    theta = theta.min(TO_BOUNDARY * x / -d);
+                }
+            }
+        }
+        for _ in 0..40 {
+            for i in 0..2 * n {
+                self.xt[i] = self.x[i] + theta * self.delta[i];
+            }
+            let rn = residual_at_xt(self);
+            if rn <= (1.0 - 1e-4 * theta) * rnorm {
+                return (theta, true);
+            }
+            theta *= 0.5;
+        }
+        (theta, false)
+    }
+
+    /// `xt` = σ(y + θΔy + λ) with λ ∈ R² such that both masses are `m0` (Newton on λ).
+    fn along_curve(&mut self, v: &[f64], theta: f64, m0: [f64; 2]) {
+        let n = v.len();
+        let mut lam = [0.0; 2];
+        for _ in 0..50 {
+            let (mut m, mut dm) = ([0.0; 2], [[0.0; 2]; 2]);
+            for i in 0..n {
+                let c = Composition::from_log_ratios([
+                    self.y[i] + theta * self.dy[i] + lam[0],
+                    self.y[n + i] + theta * self.dy[n + i] + lam[1],
+                ]);
+                self.xt[i] = c.p;
+                self.xt[n + i] = c.n;
+                m[0] += v[i] * c.p;
+                m[1] += v[i] * c.n;
+                let j = c.jacobian_of_log_ratios();
+                for a in 0..2 {
+                    for b in 0..2 {
+                        dm[a][b] += v[i] * j[a][b];
+                    }
+                }
+            }
+            let (e0, e1) = (m0[0] - m[0], m0[1] - m[1]);
+            let det = dm[0][0] * dm[1][1] - dm[0][1] * dm[1][0];
+            let step = [
+                (dm[1][1] * e0 - dm[0][1] * e1) / det,
+                (-dm[1][0] * e0 + dm[0][0] * e1) / det,
+            ];
+            lam[0] += step[0];
+            lam[1] += step[1];
+            if step[0].abs().max(step[1].abs()) <= 1e-15 * (1.0 + lam[0].abs().max(lam[1].abs())) {
+                break;
+            }
+        }
+        for i in 0..n {
+            let c = Composition::from_log_ratios([
+                self.y[i] + theta * self.dy[i] + lam[0],
+                self.y[n + i] + theta * self.dy[n + i] + lam[1],
+            ]);
+            self.xt[i] = c.p;
+            self.xt[n + i] = c.n;
+        }
+    }
+}
+
+/// Every fraction of `ex` at least half of that of `now` (so M stays positive definite there).
+fn half_inside(ex: &Composition, now: &Composition) -> bool {
+    ex.p >= 0.5 * now.p && ex.n >= 0.5 * now.n && ex.s >= 0.5 * now.s
+}
+
+/// φ_P > 0, φ_N > 0, φ_S > 0 at every particle of a 2N vector.
+pub(crate) fn inside_simplex(x: &[f64]) -> bool {
+    let n = x.len() / 2;
+    (0..n).all(|i| x[i] > 0.0 && x[n + i] > 0.0 && 1.0 - x[i] - x[n + i] > 0.0)
+}
+
+/// Make Σ V δ_a = 0 for each field, in proportion to φ_a φ_S: a uniform shift of round-off size
+/// would be a large relative change where a fraction is near 0.
+fn project_mass(v: &[f64], x: &[f64], delta: &mut [f64]) {
+    let n = v.len();
+    for a in 0..2 {
+        let (mut m, mut w) = (0.0, 0.0);
+        for i in 0..n {
+            let s = 1.0 - x[i] - x[n + i];
+            m += v[i] * delta[a * n + i];
+            w += v[i] * x[a * n + i] * s;
+        }
+        for i in 0..n {
+            let s = 1.0 - x[i] - x[n + i];
+            delta[a * n + i] -= m / w * x[a * n + i] * s;
+        }
+    }
+}
+
+/// The diagonals of K = −L and of K² (V taken symmetric), as `MobilityLaplacian::diagonals`
+/// computes them for M = 1.
+fn unit_diagonals(lap: &Laplacian, kd: &mut [f64], kkd: &mut [f64]) {
+    let m = &lap.matrix;
+    let (offsets, cols, vals) = (m.row_offsets(), m.col_indices(), m.values());
+    for i in 0..kd.len() {
+        let (mut k1, mut k2) = (0.0, 0.0);
+        for p in offsets[i]..offsets[i + 1] {
+            if cols[p] != i {
+                k1 += vals[p];
+                k2 += vals[p] * vals[p];
+            }
+        }
+        kd[i] = k1;
+        kkd[i] = k1 * k1 + k2;
+    }
+}
+
+fn wnorm(v: &[f64], a: &[f64]) -> f64 {
+    let mut s = 0.0;
+    for i in 0..a.len() {
+        s += v[i] * a[i] * a[i];
+    }
+    s.sqrt()
+}
