@@ -369,3 +369,49 @@ fn flat_stripes_relax_to_the_tie_line() {
         );
     }
 }
+
+/// The FFT's coupled solve of the two-field preconditioner, `(I − L A + L² B) x = r` with full
+/// 2×2 matrices A, B: the product through the CSR operator gives r back to 1e-11 (odd nx too),
+/// and a singular mode is refused rather than inverted.
+#[test]
+fn fft_coupled_solve_inverts_the_two_field_operator() {
+    use sphch::linsolve::{fft::FftSolver, LinearSolver};
+    for (nx, ny) in [(40, 30), (33, 27)] {
+        let s = scene(&[&format!("domain.particles=[{nx},{ny}]")]);
+        let n = s.len();
+        let r: Vec<f64> = (0..2 * n).map(|i| hash01(i) - 0.5).collect();
+        let (a, b) = ([[0.7, -0.4], [0.9, 2.0]], [[0.3, 0.1], [-0.2, 0.8]]);
+        let mut fft = FftSolver::new(&s.laplacian, &s.stencil, [nx, ny], 1.0);
+        assert!(fft.prepare_coupled(a, b));
+        let mut x = vec![0.0; 2 * n];
+        fft.solve_coupled(&r, &mut x).unwrap();
+        // (I − L A + L² B) x, field by field through the CSR matrix.
+        let (mut lx, mut llx) = (vec![0.0; 2 * n], vec![0.0; 2 * n]);
+        for f in 0..2 {
+            s.laplacian
+                .apply_csr(&x[f * n..(f + 1) * n], &mut lx[f * n..(f + 1) * n]);
+            let (l, ll) = (
+                lx[f * n..(f + 1) * n].to_vec(),
+                &mut llx[f * n..(f + 1) * n],
+            );
+            s.laplacian.apply_csr(&l, ll);
+        }
+        let mut worst = 0.0f64;
+        for i in 0..n {
+            for row in 0..2 {
+                let y = x[row * n + i] - (a[row][0] * lx[i] + a[row][1] * lx[n + i])
+                    + (b[row][0] * llx[i] + b[row][1] * llx[n + i]);
+                worst = worst.max((y - r[row * n + i]).abs());
+            }
+        }
+        assert!(worst < 1e-11, "{nx}×{ny}: residual {worst:e}");
+    }
+    // 1 − λ α = 0 at the lattice mode (1, 0): that mode is singular, and the solver says no
+    // (and then refuses to solve) rather than dividing by round-off.
+    let s = scene(&["domain.particles=[16,16]"]);
+    let mut fft = FftSolver::new(&s.laplacian, &s.stencil, [16, 16], 1.0);
+    let l1 = s.stencil.symbol([2.0 * PI / 16.0, 0.0, 0.0]);
+    assert!(!fft.prepare_coupled([[1.0 / l1, 0.0], [0.0, 1.0]], [[0.0; 2]; 2]));
+    assert!(fft.solve_coupled(&[0.0; 512], &mut [0.0; 512]).is_err());
+    assert!(fft.prepare_coupled([[0.5 / l1, 0.0], [0.0, 1.0]], [[0.0; 2]; 2]));
+}

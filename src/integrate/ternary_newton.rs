@@ -27,13 +27,13 @@
 //!
 //! **Newton in the primal form.** `r(φ) = (φ − b)/τ − L_M μ(φ)`, Jacobian
 //! `J z = z/τ − L_M (H z − κ' L z)` with H the 2×2 Hessian of f_vex at each particle. GMRES
-//! (`linsolve::gmres`, V-weighted) solves `J δ = −r`, right-preconditioned per field by the
-//! constant-coefficient operator `I/τ − L (h̄_a − m̄_a κ'_a L)` of each field, h̄_a the V-mean of
-//! M_aa H_aa at φⁿ and m̄_a the V-mean of M_aa, which the scene's solver inverts (one solver per
-//! field). The preconditioner leaves out the coupling of the fields: it is of
-//! second order in the wavenumber only (M H), while the fourth-order part, M K, is diagonal for
-//! a diagonal M. Particles where J's diagonal exceeds the preconditioner's tenfold (a fraction
-//! near 0 next to an interface) get the inverse of their own 2×2 block of J instead.
+//! (`linsolve::gmres`, V-weighted) solves `J δ = −r`, right-preconditioned by the
+//! constant-coefficient operator `I/τ − L (A − B L)` with A the V-mean of M H at φⁿ and B the
+//! V-mean of M times diag(κ'): coupled, the 2×2 system per Fourier mode, where the solver has it
+//! (the FFT); otherwise one solve per field with the diagonal entries (Fourier-banded, direct),
+//! which leaves out the coupling of the fields in the second-order part. Particles where J's
+//! diagonal exceeds the preconditioner's tenfold (a fraction near 0 next to an interface) get the
+//! inverse of their own 2×2 block of J instead.
 //!
 //! **The damped update.** Steps that move no fraction (φ_P, φ_S, φ_N) by more than a quarter of
 //! its distance to 0 and 1 are taken whole. Otherwise along the curve φ_i(θ) = σ(y_i + θΔy_i + λ(θ)),
@@ -340,22 +340,37 @@ impl<'a> TernaryNewton<'a> {
             None if !extrapolate => self.x.copy_from_slice(phi),
             None => {}
         }
-        // The per-field preconditioner constants: V-means of M_aa H_aa(φⁿ) and of M_aa.
-        let mut md = [0.0; 2];
-        let mut mm = [0.0; 2];
+        // The preconditioner's constants: the V-means of M H (H of f_vex at φⁿ) and of M. The
+        // coupled system where the solver has one (the FFT), else one solve per field.
+        let (mut mh, mut mbar) = ([[0.0; 2]; 2], [[0.0; 2]; 2]);
         for i in 0..n {
             let hv = fe.vex_hessian_at(&Composition::from_pn([phi[i], phi[n + i]]));
+            let m = [
+                [self.m[i], self.m[n + i]],
+                [self.m[n + i], self.m[2 * n + i]],
+            ];
             for a in 0..2 {
-                let maa = self.m[2 * a * n + i];
-                md[a] += v[i] * maa * hv[a][a];
-                mm[a] += v[i] * maa;
+                for b in 0..2 {
+                    mh[a][b] += v[i] * (m[a][0] * hv[0][b] + m[a][1] * hv[1][b]);
+                    mbar[a][b] += v[i] * m[a][b];
+                }
             }
         }
+        let total = p.total_volume;
         let ladder = |x: f64| 2f64.powf((x.log2() * LADDER).round() / LADDER);
-        let md = md.map(|x| ladder(x / p.total_volume));
-        let mm = mm.map(|x| ladder(x / p.total_volume));
-        for a in 0..2 {
-            solvers[a].prepare(tau * md[a], tau * mm[a] * kappa[a])?;
+        let md = [ladder(mh[0][0] / total), ladder(mh[1][1] / total)];
+        let mm = [ladder(mbar[0][0] / total), ladder(mbar[1][1] / total)];
+        let a = mh.map(|row| row.map(|x| tau * x / total));
+        let b = [0, 1].map(|r| [0, 1].map(|c| tau * mbar[r][c] / total * kappa[c]));
+        // Coupled only where the coupling matters (the off-diagonal product at least 1e-3 of the
+        // diagonal one): where it does not, solving the fields apart loses nothing, and with
+        // φ_N = 1e-8 (A_NN/A_PP ≈ 1e8) the coupled solve stalled Newton at a residual of 1e-6.
+        let coupling = (a[0][1] * a[1][0]).abs() >= 1e-3 * (a[0][0] * a[1][1]).abs();
+        let coupled = coupling && solvers[0].prepare_coupled(a, b);
+        if !coupled {
+            for f in 0..2 {
+                solvers[f].prepare(tau * md[f], tau * mm[f] * kappa[f])?;
+            }
         }
 
         let mut cost = SolveCost::default();
@@ -420,10 +435,14 @@ impl<'a> TernaryNewton<'a> {
                     sr[i] = if keep { y[i] } else { 0.0 };
                     sr[n + i] = if keep { y[n + i] } else { 0.0 };
                 }
-                let (sp, sn) = sr.split_at(n);
-                let (op, on) = out.split_at_mut(n);
-                solvers[0].solve(sp, op)?;
-                solvers[1].solve(sn, on)?;
+                if coupled {
+                    solvers[0].solve_coupled(sr, out)?;
+                } else {
+                    let (sp, sn) = sr.split_at(n);
+                    let (op, on) = out.split_at_mut(n);
+                    solvers[0].solve(sp, op)?;
+                    solvers[1].solve(sn, on)?;
+                }
                 out.iter_mut().for_each(|o| *o *= tau);
                 if any_jacobi {
                     for i in 0..n {

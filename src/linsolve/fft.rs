@@ -5,7 +5,7 @@
 //! transform along x, then complex transforms along y of those nx/2 + 1 columns), about half the
 //! work of the full complex transform.
 
-use super::{Audit, LinearSolver, Multiplier, SolveStats};
+use super::{Audit, LinearSolver, Mat2, Multiplier, SolveStats};
 use crate::operators::{Laplacian, Stencil};
 use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 use rustfft::num_complex::Complex64;
@@ -25,6 +25,9 @@ pub struct FftSolver<'a> {
     /// |λ| at or below which a mode counts as the null space of L.
     pinv_floor: f64,
     coefficients: (f64, f64),
+    /// The inverse of `I − λ A + λ² B` per mode (row-major 2×2) of the coupled system, and (A, B).
+    coupled: Vec<[f64; 4]>,
+    coupled_coefficients: Option<(Mat2, Mat2)>,
     fwd_x: Arc<dyn RealToComplex<f64>>,
     inv_x: Arc<dyn ComplexToReal<f64>>,
     fwd_y: Arc<dyn Fft<f64>>,
@@ -80,6 +83,8 @@ impl<'a> FftSolver<'a> {
             pinv_floor: 1e-12 * lambda.iter().fold(0.0f64, |m, l| m.max(l.abs())),
             lambda,
             coefficients: (0.0, 0.0),
+            coupled: vec![[0.0; 4]; half * ny],
+            coupled_coefficients: None,
             fwd_x,
             inv_x,
             fwd_y,
@@ -126,6 +131,51 @@ impl LinearSolver for FftSolver<'_> {
     fn pseudo_inverse(&mut self, rhs: &[f64], x: &mut [f64]) -> bool {
         self.spectral(rhs, x, true);
         true
+    }
+
+    fn prepare_coupled(&mut self, a: Mat2, b: Mat2) -> bool {
+        if self.coupled_coefficients == Some((a, b)) {
+            return true;
+        }
+        for (inv, &l) in self.coupled.iter_mut().zip(&self.lambda) {
+            let m = [
+                1.0 - l * a[0][0] + l * l * b[0][0],
+                -l * a[0][1] + l * l * b[0][1],
+                -l * a[1][0] + l * l * b[1][0],
+                1.0 - l * a[1][1] + l * l * b[1][1],
+            ];
+            let det = m[0] * m[3] - m[1] * m[2];
+            let size = m.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+            // A mode near singular (or a non-finite entry) would amplify round-off: not this way.
+            if !(det.abs() > 1e-8 * size * size) {
+                self.coupled_coefficients = None;
+                return false;
+            }
+            *inv = [m[3] / det, -m[1] / det, -m[2] / det, m[0] / det];
+        }
+        self.coupled_coefficients = Some((a, b));
+        true
+    }
+
+    fn solve_coupled(&mut self, rhs: &[f64], x: &mut [f64]) -> Result<(), String> {
+        if self.coupled_coefficients.is_none() {
+            return Err("the FFT solver's coupled system is not prepared".into());
+        }
+        let n = self.nx * self.ny;
+        let scale = 1.0 / n as f64;
+        self.forward(&rhs[..n]);
+        std::mem::swap(&mut self.tbuf, &mut self.tbuf2);
+        self.forward(&rhs[n..]);
+        for (j, inv) in self.coupled.iter().enumerate() {
+            let (p, q) = (self.tbuf2[j], self.tbuf[j]);
+            self.tbuf2[j] = (p * inv[0] + q * inv[1]) * scale;
+            self.tbuf[j] = (p * inv[2] + q * inv[3]) * scale;
+        }
+        let (xp, xn) = x.split_at_mut(n);
+        self.inverse_into(xn);
+        std::mem::swap(&mut self.tbuf, &mut self.tbuf2);
+        self.inverse_into(xp);
+        Ok(())
     }
 
     /// Both images from one forward transform and one inverse each.

@@ -14,6 +14,9 @@ use crate::scene::Particles;
 use fft::FftSolver;
 use fourier_banded::FourierBanded;
 
+/// A 2×2 matrix acting on the pair of fields at a particle (the coupled systems of two fields).
+pub type Mat2 = [[f64; 2]; 2];
+
 /// What one solve cost and how well it did.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct SolveStats {
@@ -32,6 +35,16 @@ pub trait LinearSolver: Send {
     /// returns false, leaving `x` alone, where it cannot.
     fn pseudo_inverse(&mut self, _rhs: &[f64], _x: &mut [f64]) -> bool {
         false
+    }
+    /// Make `I − L A + L² B` the coupled system of two fields (A, B constant 2×2 matrices acting
+    /// on the pair of values at each particle), where the solver diagonalises L (the FFT) and the
+    /// system is well conditioned in every mode; returns false, preparing nothing, where not.
+    fn prepare_coupled(&mut self, _a: Mat2, _b: Mat2) -> bool {
+        false
+    }
+    /// Solve the prepared coupled system; `rhs` and `x` hold the two fields one after the other.
+    fn solve_coupled(&mut self, _rhs: &[f64], _x: &mut [f64]) -> Result<(), String> {
+        Err(format!("the {} solver has no coupled system", self.name()))
     }
     /// `y1 = m1 x` (and `y2 = m2 x`) in one pass, where the solver diagonalises L (the FFT);
     /// returns false, leaving the outputs alone, where it does not.
