@@ -13,6 +13,10 @@
 //! Steps are kept on a ladder of values 2^(k/8) so that a direct solver can reuse cached
 //! factorisations; the step ratio is limited to 2 (variable-step BDF2 is zero-stable below 1+√2).
 
+use super::ConvexSplittingState;
+use crate::config::StepControl;
+use crate::error::{Error, Result};
+
 pub struct Controller {
     tol: f64,
     dt_min: f64,
@@ -145,6 +149,170 @@ impl Controller {
         self.dt_next = Self::ladder(self.dt_next * 0.25);
         self.last_reason = reason;
     }
+}
+
+/// The time of a convex-splitting stepper (binary or ternary) and how its steps are chosen and
+/// judged: the step loop both run, around their own attempts.
+pub(crate) struct StepClock {
+    pub t: f64,
+    pub steps: u64,
+    /// The step that reached the current state (`None` before the first), and the last accepted
+    /// step (both half steps when adaptive).
+    pub now_dt: Option<f64>,
+    pub last_dt: Option<f64>,
+    fixed_dt: f64,
+    pub controller: Option<Controller>,
+    order: u8,
+}
+
+impl StepClock {
+    pub fn new(t: &StepControl) -> StepClock {
+        StepClock {
+            t: 0.0,
+            steps: 0,
+            now_dt: None,
+            last_dt: None,
+            fixed_dt: t.dt.unwrap_or(f64::NAN),
+            controller: t.adaptive.then(|| {
+                Controller::new(
+                    t.tol,
+                    t.dt_min,
+                    t.dt_max,
+                    t.dt_initial.or(t.dt).unwrap_or(1e-3),
+                )
+            }),
+            order: t.order,
+        }
+    }
+
+    pub fn adaptive(&self) -> bool {
+        self.controller.is_some()
+    }
+
+    /// The step to try towards `t_stop`: the controller's, or the fixed one; a failure once the
+    /// adaptive step fell below `time.dt_min` after `rejected` rejections.
+    pub fn propose(&mut self, t_stop: f64, rejected: u64) -> Result<f64> {
+        let remaining = t_stop - self.t;
+        let dt = match &mut self.controller {
+            Some(ctl) => ctl.propose(remaining, self.last_dt),
+            None => self.fixed_dt.min(remaining),
+        };
+        if let Some(ctl) = &self.controller {
+            if dt < ctl.dt_min() {
+                return Err(self.fail(format!(
+                    "the adaptive step fell to {dt:.3e}, below time.dt_min = {:.3e}, after {rejected} rejections; last cause: {}",
+                    ctl.dt_min(),
+                    ctl.last_reason()
+                )));
+            }
+        }
+        Ok(dt)
+    }
+
+    /// An attempt's outcome: its cost, or `None` for a failed solve that the adaptive step
+    /// retries smaller; an error when a fixed step fails.
+    pub fn settle<T>(
+        &mut self,
+        outcome: std::result::Result<T, String>,
+        dt: f64,
+    ) -> Result<Option<T>> {
+        match (outcome, &mut self.controller) {
+            (Ok(v), _) => Ok(Some(v)),
+            (Err(e), Some(ctl)) => {
+                ctl.reject_failure(e);
+                Ok(None)
+            }
+            (Err(e), None) => Err(self.fail(format!("with fixed dt = {dt}: {e}"))),
+        }
+    }
+
+    /// Whether a solved attempt is accepted: always at a fixed step; adaptive, when step
+    /// doubling's error estimate from the single step `full` and the two half steps `double` is
+    /// within tolerance.
+    pub fn accept(&mut self, (full, double): (&[f64], &[f64]), dt: f64) -> bool {
+        let Some(ctl) = &mut self.controller else {
+            return true;
+        };
+        let p = if self.order == 2 && self.now_dt.is_some() {
+            2
+        } else {
+            1
+        };
+        ctl.accept(
+            full,
+            double,
+            1.0 / ((1 << p) - 1) as f64,
+            (p + 1) as f64,
+            dt,
+        )
+    }
+
+    /// An accepted step of `dt` towards `t_stop` (adaptive: two half steps).
+    pub fn advance(&mut self, dt: f64, t_stop: f64) {
+        self.now_dt = Some(if self.adaptive() { 0.5 * dt } else { dt });
+        self.last_dt = Some(dt);
+        self.t = if (t_stop - (self.t + dt)).abs() <= 1e-12 * t_stop.abs().max(1.0) {
+            t_stop
+        } else {
+            self.t + dt
+        };
+        self.steps += 1;
+    }
+
+    pub fn fail(&self, cause: String) -> Error {
+        Error::Numerical {
+            step: self.steps,
+            t: self.t,
+            cause,
+        }
+    }
+
+    /// The clock as a checkpoint holds it (with the scheme's previous level).
+    pub fn save(&self, prev_c: Vec<f64>, d: Vec<f64>) -> ConvexSplittingState {
+        ConvexSplittingState {
+            t: self.t,
+            steps: self.steps,
+            now_dt: self.now_dt,
+            last_dt: self.last_dt,
+            prev_c,
+            d,
+            controller: self.controller.as_ref().map(Controller::save_state),
+        }
+    }
+
+    pub fn restore(&mut self, s: &ConvexSplittingState) -> Result<()> {
+        restore_controller(&mut self.controller, &s.controller)?;
+        self.t = s.t;
+        self.steps = s.steps;
+        self.now_dt = s.now_dt;
+        self.last_dt = s.last_dt;
+        Ok(())
+    }
+
+    pub fn describe(&self) -> String {
+        match &self.controller {
+            Some(c) => format!("adaptive, tol = {}", c.tol()),
+            None => format!("dt = {}", self.fixed_dt),
+        }
+    }
+}
+
+/// A saved controller into the stepper's: both there or neither, else the checkpoint is of a run
+/// with another `time.adaptive`.
+pub(crate) fn restore_controller(
+    ctl: &mut Option<Controller>,
+    saved: &Option<ControllerState>,
+) -> Result<()> {
+    match (ctl, saved) {
+        (Some(ctl), Some(cs)) => ctl.restore_state(cs),
+        (None, None) => {}
+        _ => {
+            return Err(crate::bad_input!(
+                "key `time.adaptive` differs from the run the checkpoint was written by"
+            ))
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -40,11 +40,11 @@
 // Index loops over several equally long vectors read more plainly than zipped iterators here.
 #![allow(clippy::needless_range_loop)]
 
-use super::controller::Controller;
+use super::controller::StepClock;
 use super::convex_splitting_mobility::{MobilityNewton, StepParams, StepStart};
-use super::{check_field, ConvexSplittingState, StepReport, StepperState, TimeStepper};
+use super::{check_field, StepReport, StepperState, TimeStepper};
 use crate::config::StepControl;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::linsolve::pcg::{project, HmOneCg, HmOneSystem};
 use crate::linsolve::LinearSolver;
 use crate::scene::Scene;
@@ -158,13 +158,8 @@ pub struct ConvexSplitting<'a> {
     total_volume: f64,
     /// Whether the solver applies K⁺ exactly, so that the curved update and Jacobi rows can be used.
     has_pinv: bool,
-    controller: Option<Controller>,
-    fixed_dt: f64,
-    t: f64,
-    steps: u64,
-    /// The step that reached the current state, and the state before it with K⁺(now − prev).
-    now_dt: Option<f64>,
-    last_dt: Option<f64>,
+    clock: StepClock,
+    /// The state before the current one, with K⁺(now − prev).
     prev_c: Vec<f64>,
     d: Vec<f64>,
     // Results of an attempt: full step (c, d), half step, two half steps.
@@ -189,14 +184,6 @@ impl<'a> ConvexSplitting<'a> {
         let mut solver = crate::linsolve::for_scene(scene, &scene.config.solver)?;
         let n = scene.len();
         let has_pinv = solver.pseudo_inverse(&vec![0.0; n], &mut vec![0.0; n]);
-        let controller = t.adaptive.then(|| {
-            Controller::new(
-                t.tol,
-                t.dt_min,
-                t.dt_max,
-                t.dt_initial.or(t.dt).unwrap_or(1e-3),
-            )
-        });
         let l = fe.cave_curvature();
         let z = || vec![0.0; n];
         Ok(ConvexSplitting {
@@ -208,12 +195,7 @@ impl<'a> ConvexSplitting<'a> {
             dd: l * l / 16.0,
             total_volume: scene.volume.iter().sum(),
             has_pinv,
-            controller,
-            fixed_dt: t.dt.unwrap_or(f64::NAN),
-            t: 0.0,
-            steps: 0,
-            now_dt: None,
-            last_dt: None,
+            clock: StepClock::new(t),
             prev_c: z(),
             d: z(),
             full: (z(), z()),
@@ -622,7 +604,7 @@ impl<'a> ConvexSplitting<'a> {
         let solver = &mut *self.solver;
         let now = History {
             c,
-            prev: self.now_dt.map(|d| (&self.prev_c[..], d)),
+            prev: self.clock.now_dt.map(|d| (&self.prev_c[..], d)),
             d: &self.d,
             guess: None,
         };
@@ -635,7 +617,7 @@ impl<'a> ConvexSplitting<'a> {
             dt,
             (&mut self.full.0, &mut self.full.1),
         )?;
-        if self.controller.is_some() {
+        if self.clock.adaptive() {
             // The half steps start from what the full step found: halfway there, and there.
             for i in 0..c.len() {
                 self.guess[i] = 0.5 * (c[i] + self.full.0[i]);
@@ -687,14 +669,14 @@ impl<'a> ConvexSplitting<'a> {
         let scene = self.scene;
         let solver = &mut *self.solver;
         let mn = self.variable.as_mut().expect("a variable mobility");
-        let prev = self.now_dt.map(|d| (&self.prev_c[..], d));
+        let prev = self.clock.now_dt.map(|d| (&self.prev_c[..], d));
         let start = StepStart {
             c,
             prev,
             guess: None,
         };
         let mut cost = mn.solve_step(scene, solver, &p, start, dt, &mut self.full.0)?;
-        if self.controller.is_some() {
+        if self.clock.adaptive() {
             for i in 0..c.len() {
                 self.guess[i] = 0.5 * (c[i] + self.full.0[i]);
             }
@@ -726,14 +708,6 @@ impl<'a> ConvexSplitting<'a> {
             cost.krylov += c1.krylov + c2.krylov;
         }
         Ok(cost)
-    }
-
-    fn fail(&self, cause: String) -> Error {
-        Error::Numerical {
-            step: self.steps,
-            t: self.t,
-            cause,
-        }
     }
 }
 
@@ -788,70 +762,39 @@ fn vdot(v: &[f64], a: &[f64], b: &[f64]) -> f64 {
 
 impl TimeStepper for ConvexSplitting<'_> {
     fn time(&self) -> f64 {
-        self.t
+        self.clock.t
     }
 
     fn steps(&self) -> u64 {
-        self.steps
+        self.clock.steps
     }
 
     fn step(&mut self, c: &mut [f64], t_stop: f64) -> Result<StepReport> {
         let mut report = StepReport::default();
+        let adaptive = self.clock.adaptive();
         loop {
-            let remaining = t_stop - self.t;
-            let dt = match &mut self.controller {
-                Some(ctl) => ctl.propose(remaining, self.last_dt),
-                None => self.fixed_dt.min(remaining),
-            };
-            if let Some(ctl) = &self.controller {
-                if dt < ctl.dt_min() {
-                    return Err(self.fail(format!(
-                        "the adaptive step fell to {dt:.3e}, below time.dt_min = {:.3e}, after {} rejections; last cause: {}",
-                        ctl.dt_min(),
-                        report.rejected,
-                        ctl.last_reason()
-                    )));
-                }
-            }
-            let adaptive = self.controller.is_some();
+            let dt = self.clock.propose(t_stop, report.rejected)?;
             let attempt = self.attempt(c, dt);
             let result = if adaptive {
                 &self.double.0
             } else {
                 &self.full.0
             };
+            let (step, t) = (self.clock.steps + 1, self.clock.t + dt);
             let outcome = attempt.and_then(|cost| {
-                check_field(result, true, self.steps + 1, self.t + dt)
+                check_field(result, true, step, t)
                     .map(|_| cost)
                     .map_err(|e| e.to_string())
             });
-            let cost = match (outcome, &mut self.controller) {
-                (Ok(v), _) => v,
-                (Err(e), Some(ctl)) => {
-                    ctl.reject_failure(e);
-                    report.rejected += 1;
-                    continue;
-                }
-                (Err(e), None) => return Err(self.fail(format!("with fixed dt = {dt}: {e}"))),
+            let Some(cost) = self.clock.settle(outcome, dt)? else {
+                report.rejected += 1;
+                continue;
             };
             report.newton_iterations += cost.newton;
             report.solver_iterations += cost.krylov;
-            if let Some(ctl) = &mut self.controller {
-                let p = if self.order == 2 && self.now_dt.is_some() {
-                    2
-                } else {
-                    1
-                };
-                if !ctl.accept(
-                    &self.full.0,
-                    &self.double.0,
-                    1.0 / ((1 << p) - 1) as f64,
-                    (p + 1) as f64,
-                    dt,
-                ) {
-                    report.rejected += 1;
-                    continue;
-                }
+            if !self.clock.accept((&self.full.0, &self.double.0), dt) {
+                report.rejected += 1;
+                continue;
             }
             // Accept: shift the history. Adaptive steps end on the second half step.
             if adaptive {
@@ -863,29 +806,14 @@ impl TimeStepper for ConvexSplitting<'_> {
                 std::mem::swap(&mut self.d, &mut self.full.1);
                 c.copy_from_slice(&self.full.0);
             }
-            self.now_dt = Some(if adaptive { 0.5 * dt } else { dt });
-            self.last_dt = Some(dt);
-            self.t = if (t_stop - (self.t + dt)).abs() <= 1e-12 * t_stop.abs().max(1.0) {
-                t_stop
-            } else {
-                self.t + dt
-            };
-            self.steps += 1;
+            self.clock.advance(dt, t_stop);
             report.dt = dt;
             return Ok(report);
         }
     }
 
     fn save_state(&self) -> StepperState {
-        StepperState::ConvexSplitting(ConvexSplittingState {
-            t: self.t,
-            steps: self.steps,
-            now_dt: self.now_dt,
-            last_dt: self.last_dt,
-            prev_c: self.prev_c.clone(),
-            d: self.d.clone(),
-            controller: self.controller.as_ref().map(Controller::save_state),
-        })
+        StepperState::ConvexSplitting(self.clock.save(self.prev_c.clone(), self.d.clone()))
     }
 
     fn restore_state(&mut self, state: &StepperState, c: &[f64]) -> Result<()> {
@@ -904,29 +832,14 @@ impl TimeStepper for ConvexSplitting<'_> {
                 s.prev_c.len()
             ));
         }
-        match (&mut self.controller, &s.controller) {
-            (Some(ctl), Some(cs)) => ctl.restore_state(cs),
-            (None, None) => {}
-            _ => {
-                return Err(crate::bad_input!(
-                    "key `time.adaptive` differs from the run the checkpoint was written by"
-                ))
-            }
-        }
-        self.t = s.t;
-        self.steps = s.steps;
-        self.now_dt = s.now_dt;
-        self.last_dt = s.last_dt;
+        self.clock.restore(s)?;
         self.prev_c.copy_from_slice(&s.prev_c);
         self.d.copy_from_slice(&s.d);
         Ok(())
     }
 
     fn describe(&self) -> String {
-        let mode = match &self.controller {
-            Some(c) => format!("adaptive, tol = {}", c.tol()),
-            None => format!("dt = {}", self.fixed_dt),
-        };
+        let mode = self.clock.describe();
         match &self.variable {
             None => format!(
                 "convex splitting order {} ({mode}), Newton tol = {:e}, PCG with the {} solver",

@@ -24,7 +24,7 @@
 //! own error — with S Δt |λ| ≫ 1 the scheme follows a smooth but slowed-down path that every
 //! same-step comparison finds accurate — whereas that error depends on Δt, so doubling sees it.
 
-use super::controller::Controller;
+use super::controller::{restore_controller, Controller};
 use super::{check_field, SemiImplicitState, StepReport, StepperState, TimeStepper};
 use crate::config::SemiImplicitConfig;
 use crate::error::{Error, Result};
@@ -573,15 +573,7 @@ impl TimeStepper for SemiImplicit<'_> {
                 s.prev_c.len()
             ));
         }
-        match (&mut self.controller, &s.controller) {
-            (Some(ctl), Some(cs)) => ctl.restore_state(cs),
-            (None, None) => {}
-            _ => {
-                return Err(crate::bad_input!(
-                    "key `time.adaptive` differs from the run the checkpoint was written by"
-                ))
-            }
-        }
+        restore_controller(&mut self.controller, &s.controller)?;
         self.t = s.t;
         self.steps = s.steps;
         self.stabilization = s.stabilization;

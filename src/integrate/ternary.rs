@@ -3,11 +3,11 @@
 //! 1 and 2, fixed or adaptive steps (step doubling, as the binary scheme, whose measurements chose
 //! it), the variable-step BDF2 ratio limit of the controller, steps landing on output times.
 
-use super::controller::Controller;
+use super::controller::StepClock;
 use super::ternary_newton::{inside_simplex, StepParams, StepStart, TernaryNewton};
-use super::{ConvexSplittingState, StepReport, StepperState, TimeStepper};
+use super::{StepReport, StepperState, TimeStepper};
 use crate::config::{StepControl, TernaryMobility};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::linsolve::LinearSolver;
 use crate::model::symmetric_eigenvalues;
 use crate::scene::TernaryScene;
@@ -18,12 +18,7 @@ pub struct TernaryConvexSplitting<'a> {
     /// One preconditioner solver per field.
     solvers: [Box<dyn LinearSolver + 'a>; 2],
     params: StepParams,
-    controller: Option<Controller>,
-    fixed_dt: f64,
-    t: f64,
-    steps: u64,
-    now_dt: Option<f64>,
-    last_dt: Option<f64>,
+    clock: StepClock,
     prev: Vec<f64>,
     /// Results of an attempt: the full step, the first half step, the two half steps.
     full: Vec<f64>,
@@ -58,14 +53,6 @@ impl<'a> TernaryConvexSplitting<'a> {
             }
             TernaryMobility::Composition { m_p, m_n } => 0.25 * m_p.max(m_n),
         };
-        let controller = t.adaptive.then(|| {
-            Controller::new(
-                t.tol,
-                t.dt_min,
-                t.dt_max,
-                t.dt_initial.or(t.dt).unwrap_or(1e-3),
-            )
-        });
         let z = || vec![0.0; n];
         Ok(TernaryConvexSplitting {
             scene,
@@ -79,12 +66,7 @@ impl<'a> TernaryConvexSplitting<'a> {
                 m_ref,
                 total_volume: scene.volume.iter().sum(),
             },
-            controller,
-            fixed_dt: t.dt.unwrap_or(f64::NAN),
-            t: 0.0,
-            steps: 0,
-            now_dt: None,
-            last_dt: None,
+            clock: StepClock::new(t),
             prev: z(),
             full: z(),
             half: z(),
@@ -97,7 +79,7 @@ impl<'a> TernaryConvexSplitting<'a> {
     /// into `half` and `double` (starting from what the full step found).
     fn attempt(&mut self, phi: &[f64], dt: f64) -> std::result::Result<(u64, u64), String> {
         let (scene, p) = (self.scene, &self.params);
-        let prev = self.now_dt.map(|d| (&self.prev[..], d));
+        let prev = self.clock.now_dt.map(|d| (&self.prev[..], d));
         let start = StepStart {
             phi,
             prev,
@@ -107,7 +89,7 @@ impl<'a> TernaryConvexSplitting<'a> {
         let mut cost = self
             .newton
             .solve_step(scene, solvers, p, start, dt, &mut self.full)?;
-        if self.controller.is_some() {
+        if self.clock.adaptive() {
             for ((g, &a), &b) in self.guess.iter_mut().zip(phi).zip(&self.full) {
                 *g = 0.5 * (a + b);
             }
@@ -132,14 +114,6 @@ impl<'a> TernaryConvexSplitting<'a> {
         }
         Ok((cost.newton, cost.krylov))
     }
-
-    fn fail(&self, cause: String) -> Error {
-        Error::Numerical {
-            step: self.steps,
-            t: self.t,
-            cause,
-        }
-    }
 }
 
 /// Every value finite and every fraction positive, or the first particle where not.
@@ -161,57 +135,30 @@ pub(crate) fn check_simplex(phi: &[f64]) -> std::result::Result<(), String> {
 
 impl TimeStepper for TernaryConvexSplitting<'_> {
     fn time(&self) -> f64 {
-        self.t
+        self.clock.t
     }
 
     fn steps(&self) -> u64 {
-        self.steps
+        self.clock.steps
     }
 
     fn step(&mut self, phi: &mut [f64], t_stop: f64) -> Result<StepReport> {
         let mut report = StepReport::default();
+        let adaptive = self.clock.adaptive();
         loop {
-            let remaining = t_stop - self.t;
-            let dt = match &mut self.controller {
-                Some(ctl) => ctl.propose(remaining, self.last_dt),
-                None => self.fixed_dt.min(remaining),
-            };
-            if let Some(ctl) = &self.controller {
-                if dt < ctl.dt_min() {
-                    return Err(self.fail(format!(
-                        "the adaptive step fell to {dt:.3e}, below time.dt_min = {:.3e}, after {} rejections; last cause: {}",
-                        ctl.dt_min(),
-                        report.rejected,
-                        ctl.last_reason()
-                    )));
-                }
-            }
-            let adaptive = self.controller.is_some();
+            let dt = self.clock.propose(t_stop, report.rejected)?;
             let outcome = self.attempt(phi, dt).and_then(|cost| {
                 check_simplex(if adaptive { &self.double } else { &self.full }).map(|_| cost)
             });
-            let (newton, krylov) = match (outcome, &mut self.controller) {
-                (Ok(v), _) => v,
-                (Err(e), Some(ctl)) => {
-                    ctl.reject_failure(e);
-                    report.rejected += 1;
-                    continue;
-                }
-                (Err(e), None) => return Err(self.fail(format!("with fixed dt = {dt}: {e}"))),
+            let Some((newton, krylov)) = self.clock.settle(outcome, dt)? else {
+                report.rejected += 1;
+                continue;
             };
             report.newton_iterations += newton;
             report.solver_iterations += krylov;
-            if let Some(ctl) = &mut self.controller {
-                let p = if self.params.order == 2 && self.now_dt.is_some() {
-                    2
-                } else {
-                    1
-                };
-                let (estimate, order) = (1.0 / ((1 << p) - 1) as f64, (p + 1) as f64);
-                if !ctl.accept(&self.full, &self.double, estimate, order, dt) {
-                    report.rejected += 1;
-                    continue;
-                }
+            if !self.clock.accept((&self.full, &self.double), dt) {
+                report.rejected += 1;
+                continue;
             }
             // Accept: shift the history. Adaptive steps end on the second half step.
             if adaptive {
@@ -221,29 +168,14 @@ impl TimeStepper for TernaryConvexSplitting<'_> {
                 self.prev.copy_from_slice(phi);
                 phi.copy_from_slice(&self.full);
             }
-            self.now_dt = Some(if adaptive { 0.5 * dt } else { dt });
-            self.last_dt = Some(dt);
-            self.t = if (t_stop - (self.t + dt)).abs() <= 1e-12 * t_stop.abs().max(1.0) {
-                t_stop
-            } else {
-                self.t + dt
-            };
-            self.steps += 1;
+            self.clock.advance(dt, t_stop);
             report.dt = dt;
             return Ok(report);
         }
     }
 
     fn save_state(&self) -> StepperState {
-        StepperState::ConvexSplitting(ConvexSplittingState {
-            t: self.t,
-            steps: self.steps,
-            now_dt: self.now_dt,
-            last_dt: self.last_dt,
-            prev_c: self.prev.clone(),
-            d: Vec::new(),
-            controller: self.controller.as_ref().map(Controller::save_state),
-        })
+        StepperState::ConvexSplitting(self.clock.save(self.prev.clone(), Vec::new()))
     }
 
     fn restore_state(&mut self, state: &StepperState, phi: &[f64]) -> Result<()> {
@@ -259,31 +191,16 @@ impl TimeStepper for TernaryConvexSplitting<'_> {
                 s.prev_c.len()
             ));
         }
-        match (&mut self.controller, &s.controller) {
-            (Some(ctl), Some(cs)) => ctl.restore_state(cs),
-            (None, None) => {}
-            _ => {
-                return Err(crate::bad_input!(
-                    "key `time.adaptive` differs from the run the checkpoint was written by"
-                ))
-            }
-        }
-        self.t = s.t;
-        self.steps = s.steps;
-        self.now_dt = s.now_dt;
-        self.last_dt = s.last_dt;
+        self.clock.restore(s)?;
         self.prev.copy_from_slice(&s.prev_c);
         Ok(())
     }
 
     fn describe(&self) -> String {
-        let mode = match &self.controller {
-            Some(c) => format!("adaptive, tol = {}", c.tol()),
-            None => format!("dt = {}", self.fixed_dt),
-        };
         format!(
-            "ternary convex splitting order {} ({mode}), Newton tol = {:e}, GMRES with the {} solver per field as preconditioner",
+            "ternary convex splitting order {} ({}), Newton tol = {:e}, GMRES with the {} solver as preconditioner",
             self.params.order,
+            self.clock.describe(),
             self.params.newton_tol,
             self.solvers[0].name()
         )
