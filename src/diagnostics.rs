@@ -1,4 +1,5 @@
-//! The quantities recorded in timeseries.csv: the discrete free energy, mass and interface length.
+//! The quantities recorded in timeseries.csv: the discrete free energy, mass and interface length
+//! (2D only).
 
 use crate::analysis::interface::contour_length;
 use crate::scene::Scene;
@@ -33,9 +34,14 @@ pub fn mass(scene: &Scene, c: &[f64]) -> f64 {
     c.iter().zip(&scene.volume).map(|(c, v)| c * v).sum()
 }
 
-/// Length of the `level` iso-line of c (2D scenes).
+/// Length of the `level` iso-line of c on a 2D lattice; NaN in 3D, where the interface is a
+/// surface whose area is not measured yet (the `interface` column of timeseries.csv says NaN
+/// rather than a number that means something else).
 pub(crate) fn interface_length(scene: &Scene, c: &[f64], level: f64) -> f64 {
     let l = &scene.lattice;
+    if l.dim() != 2 {
+        return f64::NAN;
+    }
     contour_length(
         c,
         l.counts[0],

@@ -470,13 +470,15 @@ impl<'a> MobilityLaplacian<'a> {
     }
 }
 
-/// Bytes a scene of `n` particles needs: neighbour list, CSR operator and, for an implicit scheme,
-/// the squared operator and a sparse factor (fill-in of a 2D nested dissection, about 8× L²).
-pub(crate) fn memory_estimate(n: f64, neighbours: f64, implicit: bool) -> f64 {
+/// Bytes a scene of `n` particles in `dim` dimensions needs: neighbour list, CSR operator and,
+/// when the implicit scheme's solver `factorises`, the squared operator (2^dim × the pattern of L)
+/// and a sparse factor (fill-in of a nested dissection, about 8× L²; more in 3D, so a lower bound
+/// there). The transform solvers need no factor.
+pub(crate) fn memory_estimate(n: f64, neighbours: f64, dim: usize, factorises: bool) -> f64 {
     let pairs = n * neighbours;
     let base = pairs * (4.0 + 24.0) + (pairs + n) * 12.0 + n * 8.0 * 12.0;
-    if implicit {
-        base + 9.0 * 4.0 * (pairs + n) * 12.0
+    if factorises {
+        base + 9.0 * f64::from(1u32 << dim) * (pairs + n) * 12.0
     } else {
         base
     }

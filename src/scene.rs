@@ -123,7 +123,11 @@ impl Scene {
         Ok(match &self.config.initial {
             InitialConfig::UniformNoise(u) => noisy(u.amplitude, u.seed, &|_| u.c0),
             InitialConfig::Layers(l) => {
-                noisy(l.amplitude, l.seed, &|i| l.band_at(self.positions[i][1]).c0)
+                // Bands run along the last axis: y in 2D, z in 3D.
+                let up = self.lattice.dim() - 1;
+                noisy(l.amplitude, l.seed, &|i| {
+                    l.band_at(self.positions[i][up]).c0
+                })
             }
             InitialConfig::File(f) => {
                 read_field_csv(&f.path, &self.lattice, self.free_energy.is_logarithmic())?
@@ -135,7 +139,7 @@ impl Scene {
     }
 }
 
-/// A field from a CSV with header `x,y,c`, one row per particle in any order, matched to the
+/// A field from a CSV with header `x,y,c` (3D: `x,y,z,c`), one row per particle in any order, matched to the
 /// lattice by position within 1e-6 spacing.
 pub fn read_field_csv(path: &Path, lattice: &Lattice, log: bool) -> Result<Vec<f64>> {
     let check = |v: &[f64]| {
@@ -150,7 +154,7 @@ pub fn read_field_csv(path: &Path, lattice: &Lattice, log: bool) -> Result<Vec<f
     Ok(fields.remove(0))
 }
 
-/// The ternary fields (φ_P, φ_N) from a CSV with header `x,y,phi_p,phi_n`, each row strictly
+/// The ternary fields (φ_P, φ_N) from a CSV with header `x,y,phi_p,phi_n` (3D: `x,y,z,…`), each row strictly
 /// inside the simplex, matched to the lattice as [`read_field_csv`] does.
 pub fn read_ternary_csv(path: &Path, lattice: &Lattice) -> Result<[Vec<f64>; 2]> {
     let check = |v: &[f64]| {
@@ -167,7 +171,7 @@ pub fn read_ternary_csv(path: &Path, lattice: &Lattice) -> Result<[Vec<f64>; 2]>
     Ok([fields.remove(0), n])
 }
 
-/// Fields from a CSV with header `x,y,` and `columns`, one row per particle in any order,
+/// Fields from a CSV with header `x,y,` (3D: `x,y,z,`) and `columns`, one row per particle in any order,
 /// matched to the lattice by position within 1e-6 spacing. `check` refuses a row's values with
 /// a reason.
 fn read_fields_csv(
@@ -179,8 +183,15 @@ fn read_fields_csv(
     let text = std::fs::read_to_string(path)
         .map_err(|e| bad_input!("key `initial.path`: cannot read {}: {e}", path.display()))?;
     let name = path.display();
-    let expected = format!("x,y,{}", columns.join(","));
-    let width = 2 + columns.len();
+    let dim = lattice.dim();
+    let axes = &["x", "y", "z"][..dim];
+    let expected = format!("{},{}", axes.join(","), columns.join(","));
+    let width = dim + columns.len();
+    // A position as the file gives it, `(x, y)` or `(x, y, z)`.
+    let at = |p: &[f64]| {
+        let shown: Vec<String> = p[..dim].iter().map(f64::to_string).collect();
+        format!("({})", shown.join(", "))
+    };
     let mut lines = text.lines().enumerate();
     let header: Vec<String> = match lines.next() {
         Some((_, h)) => h.split(',').map(|s| s.trim().to_string()).collect(),
@@ -196,7 +207,6 @@ fn read_fields_csv(
             header.join(",")
         ));
     }
-    let dim = lattice.dim();
     let mut fields = vec![vec![f64::NAN; lattice.len()]; columns.len()];
     let mut seen = vec![0usize; lattice.len()];
     for (k, line) in lines {
@@ -222,7 +232,7 @@ fn read_fields_csv(
                 ));
             }
         }
-        if let Some(why) = check(&v[2..]) {
+        if let Some(why) = check(&v[dim..]) {
             return Err(bad_input!("{name}, line {no}: {why}"));
         }
         let mut flat = 0usize;
@@ -232,9 +242,8 @@ fn read_fields_csv(
             let idx = s.round();
             if (s - idx).abs() > 1e-6 || idx < 0.0 || idx >= lattice.counts[a] as f64 {
                 return Err(bad_input!(
-                    "{name}, line {no}: position ({}, {}) matches no particle (particles sit at (i + 0.5)·{} within the box)",
-                    v[0],
-                    v[1],
+                    "{name}, line {no}: position {} matches no particle (particles sit at (i + 0.5)·{} within the box)",
+                    at(&v),
                     lattice.spacing
                 ));
             }
@@ -243,14 +252,13 @@ fn read_fields_csv(
         }
         if seen[flat] > 0 {
             return Err(bad_input!(
-                "{name}, line {no}: particle at ({}, {}) already given on line {}",
-                v[0],
-                v[1],
+                "{name}, line {no}: particle at {} already given on line {}",
+                at(&v),
                 seen[flat]
             ));
         }
         seen[flat] = no;
-        for (f, &x) in fields.iter_mut().zip(&v[2..]) {
+        for (f, &x) in fields.iter_mut().zip(&v[dim..]) {
             f[flat] = x;
         }
     }
@@ -259,10 +267,9 @@ fn read_fields_csv(
         let first = seen.iter().position(|&s| s == 0).expect("some missing");
         let p = lattice.position(first);
         return Err(bad_input!(
-            "{name}: {missing} of {} particles missing (truncated file?), the first at ({}, {})",
+            "{name}: {missing} of {} particles missing (truncated file?), the first at {}",
             lattice.len(),
-            p[0],
-            p[1]
+            at(&p)
         ));
     }
     Ok(fields)

@@ -6,21 +6,26 @@ use crate::operators::Stencil;
 use crate::scene::Scene;
 use std::f64::consts::PI;
 
-/// Most negative eigenvalue of the unit-property Laplacian. Periodic lattices: the minimum of the
-/// symbol over the lattice's own wavenumbers (exact). Otherwise: power iteration on the matrix.
+/// Most negative eigenvalue of the unit-property Laplacian. Periodic lattices (2D or 3D): the
+/// minimum of the symbol over the lattice's own wavenumbers (exact; λ(−k) = λ(k), so half of
+/// each axis suffices). Otherwise: power iteration on the matrix.
 pub(crate) fn lambda_min(scene: &Scene) -> f64 {
     let l = &scene.lattice;
-    if l.fully_periodic() && l.dim() == 2 {
-        let (nx, ny) = (l.counts[0], l.counts[1]);
+    if l.fully_periodic() {
+        let n = |a: usize| if a < l.dim() { l.counts[a] } else { 1 };
+        let k = |a: usize, m: usize| {
+            if a < l.dim() {
+                2.0 * PI * m as f64 / l.box_length(a)
+            } else {
+                0.0
+            }
+        };
         let mut min = 0.0f64;
-        for my in 0..=ny / 2 {
-            for mx in 0..=nx / 2 {
-                let k = [
-                    2.0 * PI * mx as f64 / l.box_length(0),
-                    2.0 * PI * my as f64 / l.box_length(1),
-                    0.0,
-                ];
-                min = min.min(scene.stencil.symbol(k));
+        for mz in 0..=n(2) / 2 {
+            for my in 0..=n(1) / 2 {
+                for mx in 0..=n(0) / 2 {
+                    min = min.min(scene.stencil.symbol([k(0, mx), k(1, my), k(2, mz)]));
+                }
             }
         }
         return min;
@@ -93,8 +98,9 @@ pub struct LinearStability {
     pub band: Option<(f64, f64)>,
     pub k_fastest: f64,
     pub sigma_fastest: f64,
-    /// Growth rates at the grid scale, k = (π, 0)/L0 and (π, π)/L0.
-    pub sigma_grid: [f64; 2],
+    /// Growth rates at the grid scale, k = (π, 0, 0)/L0, (π, π, 0)/L0 and, in 3D, (π, π, π)/L0
+    /// (NaN in 2D).
+    pub sigma_grid: [f64; 3],
 }
 
 pub(crate) fn growth_rate(
@@ -114,6 +120,7 @@ pub(crate) fn linear_stability(
     kappa: f64,
     mobility: f64,
     spacing: f64,
+    dim: usize,
 ) -> LinearStability {
     let n = 20_000;
     let kmax = PI / spacing;
@@ -135,6 +142,11 @@ pub(crate) fn linear_stability(
         sigma_grid: [
             growth_rate(stencil, f2, kappa, mobility, [kmax, 0.0, 0.0]),
             growth_rate(stencil, f2, kappa, mobility, [kmax, kmax, 0.0]),
+            if dim == 3 {
+                growth_rate(stencil, f2, kappa, mobility, [kmax; 3])
+            } else {
+                f64::NAN
+            },
         ],
     }
 }

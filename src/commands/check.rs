@@ -23,6 +23,7 @@ pub fn check(cfg: SceneConfig) -> Result<String> {
 /// The report of `sphch check`.
 pub fn report(scene: &Scene) -> Result<String> {
     let cfg = &scene.config;
+    let l = &scene.lattice;
     let c = scene.initial_field()?;
     let mean = c.iter().sum::<f64>() / c.len() as f64;
     let range = c
@@ -38,7 +39,7 @@ pub fn report(scene: &Scene) -> Result<String> {
     );
     let nmean = nl.pairs() as f64 / nl.len() as f64;
     let implicit = !cfg.time.is_explicit();
-    let mem = memory_estimate(scene.len() as f64, nmean, implicit);
+    let mem = memory_estimate(scene.len() as f64, nmean, l.dim(), cfg.factorises());
     let lmin = lambda_min(scene);
     let fe = &*scene.free_energy;
     let f2max = max_curvature(fe, range);
@@ -51,7 +52,6 @@ pub fn report(scene: &Scene) -> Result<String> {
         _ => vec![mean],
     };
     let mut s = String::new();
-    let l = &scene.lattice;
     let support = scene.kernel.support_radius() / l.spacing;
     let _ = writeln!(
         s,
@@ -62,7 +62,8 @@ pub fn report(scene: &Scene) -> Result<String> {
         l.spacing,
         cfg.domain.boundary
     );
-    let _ = writeln!(s, "kernel: quintic spline, support {support} (h = {}) spacings, neighbours per particle {nmin}..{nmax} (mean {nmean:.1})", support / 3.0);
+    let shape = if l.dim() == 3 { "sphere" } else { "disc" };
+    let _ = writeln!(s, "kernel: quintic spline, support {support} (h = {}) spacings, neighbours per particle {nmin}..{nmax} (mean {nmean:.1}; the support's {shape} holds about {:.1})", support / 3.0, cfg.kernel.neighbours_estimate(l.dim()));
     let _ = writeln!(
         s,
         "operator: {} nonzeros in L{}",
@@ -139,6 +140,7 @@ pub fn report(scene: &Scene) -> Result<String> {
             scene.kappa,
             law.at(c0),
             scene.lattice.spacing,
+            l.dim(),
         );
         match ls.band {
             Some((lo, hi)) => {
@@ -155,18 +157,31 @@ pub fn report(scene: &Scene) -> Result<String> {
                 let _ = writeln!(s, "linear stability at c0 = {c0:.4}: no growing mode (metastable or stable mixture)");
             }
         }
+        let _ = writeln!(s, "  grid scale: {}", grid_rates(&ls.sigma_grid, l.dim()));
         if ls.sigma_grid.iter().any(|&g| g > 0.0) {
             grid_growth.get_or_insert(ls.sigma_grid);
         }
     }
     if let Some(sigma_grid) = grid_growth {
+        let rates = grid_rates(&sigma_grid, l.dim());
         let _ = writeln!(
             s,
-            "warning: grid-scale modes grow (σ(π,0) = {:.4}, σ(π,π) = {:.4}): κ|λ| saturates below |f0''(c0)|, so the pattern will pixelate and coarsening can pin. Use a narrower kernel (support_radius ≈ 3 spacings).",
-            sigma_grid[0], sigma_grid[1]
+            "warning: grid-scale modes grow ({rates}): κ|λ| saturates below |f0''(c0)|, so the pattern will pixelate and coarsening can pin. Use a narrower kernel (support_radius ≈ 3 spacings).",
         );
     }
     Ok(s)
+}
+
+/// The growth rates of the grid-scale modes (π, 0[, 0]), (π, π[, 0]) and, in 3D, (π, π, π).
+fn grid_rates(sigma: &[f64; 3], dim: usize) -> String {
+    if dim == 3 {
+        format!(
+            "σ(π,0,0) = {:.4}, σ(π,π,0) = {:.4}, σ(π,π,π) = {:.4}",
+            sigma[0], sigma[1], sigma[2]
+        )
+    } else {
+        format!("σ(π,0) = {:.4}, σ(π,π) = {:.4}", sigma[0], sigma[1])
+    }
 }
 
 fn scheme_name(s: &crate::config::Scheme) -> &'static str {
@@ -179,9 +194,15 @@ fn scheme_name(s: &crate::config::Scheme) -> &'static str {
     }
 }
 
+/// The pattern of L² reaches twice the support: a disc in 2D, a sphere in 3D.
 fn nnz_squared_estimate(scene: &Scene) -> usize {
     let r = 2.0 * scene.kernel.support_radius() / scene.lattice.spacing;
-    (scene.len() as f64 * (PI * r * r)) as usize
+    let per_row = if scene.lattice.dim() == 3 {
+        4.0 / 3.0 * PI * r * r * r
+    } else {
+        PI * r * r
+    };
+    (scene.len() as f64 * per_row) as usize
 }
 
 /// A fraction to 6 decimals, or in exponent form below 1e-3.

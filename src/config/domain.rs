@@ -40,19 +40,11 @@ impl Domain {
     }
 
     pub(crate) fn validate(&self) -> Result<()> {
-        match self.dim() {
-            2 => {}
-            3 => {
-                return Err(bad_input!(
-                    "key `domain.particles` = {:?}: 3D scenes are not supported yet; give [nx, ny]",
-                    self.particles
-                ))
-            }
-            n => {
-                return Err(bad_input!(
-                    "key `domain.particles` has {n} entries; give [nx, ny]"
-                ))
-            }
+        if !matches!(self.dim(), 2 | 3) {
+            return Err(bad_input!(
+                "key `domain.particles` has {} entries; give [nx, ny] (2D) or [nx, ny, nz] (3D)",
+                self.dim()
+            ));
         }
         if self.particles.iter().any(|&n| n < 2) {
             return Err(bad_input!(

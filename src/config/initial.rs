@@ -13,10 +13,11 @@ use toml::Table;
 pub enum InitialConfig {
     /// c0 plus uniform noise in [−amplitude, amplitude].
     UniformNoise(UniformNoise),
-    /// Horizontal bands from the bottom up (the membrane scene), each uniform plus noise.
+    /// Bands from the bottom up along the last axis (the membrane scene), each uniform plus
+    /// noise.
     Layers(Layers),
-    /// A CSV with header `x,y,c` (ternary: `x,y,phi_p,phi_n`), one row per particle, matched by
-    /// position.
+    /// A CSV with header `x,y,c` (3D: `x,y,z,c`; ternary: `x,y,phi_p,phi_n`), one row per
+    /// particle, matched by position.
     File(InitialFile),
     /// Ternary: `phi = [φ_P, φ_N]` plus independent uniform noise in [−amplitude, amplitude] on
     /// each of φ_P and φ_N (so φ_S varies by up to 2·amplitude).
@@ -51,6 +52,9 @@ pub struct TernaryLayers {
 pub struct TernaryLayer {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub y_max: Option<f64>,
+    /// The top in a 3D scene, whose bands run along z.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub z_max: Option<f64>,
     #[serde(deserialize_with = "pair")]
     pub phi: [f64; 2],
 }
@@ -83,13 +87,47 @@ pub struct Layers {
 }
 
 /// One band of `initial.layers`: from the previous band's `y_max` (or 0) up to its own `y_max`
-/// (length units; absent on the last band, which reaches the top).
+/// (length units; absent on the last band, which reaches the top). Bands run along the last
+/// axis, so a 3D scene gives `z_max` instead.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Layer {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub y_max: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub z_max: Option<f64>,
     pub c0: f64,
+}
+
+/// The key of a band's top in a scene of `dim` dimensions: bands run along the last axis.
+fn top_key(dim: usize) -> &'static str {
+    if dim == 3 {
+        "z_max"
+    } else {
+        "y_max"
+    }
+}
+
+/// The tops of the bands, each given under the key of the scene's last axis (and only that).
+fn band_tops(bands: &[(Option<f64>, Option<f64>)], dim: usize) -> Result<Vec<Option<f64>>> {
+    let (key, axis, dims) = if dim == 3 {
+        ("z_max", "z", "3D")
+    } else {
+        ("y_max", "y", "2D")
+    };
+    bands
+        .iter()
+        .enumerate()
+        .map(|(k, &(y, z))| {
+            let (given, other, wrong) = if dim == 3 { (z, y, "y_max") } else { (y, z, "z_max") };
+            if other.is_some() {
+                return Err(bad_input!(
+                    "key `initial.layers[{k}].{wrong}`: bands run along the last axis, {axis} in a {dims} scene; give `{key}`"
+                ));
+            }
+            Ok(given)
+        })
+        .collect()
 }
 
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
@@ -151,8 +189,9 @@ impl InitialConfig {
         }
     }
 
-    /// `unit_interval`: the free energy needs c inside (0, 1). `height`: the box's extent along y.
-    pub(crate) fn validate(&self, unit_interval: bool, height: f64) -> Result<()> {
+    /// `unit_interval`: the free energy needs c inside (0, 1). `height`: the box's extent along
+    /// its last axis (y in 2D, z in 3D), of `dim` dimensions, along which layers run.
+    pub(crate) fn validate(&self, unit_interval: bool, dim: usize, height: f64) -> Result<()> {
         match self {
             InitialConfig::UniformNoise(u) => {
                 let c0 = finite(u.c0, "initial.c0")?;
@@ -171,7 +210,7 @@ impl InitialConfig {
                 }
                 Ok(())
             }
-            InitialConfig::Layers(l) => l.validate(unit_interval, height),
+            InitialConfig::Layers(l) => l.validate(unit_interval, dim, height),
             InitialConfig::File(_) => Ok(()),
             InitialConfig::TernaryUniformNoise(u) => {
                 let amp = non_negative(u.amplitude, "initial.amplitude")?;
@@ -184,8 +223,8 @@ impl InitialConfig {
                         "key `initial.layers` is empty: give bands from the bottom up, e.g. [{{ y_max = 150.0, phi = [0.2, 1e-3] }}, {{ phi = [1e-3, 0.98] }}]"
                     ));
                 }
-                let tops: Vec<Option<f64>> = l.layers.iter().map(|b| b.y_max).collect();
-                check_bands(&tops, height, |k| {
+                let given: Vec<_> = l.layers.iter().map(|b| (b.y_max, b.z_max)).collect();
+                check_bands(&band_tops(&given, dim)?, top_key(dim), height, |k| {
                     inside_simplex(l.layers[k].phi, amp, &format!("initial.layers[{k}].phi"))
                 })
             }
@@ -217,24 +256,25 @@ fn inside_simplex(phi: [f64; 2], amp: f64, key: &str) -> Result<()> {
     Ok(())
 }
 
-/// Bands that tile the height in increasing `y_max` (absent on the last one); `each(k)` checks
-/// band k's composition first.
+/// Bands that tile the height in increasing tops (`top` = "y_max" or "z_max", absent on the last
+/// one); `each(k)` checks band k's composition first.
 fn check_bands(
     tops: &[Option<f64>],
+    top: &str,
     height: f64,
     each: impl Fn(usize) -> Result<()>,
 ) -> Result<()> {
     let last = tops.len() - 1;
     let mut below = 0.0;
-    for (k, top) in tops.iter().enumerate() {
+    for (k, t) in tops.iter().enumerate() {
         let key = format!("initial.layers[{k}]");
         each(k)?;
-        match (*top, k == last) {
+        match (*t, k == last) {
             (Some(y), false) => {
-                let y = finite(y, &format!("{key}.y_max"))?;
+                let y = finite(y, &format!("{key}.{top}"))?;
                 if !(y > below && y < height) {
                     return Err(bad_input!(
-                        "key `{key}.y_max` = {y}: must exceed the band below ({below}) and lie below the top of the box ({height})"
+                        "key `{key}.{top}` = {y}: must exceed the band below ({below}) and lie below the top of the box ({height})"
                     ));
                 }
                 below = y;
@@ -242,12 +282,12 @@ fn check_bands(
             (None, true) => {}
             (Some(y), true) => {
                 return Err(bad_input!(
-                    "key `{key}.y_max` = {y}: the last band reaches the top of the box; leave its y_max out"
+                    "key `{key}.{top}` = {y}: the last band reaches the top of the box; leave its {top} out"
                 ))
             }
             (None, false) => {
                 return Err(bad_input!(
-                    "key `{key}.y_max` is missing: every band but the last needs one"
+                    "key `{key}.{top}` is missing: every band but the last needs one"
                 ))
             }
         }
@@ -258,15 +298,15 @@ fn check_bands(
 impl Layers {
     /// Bands that tile the height in increasing `y_max`, each c0 ± amplitude inside (0, 1) under
     /// a logarithmic free energy.
-    fn validate(&self, unit_interval: bool, height: f64) -> Result<()> {
+    fn validate(&self, unit_interval: bool, dim: usize, height: f64) -> Result<()> {
         let amp = non_negative(self.amplitude, "initial.amplitude")?;
         if self.layers.is_empty() {
             return Err(bad_input!(
                 "key `initial.layers` is empty: give bands from the bottom up, e.g. [{{ y_max = 150.0, c0 = 0.4 }}, {{ c0 = 0.01 }}]"
             ));
         }
-        let tops: Vec<Option<f64>> = self.layers.iter().map(|l| l.y_max).collect();
-        check_bands(&tops, height, |k| {
+        let given: Vec<_> = self.layers.iter().map(|l| (l.y_max, l.z_max)).collect();
+        check_bands(&band_tops(&given, dim)?, top_key(dim), height, |k| {
             let key = format!("initial.layers[{k}]");
             let c0 = finite(self.layers[k].c0, &format!("{key}.c0"))?;
             if unit_interval && !(c0 - amp > 0.0 && c0 + amp < 1.0) {
@@ -280,21 +320,21 @@ impl Layers {
         })
     }
 
-    /// The band at height `y`.
+    /// The band at height `y` (along the last axis).
     pub(crate) fn band_at(&self, y: f64) -> &Layer {
         self.layers
             .iter()
-            .find(|l| l.y_max.is_none_or(|top| y < top))
+            .find(|l| l.y_max.or(l.z_max).is_none_or(|top| y < top))
             .unwrap_or(&self.layers[self.layers.len() - 1])
     }
 }
 
 impl TernaryLayers {
-    /// The index of the band at height `y`.
+    /// The index of the band at height `y` (along the last axis).
     pub(crate) fn band_index(&self, y: f64) -> usize {
         self.layers
             .iter()
-            .position(|l| l.y_max.is_none_or(|top| y < top))
+            .position(|l| l.y_max.or(l.z_max).is_none_or(|top| y < top))
             .unwrap_or(self.layers.len() - 1)
     }
 }

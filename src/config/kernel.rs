@@ -83,10 +83,15 @@ impl KernelConfig {
         }
     }
 
-    /// Neighbours a particle has in the interior of a 2D lattice.
-    pub(crate) fn neighbours_estimate(&self) -> f64 {
+    /// Neighbours a particle has in the interior of a lattice of `dim` (2 or 3) dimensions:
+    /// the lattice sites inside the support's disc or sphere, about its area or volume.
+    pub(crate) fn neighbours_estimate(&self, dim: usize) -> f64 {
         let r = self.support_in_spacings();
-        std::f64::consts::PI * r * r
+        if dim == 3 {
+            4.0 / 3.0 * std::f64::consts::PI * r * r * r
+        } else {
+            std::f64::consts::PI * r * r
+        }
     }
 
     pub(crate) fn validate(&self) -> Result<()> {

@@ -236,6 +236,11 @@ impl SceneConfig {
         self.domain.dim()
     }
 
+    /// Whether the scheme's linear solver factorises a sparse matrix (for the memory estimate).
+    pub(crate) fn factorises(&self) -> bool {
+        !self.time.is_explicit() && crate::linsolve::factorises(&self.domain, &self.solver.kind)
+    }
+
     /// Every check that can be made without building the scene.
     fn validate(&self) -> Result<()> {
         if self.name.is_empty() || self.name.contains(['/', '\\']) {
@@ -260,8 +265,9 @@ impl SceneConfig {
         // Refuse sizes that cannot fit before anything is allocated.
         let bytes = crate::operators::memory_estimate(
             d.particle_count(),
-            self.kernel.neighbours_estimate(),
-            !self.time.is_explicit(),
+            self.kernel.neighbours_estimate(d.dim()),
+            d.dim(),
+            self.factorises(),
         );
         if bytes > 16e9 {
             return Err(bad_input!(
@@ -276,7 +282,7 @@ impl SceneConfig {
             .free_energy()
             .is_none_or(|fe| fe.is_logarithmic());
         self.initial
-            .validate(unit_interval, d.box_length(d.dim() - 1))?;
+            .validate(unit_interval, d.dim(), d.box_length(d.dim() - 1))?;
         self.time.validate()?;
         self.solver.validate()?;
         if matches!(self.time.scheme, Scheme::ConvexSplitting(_))

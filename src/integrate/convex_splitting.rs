@@ -304,9 +304,10 @@ impl<'a> ConvexSplitting<'a> {
             let l = &scene.lattice;
             let len = (0..l.dim()).map(|a| l.box_length(a)).fold(0.0, f64::max);
             let lam1 = scene.stencil.symbol([2.0 * PI / len, 0.0, 0.0]).abs();
+            let kz = if l.dim() == 3 { PI / l.spacing } else { 0.0 };
             let lmax = scene
                 .stencil
-                .symbol([PI / l.spacing, PI / l.spacing, 0.0])
+                .symbol([PI / l.spacing, PI / l.spacing, kz])
                 .abs();
             (JACOBI_FRACTION / (tau * lam1)).max(kappa * lmax)
         };

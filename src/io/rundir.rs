@@ -148,7 +148,7 @@ impl RunDir {
                 periodic: [px, py],
             }),
             (c, _) => Err(bad_input!(
-                "{}: {what} needs a 2D run, this one has {} axes",
+                "{}: key `domain.particles` = {c:?}: {what} needs a 2D run (`domain.particles = [nx, ny]`), this one has {} axes; {what} in 3D is not built yet",
                 self.config_path().display(),
                 c.len()
             )),

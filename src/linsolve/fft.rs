@@ -1,9 +1,11 @@
-//! Exact solver for a fully periodic uniform 2D lattice: there the Laplacian is circulant, so
-//! `I − a L + b L²` is diagonal in Fourier space with eigenvalues `1 − a λ(k) + b λ(k)²`.
+//! Exact solver for a fully periodic uniform lattice, 2D or 3D: there the Laplacian is
+//! circulant, so `I − a L + b L²` is diagonal in Fourier space with eigenvalues
+//! `1 − a λ(k) + b λ(k)²`.
 //!
 //! Fields are real, so their spectra are Hermitian: only kx = 0..=nx/2 is kept (a real-to-complex
-//! transform along x, then complex transforms along y of those nx/2 + 1 columns), about half the
-//! work of the full complex transform.
+//! transform along x, then complex transforms along y, and in 3D along z, of those nx/2 + 1
+//! columns), about half the work of the full complex transform. A 2D lattice is the 3D one with
+//! nz = 1 and no z pass, so its arithmetic is that of the 2D solver this one grew from.
 
 use super::{Audit, LinearSolver, Multiplier, SolveStats};
 use crate::operators::{Laplacian, Stencil};
@@ -16,9 +18,11 @@ use std::sync::Arc;
 pub struct FftSolver<'a> {
     nx: usize,
     ny: usize,
+    /// 1 on a 2D lattice.
+    nz: usize,
     /// nx/2 + 1: the kx kept of a real field's spectrum.
     half: usize,
-    /// λ(k) in the transposed spectral layout (index ix·ny + iy, ix < `half`).
+    /// λ(k) in the transposed spectral layout (index (ix·ny + iy)·nz + iz, ix < `half`).
     lambda: Vec<f64>,
     /// 1 / (1 − a λ + b λ²), same layout.
     inverse: Vec<f64>,
@@ -29,11 +33,13 @@ pub struct FftSolver<'a> {
     inv_x: Arc<dyn ComplexToReal<f64>>,
     fwd_y: Arc<dyn Fft<f64>>,
     inv_y: Arc<dyn Fft<f64>>,
+    /// The z pass (3D only).
+    z: Option<[Arc<dyn Fft<f64>>; 2]>,
     /// One row of real values (the real transforms use their input as scratch).
     row: Vec<f64>,
-    /// Rows of half spectra (ny × half).
+    /// Rows of half spectra (nz·ny × half), and scratch for the z pass.
     buf: Vec<Complex64>,
-    /// The spectrum, transposed (half × ny), and a second one for `apply_pair`.
+    /// The spectrum, transposed (half × ny × nz, z fastest), and a second one for `apply_pair`.
     tbuf: Vec<Complex64>,
     tbuf2: Vec<Complex64>,
     scratch: Vec<Complex64>,
@@ -44,39 +50,68 @@ pub struct FftSolver<'a> {
 }
 
 impl<'a> FftSolver<'a> {
-    /// `counts` and `spacing` of the periodic lattice whose operator is `laplacian` with interior `stencil`.
+    /// `counts` and `spacing` of the 2D periodic lattice whose operator is `laplacian` with
+    /// interior `stencil`.
     pub fn new(
         laplacian: &'a Laplacian,
         stencil: &Stencil,
         counts: [usize; 2],
         spacing: f64,
     ) -> Self {
-        let [nx, ny] = counts;
+        Self::lattice(laplacian, stencil, &counts, spacing)
+    }
+
+    /// The same on a periodic lattice of `counts.len()` = 2 or 3 dimensions.
+    pub fn lattice(
+        laplacian: &'a Laplacian,
+        stencil: &Stencil,
+        counts: &[usize],
+        spacing: f64,
+    ) -> Self {
+        assert!(
+            matches!(counts.len(), 2 | 3),
+            "the FFT solver is built for 2D and 3D lattices, not {}D",
+            counts.len()
+        );
+        let (nx, ny) = (counts[0], counts[1]);
+        let nz = counts.get(2).copied().unwrap_or(1);
         let half = nx / 2 + 1;
         let mut real = RealFftPlanner::new();
         let (fwd_x, inv_x) = (real.plan_fft_forward(nx), real.plan_fft_inverse(nx));
         let mut planner = FftPlanner::new();
         let (fwd_y, inv_y) = (planner.plan_fft_forward(ny), planner.plan_fft_inverse(ny));
-        let mut lambda = vec![0.0; half * ny];
+        let z = (counts.len() == 3)
+            .then(|| [planner.plan_fft_forward(nz), planner.plan_fft_inverse(nz)]);
+        let len = half * ny * nz;
+        let mut lambda = vec![0.0; len];
         for ix in 0..half {
             for iy in 0..ny {
-                let kx = 2.0 * PI * ix as f64 / (nx as f64 * spacing);
-                let ky = 2.0 * PI * iy as f64 / (ny as f64 * spacing);
-                lambda[ix * ny + iy] = stencil.symbol([kx, ky, 0.0]);
+                for iz in 0..nz {
+                    let kx = 2.0 * PI * ix as f64 / (nx as f64 * spacing);
+                    let ky = 2.0 * PI * iy as f64 / (ny as f64 * spacing);
+                    let kz = if z.is_some() {
+                        2.0 * PI * iz as f64 / (nz as f64 * spacing)
+                    } else {
+                        0.0
+                    };
+                    lambda[(ix * ny + iy) * nz + iz] = stencil.symbol([kx, ky, kz]);
+                }
             }
         }
         let scratch_len = [fwd_x.get_scratch_len(), inv_x.get_scratch_len()]
             .into_iter()
             .chain([&fwd_y, &inv_y].map(|f| f.get_inplace_scratch_len()))
+            .chain(z.iter().flatten().map(|f| f.get_inplace_scratch_len()))
             .max()
             .unwrap_or(0);
-        let n = nx * ny;
-        let spectrum = || vec![Complex64::default(); half * ny];
+        let n = nx * ny * nz;
+        let spectrum = || vec![Complex64::default(); len];
         FftSolver {
             nx,
             ny,
+            nz,
             half,
-            inverse: vec![1.0; half * ny],
+            inverse: vec![1.0; len],
             pinv_floor: 1e-12 * lambda.iter().fold(0.0f64, |m, l| m.max(l.abs())),
             lambda,
             coefficients: (0.0, 0.0),
@@ -84,6 +119,7 @@ impl<'a> FftSolver<'a> {
             inv_x,
             fwd_y,
             inv_y,
+            z,
             row: vec![0.0; nx],
             buf: spectrum(),
             tbuf: spectrum(),
@@ -95,11 +131,20 @@ impl<'a> FftSolver<'a> {
         }
     }
 
+    /// `dst` = `src` (row-major, `rows` × `cols`) transposed.
     fn transpose(src: &[Complex64], dst: &mut [Complex64], rows: usize, cols: usize) {
         for r in 0..rows {
             for (k, v) in src[r * cols..(r + 1) * cols].iter().enumerate() {
                 dst[k * rows + r] = *v;
             }
+        }
+    }
+
+    /// Each of `blocks` consecutive `rows` × `cols` blocks of `src` transposed into `dst`.
+    fn transpose_blocks(src: &[Complex64], dst: &mut [Complex64], rows: usize, cols: usize) {
+        let size = rows * cols;
+        for (s, d) in src.chunks_exact(size).zip(dst.chunks_exact_mut(size)) {
+            Self::transpose(s, d, rows, cols);
         }
     }
 }
@@ -136,7 +181,7 @@ impl LinearSolver for FftSolver<'_> {
         second: Option<(Multiplier, &mut [f64])>,
     ) -> bool {
         self.forward(x);
-        let scale = 1.0 / (self.nx * self.ny) as f64;
+        let scale = 1.0 / (self.nx * self.ny * self.nz) as f64;
         if let Some((m2, y2)) = second {
             for j in 0..self.tbuf.len() {
                 self.tbuf2[j] = self.tbuf[j] * self.multiplier(m2, j, scale);
@@ -162,7 +207,7 @@ impl FftSolver<'_> {
     /// `x = (I − a L + b L²)⁻¹ rhs`, or `x = (−L)⁺ rhs` (the zero mode dropped) when `pinv`.
     fn spectral(&mut self, rhs: &[f64], x: &mut [f64], pinv: bool) {
         self.forward(rhs);
-        let scale = 1.0 / (self.nx * self.ny) as f64;
+        let scale = 1.0 / (self.nx * self.ny * self.nz) as f64;
         if pinv {
             let floor = self.pinv_floor;
             for (v, &l) in self.tbuf.iter_mut().zip(&self.lambda) {
@@ -178,30 +223,43 @@ impl FftSolver<'_> {
 
     /// The half spectrum of a real `rhs` into `tbuf` (transposed layout), unnormalised.
     fn forward(&mut self, rhs: &[f64]) {
-        let (nx, ny, half) = (self.nx, self.ny, self.half);
+        let (nx, ny, nz, half) = (self.nx, self.ny, self.nz, self.half);
         for (r, out) in rhs.chunks_exact(nx).zip(self.buf.chunks_exact_mut(half)) {
             self.row.copy_from_slice(r);
             self.fwd_x
                 .process_with_scratch(&mut self.row, out, &mut self.scratch)
                 .expect("FFT buffers sized at construction");
         }
-        Self::transpose(&self.buf, &mut self.tbuf, ny, half);
+        // [iz][iy][ix] → [ix][iz][iy]: y contiguous.
+        Self::transpose(&self.buf, &mut self.tbuf, ny * nz, half);
         self.fwd_y
             .process_with_scratch(&mut self.tbuf, &mut self.scratch);
+        if let Some([fwd_z, _]) = &self.z {
+            // [ix][iz][iy] → [ix][iy][iz]: z contiguous.
+            Self::transpose_blocks(&self.tbuf, &mut self.buf, nz, ny);
+            fwd_z.process_with_scratch(&mut self.buf, &mut self.scratch);
+            std::mem::swap(&mut self.buf, &mut self.tbuf);
+        }
     }
 
     /// The real field whose half spectrum is `tbuf` (destroyed) into `out`.
     fn inverse_into(&mut self, out: &mut [f64]) {
-        let (nx, ny, half) = (self.nx, self.ny, self.half);
+        let (nx, ny, nz, half) = (self.nx, self.ny, self.nz, self.half);
+        if let Some([_, inv_z]) = &self.z {
+            inv_z.process_with_scratch(&mut self.tbuf, &mut self.scratch);
+            Self::transpose_blocks(&self.tbuf, &mut self.buf, ny, nz);
+            std::mem::swap(&mut self.buf, &mut self.tbuf);
+        }
         self.inv_y
             .process_with_scratch(&mut self.tbuf, &mut self.scratch);
-        Self::transpose(&self.tbuf, &mut self.buf, half, ny);
+        Self::transpose(&self.tbuf, &mut self.buf, half, ny * nz);
         for (spectrum, o) in self
             .buf
             .chunks_exact_mut(half)
             .zip(out.chunks_exact_mut(nx))
         {
-            // kx = 0 (and nx/2) of a real row are real; drop the round-off the y pass left there.
+            // kx = 0 (and nx/2) of a real row are real; drop the round-off the y (and z) passes
+            // left there.
             spectrum[0].im = 0.0;
             if nx % 2 == 0 {
                 spectrum[half - 1].im = 0.0;

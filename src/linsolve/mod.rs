@@ -58,27 +58,29 @@ pub enum Multiplier {
     SolveMinusLaplacian,
 }
 
-/// The solver `solver.kind` asks for, or an error if it does not fit the scene's domain. `auto` picks: FFT on a fully periodic 2D lattice, Fourier-banded with one
+/// The solver `solver.kind` asks for, or an error if it does not fit the scene's domain. `auto`
+/// picks: FFT on a fully periodic lattice (2D or 3D), Fourier-banded on a 2D lattice with one
 /// periodic axis, sparse Cholesky otherwise.
 pub(crate) fn for_scene<'a>(
     scene: &'a Scene,
     solver: &SolverConfig,
 ) -> crate::error::Result<Box<dyn LinearSolver + 'a>> {
     let l = &scene.lattice;
-    let periodic_2d = l.fully_periodic() && l.dim() == 2;
     let periodic: Vec<usize> = (0..l.dim()).filter(|&a| l.is_periodic(a)).collect();
     let strip =
         (l.dim() == 2 && periodic.len() == 1).then(|| ([l.counts[0], l.counts[1]], periodic[0]));
     let bad = |e: String| crate::bad_input!("key `solver.kind`: {e}");
     let kind = &solver.kind;
     Ok(match (kind, strip) {
-        (SolverKind::Fft | SolverKind::Auto, _) if periodic_2d => Box::new(FftSolver::new(
-            &scene.laplacian,
-            &scene.stencil,
-            [l.counts[0], l.counts[1]],
-            l.spacing,
-        )),
-        (SolverKind::Fft, _) => return Err(bad("\"fft\" needs a fully periodic 2D domain".into())),
+        (SolverKind::Fft | SolverKind::Auto, _) if l.fully_periodic() => Box::new(
+            FftSolver::lattice(&scene.laplacian, &scene.stencil, &l.counts, l.spacing),
+        ),
+        (SolverKind::Fft, _) => {
+            return Err(bad(
+                "\"fft\" needs a fully periodic domain (every `domain.boundary` entry \"periodic\")"
+                    .into(),
+            ))
+        }
         (SolverKind::FourierBanded | SolverKind::Auto, Some((counts, axis))) => {
             match FourierBanded::new(&scene.laplacian, counts, axis) {
                 Ok(s) => Box::new(s),
@@ -91,7 +93,7 @@ pub(crate) fn for_scene<'a>(
         }
         (SolverKind::FourierBanded, None) => {
             return Err(bad(
-                "\"fourier_banded\" needs a 2D domain with exactly one periodic axis".into(),
+                "\"fourier_banded\" needs a 2D domain with exactly one periodic axis (a 3D film is not built yet: use \"direct\" or \"cg\")".into(),
             ))
         }
         (SolverKind::Direct | SolverKind::Auto, _) => {
@@ -101,6 +103,22 @@ pub(crate) fn for_scene<'a>(
             sparse::Cg::new(&scene.laplacian.matrix, cg.tol, solver.max_iterations).map_err(bad)?,
         ),
     })
+}
+
+/// Whether [`for_scene`] would factorise a sparse matrix for this domain and `kind` (for the
+/// memory estimate): the transform solvers and CG do not.
+pub(crate) fn factorises(domain: &crate::config::Domain, kind: &SolverKind) -> bool {
+    use crate::geometry::Boundary;
+    let periodic = domain
+        .boundary
+        .iter()
+        .filter(|b| **b == Boundary::Periodic)
+        .count();
+    match kind {
+        SolverKind::Direct => true,
+        SolverKind::Fft | SolverKind::FourierBanded | SolverKind::Cg(_) => false,
+        SolverKind::Auto => periodic != domain.dim() && !(domain.dim() == 2 && periodic == 1),
+    }
 }
 
 /// When an exact (transform-based) solver checks its residual through the operator: on the first
