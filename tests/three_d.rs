@@ -111,10 +111,10 @@ fn the_3d_kernel_is_normalised_on_the_lattice_and_the_laplacian_of_x2_is_2() {
 }
 
 /// FFT solve, fused images and pseudo-inverse against the sparse direct solve and the CSR
-/// product, on a cube and an odd-sized box.
+/// product, on a cube, an odd-sized box and the 12 × 12 × 20.
 #[test]
 fn fft_3d_equals_the_sparse_solve() {
-    for counts in [[16, 16, 16], [15, 16, 13]] {
+    for counts in [[16, 16, 16], [15, 16, 13], [12, 12, 20]] {
         let particles = format!("domain.particles={counts:?}").replace(' ', "");
         let s = scene(&[particles.as_str(), PERIODIC]);
         let n = s.len();
