@@ -373,7 +373,8 @@ mod tests {
         assert!(err(&["time.dt=0"]).contains("time.dt"));
         assert!(err(&["time.dt=nan"]).contains("time.dt"));
         assert!(err(&["time.t_end=1e-320"]).contains("time.t_end"));
-        assert!(err(&["domain.particles=[10,10,10]"]).contains("3D"));
+        assert!(err(&["domain.particles=[10,10,10,10]"]).contains("[nx, ny, nz] (3D)"));
+        assert!(err(&["domain.particles=[10,10,10]"]).contains("domain.boundary"));
         assert!(err(&["kernel.kind=cubic"]).contains("quintic"));
         assert!(err(&["initial.amplitude=0.5"]).contains("initial.amplitude"));
         assert!(err(&["time.scheme=implicit"]).contains("\"semi_implicit\""));

@@ -140,7 +140,7 @@ impl<'a> FftSolver<'a> {
         }
     }
 
-    /// Each of `blocks` consecutive `rows` × `cols` blocks of `src` transposed into `dst`.
+    /// Every consecutive `rows` × `cols` block of `src` transposed into the same place of `dst`.
     fn transpose_blocks(src: &[Complex64], dst: &mut [Complex64], rows: usize, cols: usize) {
         let size = rows * cols;
         for (s, d) in src.chunks_exact(size).zip(dst.chunks_exact_mut(size)) {
