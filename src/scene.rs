@@ -139,8 +139,8 @@ impl Scene {
     }
 }
 
-/// A field from a CSV with header `x,y,c` (3D: `x,y,z,c`), one row per particle in any order, matched to the
-/// lattice by position within 1e-6 spacing.
+/// A field from a CSV with header `x,y,c` (3D: `x,y,z,c`), one row per particle in any order,
+/// matched to the lattice by position within 1e-6 spacing.
 pub fn read_field_csv(path: &Path, lattice: &Lattice, log: bool) -> Result<Vec<f64>> {
     let check = |v: &[f64]| {
         (log && !(v[0] > 0.0 && v[0] < 1.0)).then(|| {
@@ -154,8 +154,8 @@ pub fn read_field_csv(path: &Path, lattice: &Lattice, log: bool) -> Result<Vec<f
     Ok(fields.remove(0))
 }
 
-/// The ternary fields (φ_P, φ_N) from a CSV with header `x,y,phi_p,phi_n` (3D: `x,y,z,…`), each row strictly
-/// inside the simplex, matched to the lattice as [`read_field_csv`] does.
+/// The ternary fields (φ_P, φ_N) from a CSV with header `x,y,phi_p,phi_n` (3D: `x,y,z,…`), each
+/// row strictly inside the simplex, matched to the lattice as [`read_field_csv`] does.
 pub fn read_ternary_csv(path: &Path, lattice: &Lattice) -> Result<[Vec<f64>; 2]> {
     let check = |v: &[f64]| {
         let s = 1.0 - v[0] - v[1];
@@ -171,9 +171,9 @@ pub fn read_ternary_csv(path: &Path, lattice: &Lattice) -> Result<[Vec<f64>; 2]>
     Ok([fields.remove(0), n])
 }
 
-/// Fields from a CSV with header `x,y,` (3D: `x,y,z,`) and `columns`, one row per particle in any order,
-/// matched to the lattice by position within 1e-6 spacing. `check` refuses a row's values with
-/// a reason.
+/// Fields from a CSV with header `x,y,` (3D: `x,y,z,`) and `columns`, one row per particle in any
+/// order, matched to the lattice by position within 1e-6 spacing. `check` refuses a row's values
+/// with a reason.
 fn read_fields_csv(
     path: &Path,
     lattice: &Lattice,
