@@ -236,6 +236,11 @@ impl SceneConfig {
         self.domain.dim()
     }
 
+    /// Whether the scheme's linear solver factorises a sparse matrix (for the memory estimate).
+    pub(crate) fn factorises(&self) -> bool {
+        !self.time.is_explicit() && crate::linsolve::factorises(&self.domain, &self.solver.kind)
+    }
+
     /// Every check that can be made without building the scene.
     fn validate(&self) -> Result<()> {
         if self.name.is_empty() || self.name.contains(['/', '\\']) {
@@ -260,8 +265,9 @@ impl SceneConfig {
         // Refuse sizes that cannot fit before anything is allocated.
         let bytes = crate::operators::memory_estimate(
             d.particle_count(),
-            self.kernel.neighbours_estimate(),
-            !self.time.is_explicit(),
+            self.kernel.neighbours_estimate(d.dim()),
+            d.dim(),
+            self.factorises(),
         );
         if bytes > 16e9 {
             return Err(bad_input!(
@@ -276,7 +282,7 @@ impl SceneConfig {
             .free_energy()
             .is_none_or(|fe| fe.is_logarithmic());
         self.initial
-            .validate(unit_interval, d.box_length(d.dim() - 1))?;
+            .validate(unit_interval, d.dim(), d.box_length(d.dim() - 1))?;
         self.time.validate()?;
         self.solver.validate()?;
         if matches!(self.time.scheme, Scheme::ConvexSplitting(_))
@@ -367,7 +373,8 @@ mod tests {
         assert!(err(&["time.dt=0"]).contains("time.dt"));
         assert!(err(&["time.dt=nan"]).contains("time.dt"));
         assert!(err(&["time.t_end=1e-320"]).contains("time.t_end"));
-        assert!(err(&["domain.particles=[10,10,10]"]).contains("3D"));
+        assert!(err(&["domain.particles=[10,10,10,10]"]).contains("[nx, ny, nz] (3D)"));
+        assert!(err(&["domain.particles=[10,10,10]"]).contains("domain.boundary"));
         assert!(err(&["kernel.kind=cubic"]).contains("quintic"));
         assert!(err(&["initial.amplitude=0.5"]).contains("initial.amplitude"));
         assert!(err(&["time.scheme=implicit"]).contains("\"semi_implicit\""));
