@@ -187,14 +187,22 @@ fn main() -> ExitCode {
                 println!("{}", f.display());
             }
         }),
-        Command::Analyze { dir } => commands::analyze::analyze(&dir).map(|a| {
-            let f = &a.fit;
-            println!(
-                "exponent {:.4} (95 % CI {:.4} .. {:.4}) over t = {} .. {} ({:.2} decades, {} snapshots)",
-                f.canny.exponent, f.canny.ci95.0, f.canny.ci95.1, f.t_min, f.t_max, f.decades, f.canny.n
-            );
-            for p in a.files {
-                println!("{}", p.display());
+        Command::Analyze { dir } => commands::analyze::analyze_run(&dir).map(|outcome| match outcome {
+            commands::analyze::Outcome::Coarsening(a) => {
+                let f = &a.fit;
+                println!(
+                    "exponent {:.4} (95 % CI {:.4} .. {:.4}) over t = {} .. {} ({:.2} decades, {} snapshots)",
+                    f.canny.exponent, f.canny.ci95.0, f.canny.ci95.1, f.t_min, f.t_max, f.decades, f.canny.n
+                );
+                for p in a.files {
+                    println!("{}", p.display());
+                }
+            }
+            commands::analyze::Outcome::Membrane(m) => {
+                print!("{}", commands::membrane::summary(&m));
+                for p in m.files {
+                    println!("{}", p.display());
+                }
             }
         }),
         Command::Bench { quick } => commands::bench::run(quick).map(|r| print!("{r}")),

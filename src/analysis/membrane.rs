@@ -6,14 +6,17 @@
 //!
 //! * A site is **polymer-rich** when φ_P > `rich_above`, otherwise **polymer-lean** (the pore
 //!   phase). `sphch analyze` sets `rich_above` to the midpoint in φ_P of a tie-line.
-//! * The film's **top surface** is the highest row whose mean φ_P over x is at least
-//!   `surface_level` (midway between the film's and the bath's initial φ_P): where the polymer
-//!   profile has fallen halfway to the bath. The film is that row and every row below it; the
-//!   **depth** of a row is its distance below the top-surface row, (top − row) · spacing.
+//! * The film reaches up to the highest row whose mean φ_P over x is at least `surface_level`
+//!   (midway between the film's and the bath's initial φ_P: where the polymer profile has
+//!   fallen halfway to the bath; a polymer droplet in the bath does not lift it). Its **top
+//!   surface** is the highest row at or below that one which holds a polymer-rich site: the
+//!   rows above it are the diffuse film–bath interface, lean by the threshold without being
+//!   pores. A film with no polymer-rich site yet (before it separates) has its top surface at
+//!   the first row. The film is the top-surface row and every row below it; the **depth** of a
+//!   row is its distance below the top surface, (top − row) · spacing.
 //! * The **skin** is the first run of consecutive rows, scanning down from the top surface,
 //!   whose polymer-rich fraction is ≥ [`SKIN_FRACTION`]; it must begin within the top
-//!   [`SURFACE_EDGE_ROWS`] rows of the film, which may be the diffuse edge of the film–bath
-//!   interface (lean by the threshold without being pores). Its thickness is rows · spacing;
+//!   [`SURFACE_EDGE_ROWS`] rows of the film (a rough surface). Its thickness is rows · spacing;
 //!   zero when no such run begins there.
 //! * The **sublayer** is every film row below the skin (the whole film when there is no skin).
 //!   Its **pores** are the 4-connected polymer-lean domains inside it (periodic in x when x is,
@@ -61,6 +64,7 @@ pub struct Pores {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Membrane {
     /// The top-surface row; `None` when no row's mean φ_P reaches the surface level (no film).
+    /// Without a polymer-rich site, the highest row whose mean reaches it.
     pub top_row: Option<usize>,
     /// Rows of the skin (0 = none) and the row of its top.
     pub skin_rows: usize,
@@ -95,7 +99,7 @@ pub fn measure(phi_p: &[f64], grid: &Grid, levels: &Levels) -> Membrane {
     let nx = grid.nx;
     debug_assert_eq!(phi_p.len(), nx * grid.ny);
     let lean: Vec<bool> = phi_p.iter().map(|&v| !(v > levels.rich_above)).collect();
-    let Some(top) = top_surface(phi_p, nx, levels.surface_level) else {
+    let Some(extent) = top_surface(phi_p, nx, levels.surface_level) else {
         return Membrane {
             top_row: None,
             skin_rows: 0,
@@ -106,6 +110,10 @@ pub fn measure(phi_p: &[f64], grid: &Grid, levels: &Levels) -> Membrane {
             percolates: false,
         };
     };
+    let top = lean[..(extent + 1) * nx]
+        .chunks_exact(nx)
+        .rposition(|row| row.iter().any(|&l| !l))
+        .unwrap_or(extent);
     let porosity: Vec<f64> = (0..=top)
         .rev()
         .map(|r| lean_fraction(&lean[r * nx..(r + 1) * nx]))
@@ -158,7 +166,7 @@ fn lean_fraction(sites: &[bool]) -> f64 {
     sites.iter().filter(|&&l| l).count() as f64 / sites.len() as f64
 }
 
-/// The highest row whose mean φ_P is at least `level`.
+/// The highest row whose mean φ_P is at least `level` (the film's extent).
 pub fn top_surface(phi_p: &[f64], nx: usize, level: f64) -> Option<usize> {
     phi_p
         .chunks_exact(nx)
@@ -337,26 +345,38 @@ mod tests {
     }
 
     #[test]
-    fn a_skin_below_a_diffuse_surface_row_and_one_too_deep() {
+    fn a_skin_below_a_diffuse_edge_and_one_too_deep() {
         let (nx, ny) = (16, 30);
-        let mut phi = film(nx, ny, 12);
-        // Row 11: the interface's edge, mean above the surface level but lean everywhere.
-        for x in 0..nx {
-            set(&mut phi, nx, x, 11, 0.2);
-        }
         let g = grid(nx, ny);
-        let m = measure(&phi, &g, &LEVELS);
-        assert_eq!(m.top_row, Some(11));
-        assert_eq!((m.skin_top_row, m.skin_rows), (Some(10), 11));
-        assert_eq!(m.porosity[0], 1.0);
-        // Three lean edge rows: the skin would begin at depth 3, too deep to be one.
-        for y in 9..11 {
+        let mut phi = film(nx, ny, 12);
+        // Rows 11, 10: the interface's edge, mean above the surface level but lean everywhere:
+        // not film.
+        for y in 10..12 {
             for x in 0..nx {
                 set(&mut phi, nx, x, y, 0.2);
             }
         }
         let m = measure(&phi, &g, &LEVELS);
+        assert_eq!(m.top_row, Some(9));
+        assert_eq!((m.skin_top_row, m.skin_rows), (Some(9), 10));
+        assert_eq!(m.porosity, vec![0.0; 10]);
+        // Rows 11, 10, 9 half rich (a rough top): the skin would begin at depth 3, too deep.
+        let mut phi = film(nx, ny, 12);
+        for y in 9..12 {
+            for x in 0..nx / 2 {
+                set(&mut phi, nx, 2 * x, y, LEAN);
+            }
+        }
+        let m = measure(&phi, &g, &LEVELS);
+        assert_eq!(m.top_row, Some(11));
         assert_eq!((m.skin_top_row, m.skin_rows), (None, 0));
+        assert_eq!(m.porosity[..4], [0.5, 0.5, 0.5, 0.0]);
+        // Two such rows: it begins at depth 2, within the edge.
+        for x in 0..nx {
+            set(&mut phi, nx, x, 9, RICH);
+        }
+        let m = measure(&phi, &g, &LEVELS);
+        assert_eq!((m.skin_top_row, m.skin_rows), (Some(9), 10));
         // A row with 2 of 16 sites lean (0.875 rich) is not skin, one with 1 of 16 is.
         let mut phi = film(nx, ny, 12);
         set(&mut phi, nx, 3, 11, LEAN);
@@ -364,6 +384,15 @@ mod tests {
         set(&mut phi, nx, 9, 8, LEAN);
         let m = measure(&phi, &g, &LEVELS);
         assert_eq!((m.skin_top_row, m.skin_rows), (Some(11), 3));
+        // A film not yet separated (all lean, mean above the surface level): all of it porous.
+        let phi: Vec<f64> = (0..nx * ny)
+            .map(|i| if i / nx < 12 { 0.2 } else { LEAN })
+            .collect();
+        let m = measure(&phi, &g, &LEVELS);
+        assert_eq!(m.top_row, Some(11));
+        assert_eq!((m.skin_rows, m.porosity.clone()), (0, vec![1.0; 12]));
+        assert!(m.percolates);
+        assert_eq!((m.pores.count, m.pores.mean_area), (1, 12.0 * 16.0));
     }
 
     #[test]

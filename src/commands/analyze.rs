@@ -1,4 +1,5 @@
-//! `sphch analyze RUN_DIR`: the coarsening law from a run's snapshots (the paper's Fig. 2).
+//! `sphch analyze RUN_DIR`: the coarsening law from a binary run's snapshots (the paper's
+//! Fig. 2); a ternary run's membrane goes to [`crate::commands::membrane`] ([`analyze_run`]).
 //!
 //! For every snapshot in `RUN_DIR/<name>.pvd` it measures three sizes of the pattern in c:
 //!
@@ -26,6 +27,7 @@ use crate::analysis::fit::PowerLawFit;
 use crate::analysis::interface::contour_length;
 use crate::analysis::structure::structure_factor;
 use crate::bad_input;
+use crate::commands::membrane::{analyze_membrane, MembraneAnalysis};
 use crate::error::{Error, Result};
 use crate::io::{write_atomic, Lattice2d, RunDir};
 use crate::plot::{lines_png, loglog_png, LogLogSeries, PowerLaw};
@@ -48,6 +50,22 @@ pub struct Analysis {
     pub params: CannyParams,
     pub box_length: f64,
     pub files: Vec<PathBuf>,
+}
+
+/// What `analyze` measured: a binary run's coarsening, a ternary film's membrane.
+#[derive(Clone, Debug)]
+pub enum Outcome {
+    Coarsening(Analysis),
+    Membrane(MembraneAnalysis),
+}
+
+/// `sphch analyze DIR`: the membrane of a ternary run, the coarsening of a binary one.
+pub fn analyze_run(dir: &Path) -> Result<Outcome> {
+    if RunDir::open(dir)?.config().model.is_ternary() {
+        analyze_membrane(dir).map(Outcome::Membrane)
+    } else {
+        analyze(dir).map(Outcome::Coarsening)
+    }
 }
 
 /// Load a run's scene and snapshots and measure each one (sorted by t).

@@ -7,4 +7,5 @@ pub mod bench;
 pub mod check;
 pub mod compare;
 pub mod figures;
+pub mod membrane;
 pub mod phase_diagram;
