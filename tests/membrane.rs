@@ -156,6 +156,40 @@ fn analyze_and_figures_on_a_small_nips_run() {
         .map(|p| f(&p[2]))
         .collect();
     assert!(at_last[..skin].iter().all(|&p| p <= 0.1), "{at_last:?}");
+
+    // figures: a series per component and the film's composition path.
+    let r = sphch().arg("figures").arg(&dir).output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let mut pngs = Vec::new();
+    for name in [
+        "series_phi_p.png",
+        "series_phi_s.png",
+        "series_phi_n.png",
+        "film_path.png",
+    ] {
+        let bytes = std::fs::read(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(&bytes[1..4], b"PNG", "{name}");
+        pngs.push(bytes);
+    }
+    assert!(
+        pngs[0] != pngs[1] && pngs[1] != pngs[2],
+        "three different fields"
+    );
+    let (header, path) = table(&dir.join("film_path.csv"));
+    assert_eq!(header.join(","), "t,phi_p,phi_s,phi_n");
+    assert_eq!(path.len(), 5);
+    for r in &path {
+        let sum: f64 = r[1..].iter().map(|v| f(v)).sum();
+        assert!((sum - 1.0).abs() < 1e-12, "{r:?}");
+    }
+    // At t = 0 the film's mean is band 0's composition (the noise averages to < 1e-4); over the
+    // whole box it would be the box's mean.
+    let start: Vec<f64> = path[0][1..].iter().map(|v| f(v)).collect();
+    for (got, want) in start.iter().zip([0.2, 0.799, 0.001]) {
+        assert!((got - want).abs() < 1e-4, "{start:?}");
+    }
+    // Non-solvent enters the film.
+    assert!(f(&path[4][3]) > 0.05, "{:?}", path[4]);
 }
 
 /// Write `scene` with `sets` as a run directory's config.toml (the refusals come before any

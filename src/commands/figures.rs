@@ -1,7 +1,8 @@
 //! `sphch figures DIR`: the pictures users look at, made from what a run or a study wrote.
 //! A run directory gives the concentration time series (the paper's Fig. 1 / Fig. 3) and the
 //! interface length against t on log–log axes (Fig. 2); a study directory gives error against
-//! wall time and, for the fixed-step methods, error against Δt.
+//! wall time and, for the fixed-step methods, error against Δt. A ternary run gives a series per
+//! component and the film's composition path on the ternary diagram ([`ternary_run_figures`]).
 
 use crate::bad_input;
 use crate::error::{Error, Result};
@@ -30,6 +31,9 @@ pub fn figures(dir: &Path) -> Result<Vec<PathBuf>> {
 
 fn run_figures(dir: &Path) -> Result<Vec<PathBuf>> {
     let run = RunDir::open(dir)?;
+    if run.config().model.is_ternary() {
+        return ternary_run_figures(dir, &run);
+    }
     let lattice = run.lattice_2d("figures")?;
     let (nx, ny) = (lattice.nx, lattice.ny);
     // Read everything before writing anything.
@@ -95,6 +99,114 @@ fn run_figures(dir: &Path) -> Result<Vec<PathBuf>> {
         out.push(path);
     }
     Ok(out)
+}
+
+/// The point arrays of a ternary run's components, their file-name stems and titles.
+const COMPONENTS: [(&str, &str); 3] = [
+    ("phi_p", "φ_P, polymer"),
+    ("phi_s", "φ_S, solvent"),
+    ("phi_n", "φ_N, non-solvent"),
+];
+
+/// A ternary run: `series_phi_p.png`, `series_phi_s.png`, `series_phi_n.png` (each component's
+/// field at every snapshot, laid out as the binary series), and the film's composition path:
+/// `film_path.csv` (`t,phi_p,phi_s,phi_n`, the mean over the initial film's rows at each
+/// snapshot) drawn over the model's binodal and spinodal in `film_path.png`.
+fn ternary_run_figures(dir: &Path, run: &RunDir) -> Result<Vec<PathBuf>> {
+    let lattice = run.lattice_2d("figures")?;
+    let (nx, ny) = (lattice.nx, lattice.ny);
+    let cfg = run.config();
+    let entries = run.entries()?;
+    if entries.is_empty() {
+        return Err(bad_input!(
+            "{}: lists no snapshots",
+            run.pvd_path().display()
+        ));
+    }
+    // Read everything before writing anything.
+    let mut snapshots = Vec::with_capacity(entries.len());
+    for k in 0..entries.len() {
+        let s = run.snapshot(k)?;
+        for (name, _) in COMPONENTS {
+            s.field(name)?;
+        }
+        snapshots.push(s);
+    }
+    snapshots.sort_by(|a, b| a.t.total_cmp(&b.t));
+    let (rows, region) = film_rows(cfg, ny);
+    let mut path = Vec::with_capacity(snapshots.len());
+    let mut csv = String::from("t,phi_p,phi_s,phi_n\n");
+    for s in &snapshots {
+        let mean = |name: &str| -> Result<f64> {
+            let f = &s.field(name)?[..rows * nx];
+            Ok(f.iter().sum::<f64>() / f.len() as f64)
+        };
+        let (p, sv, n) = (mean("phi_p")?, mean("phi_s")?, mean("phi_n")?);
+        csv.push_str(&format!("{:?},{p:?},{sv:?},{n:?}\n", s.t));
+        path.push([p, n]);
+    }
+    let marks = crate::commands::phase_diagram::initial_compositions(cfg)?;
+    let pd = crate::model::ternary_phase_diagram::TernaryPhaseDiagram::of(
+        &crate::commands::phase_diagram::ternary_model(cfg, "the composition path")?.free_energy,
+    );
+
+    let px = (600 / nx.max(ny)).clamp(1, 4) as u32;
+    let mut out = Vec::new();
+    for (name, title) in COMPONENTS {
+        let panels = snapshots
+            .iter()
+            .map(|s| Ok((format!("t = {}", s.t), s.field(name)?)))
+            .collect::<Result<Vec<(String, &[f64])>>>()?;
+        let file = dir.join(format!("series_{name}.png"));
+        field_series_png(
+            &file,
+            &format!("{}: {title} (dark = 1)", run.name()),
+            &panels,
+            nx,
+            ny,
+            px,
+            panels.len().clamp(1, 6),
+        )
+        .map_err(Error::Output)?;
+        out.push(file);
+    }
+    let csv_path = dir.join("film_path.csv");
+    write_atomic(&csv_path, csv.as_bytes())?;
+    out.push(csv_path);
+    let png = dir.join("film_path.png");
+    let legend = format!(
+        "mean composition of {region}, t = 0 .. {}",
+        snapshots[snapshots.len() - 1].t
+    );
+    let (first, last) = (
+        format!("t = {}", snapshots[0].t),
+        format!("t = {}", snapshots[snapshots.len() - 1].t),
+    );
+    crate::commands::phase_diagram::diagram_png(
+        &png,
+        cfg,
+        &pd,
+        &marks,
+        &path,
+        [&legend, &first, &last],
+    )?;
+    out.push(png);
+    Ok(out)
+}
+
+/// The rows of the initial film: those below band 0's `y_max` of a layered start (particles at
+/// y = (j + ½)·spacing), else every row; and how to name them.
+fn film_rows(cfg: &crate::config::SceneConfig, ny: usize) -> (usize, String) {
+    if let crate::config::InitialConfig::TernaryLayers(l) = &cfg.initial {
+        if let Some(top) = l.layers[0].y_max {
+            let rows = (0..ny)
+                .filter(|&j| (j as f64 + 0.5) * cfg.domain.spacing < top)
+                .count()
+                .max(1);
+            return (rows, format!("the film (y < {top})"));
+        }
+    }
+    (ny, "the box".to_string())
 }
 
 /// Across a free surface: the row-averaged profile c̄(y) at every snapshot (profile.png), and

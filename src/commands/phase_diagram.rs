@@ -190,22 +190,37 @@ pub fn phase_diagram(cfg: &SceneConfig, out: &Path) -> Result<Vec<PathBuf>> {
     let marks = initial_compositions(cfg)?;
     let pd = TernaryPhaseDiagram::of(&model.free_energy);
     let (binodal, spinodal) = (binodal_csv(&pd), spinodal_csv(&pd));
+    std::fs::create_dir_all(out).map_err(|e| crate::error::Error::io(out, e))?;
+    let paths: Vec<PathBuf> = FILES.iter().map(|f| out.join(f)).collect();
+    write_atomic(&paths[0], binodal.as_bytes())?;
+    write_atomic(&paths[1], spinodal.as_bytes())?;
+    diagram_png(&paths[2], cfg, &pd, &marks, &[], ["", "", ""])?;
+    Ok(paths)
+}
+
+/// The triangle of `cfg`'s model (`pd`) with the scene's initial compositions `marks` and a
+/// composition path (`path_labels`: its legend entry, first and last point), to `png`.
+pub(crate) fn diagram_png(
+    png: &Path,
+    cfg: &SceneConfig,
+    pd: &TernaryPhaseDiagram,
+    marks: &[(String, [f64; 2])],
+    path: &[[f64; 2]],
+    path_labels: [&str; 3],
+) -> Result<()> {
+    let model = ternary_model(cfg, "the ternary diagram")?;
     let fe = &model.free_energy;
     let title = format!(
         "{}: N = {}, {}, {}; χ_PS = {}, χ_PN = {}, χ_SN = {}",
         cfg.name, fe.n_p, fe.n_s, fe.n_n, fe.chi_ps, fe.chi_pn, fe.chi_sn
     );
-    std::fs::create_dir_all(out).map_err(|e| crate::error::Error::io(out, e))?;
-    let paths: Vec<PathBuf> = FILES.iter().map(|f| out.join(f)).collect();
-    write_atomic(&paths[0], binodal.as_bytes())?;
-    write_atomic(&paths[1], spinodal.as_bytes())?;
     crate::plot::ternary_png(
-        &paths[2],
+        png,
         &crate::plot::TernaryFigure {
             title: &title,
-            binodal: &binodal_curves(&pd),
+            binodal: &binodal_curves(pd),
             spinodal: &pd.spinodal,
-            tie_lines: &some_tie_lines(&pd, 14),
+            tie_lines: &some_tie_lines(pd, 14),
             three_phase: &pd
                 .families
                 .iter()
@@ -225,8 +240,9 @@ pub fn phase_diagram(cfg: &SceneConfig, out: &Path) -> Result<Vec<PathBuf>> {
                 .iter()
                 .map(|(label, phi)| (*phi, label.clone()))
                 .collect::<Vec<_>>(),
+            path,
+            path_labels,
         },
     )
-    .map_err(crate::error::Error::Output)?;
-    Ok(paths)
+    .map_err(crate::error::Error::Output)
 }

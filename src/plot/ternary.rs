@@ -20,6 +20,11 @@ pub(crate) struct TernaryFigure<'a> {
     pub critical: &'a [[f64; 2]],
     /// Marked compositions and their labels.
     pub marks: &'a [([f64; 2], String)],
+    /// A composition path over time (e.g. a film's mean composition), drawn as a line with a dot
+    /// per point and its first and last points labelled; empty = none.
+    pub path: &'a [[f64; 2]],
+    /// The path's legend entry and the labels of its first and last points.
+    pub path_labels: [&'a str; 3],
 }
 
 const SIZE: (u32, u32) = (900, 860);
@@ -32,6 +37,7 @@ const BINODAL: RGBColor = RGBColor(31, 119, 180);
 const SPINODAL: RGBColor = RGBColor(214, 39, 40);
 const TIE: RGBColor = RGBColor(120, 120, 120);
 const MARK: RGBColor = RGBColor(44, 160, 44);
+const PATH: RGBColor = RGBColor(255, 127, 14);
 
 /// Pixel of a composition (φ_P, φ_N).
 pub(crate) fn pixel(phi: [f64; 2]) -> (i32, i32) {
@@ -223,6 +229,33 @@ pub(crate) fn ternary_png(path: &Path, fig: &TernaryFigure) -> Result<(), String
             )?;
         }
 
+        let path: Vec<(i32, i32)> = fig
+            .path
+            .iter()
+            .filter(|q| finite(q))
+            .map(|q| pixel(*q))
+            .collect();
+        if !path.is_empty() {
+            line(root, path.clone(), PATH.stroke_width(2))?;
+            for &q in &path {
+                root.draw(&Circle::new(q, 3, PATH.filled()))
+                    .map_err(|e| e.to_string())?;
+            }
+            for (q, label) in [
+                (path[0], fig.path_labels[1]),
+                (path[path.len() - 1], fig.path_labels[2]),
+            ] {
+                text(
+                    root,
+                    label,
+                    (q.0 - 10, q.1 + 4),
+                    16,
+                    Pos::new(HPos::Right, VPos::Top),
+                    PATH,
+                )?;
+            }
+        }
+
         // Legend, top left.
         let (lx, mut ly) = (40, 70);
         let entry = |root: &Root<'_>, y: i32, label: &str| {
@@ -271,6 +304,13 @@ pub(crate) fn ternary_png(path: &Path, fig: &TernaryFigure) -> Result<(), String
             )?;
             entry(root, ly, "initial composition")?;
         }
+        if !path.is_empty() {
+            ly += 24;
+            line(root, vec![(lx, ly), (lx + 30, ly)], PATH.stroke_width(2))?;
+            root.draw(&Circle::new((lx + 15, ly), 3, PATH.filled()))
+                .map_err(|e| e.to_string())?;
+            entry(root, ly, fig.path_labels[0])?;
+        }
         Ok(())
     })
 }
@@ -297,6 +337,8 @@ mod tests {
                 three_phase: &[],
                 critical: &[[0.6, 0.2]],
                 marks: &marks,
+                path: &[[0.7, 0.05], [0.7, 0.15], [0.75, 0.2]],
+                path_labels: ["path", "start", "end"],
             },
         )
         .unwrap();
@@ -311,6 +353,8 @@ mod tests {
         assert_eq!(at(pixel([0.4, 0.1])), MARK);
         assert_eq!(at(pixel([0.6, 0.2])), RGBColor(0, 0, 0));
         assert_eq!(at(pixel([0.05, 0.3])), TIE);
+        assert_eq!(at(pixel([0.7, 0.1])), PATH, "the path's first segment");
+        assert_eq!(at(pixel([0.75, 0.2])), PATH, "its last point");
         // The vertices: S at the bottom left, N bottom right, P on top.
         assert!(pixel([0.0, 0.0]).0 < pixel([0.0, 1.0]).0);
         assert!(pixel([1.0, 0.0]).1 < pixel([0.0, 0.0]).1);
