@@ -8,7 +8,7 @@
 //!   phase). `sphch analyze` sets `rich_above` to the midpoint in φ_P of a tie-line.
 //! * The film reaches up to the highest row whose mean φ_P over x is at least `surface_level`
 //!   (midway between the film's and the bath's initial φ_P: where the polymer profile has
-//!   fallen halfway to the bath; a polymer droplet in the bath does not lift it). Its **top
+//!   fallen halfway to the bath; a droplet in the bath lifts it only if it fills a row that much). Its **top
 //!   surface** is the highest row at or below that one which holds a polymer-rich site: the
 //!   rows above it are the diffuse film–bath interface, lean by the threshold without being
 //!   pores. A film with no polymer-rich site yet (before it separates) has its top surface at
