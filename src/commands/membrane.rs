@@ -222,3 +222,55 @@ pub fn summary(a: &MembraneAnalysis) -> String {
     }
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::analysis::membrane::Pores;
+
+    #[test]
+    fn undefined_measures_are_empty_fields() {
+        let grid = Grid {
+            nx: 4,
+            ny: 8,
+            spacing: 0.5,
+            periodic_x: true,
+        };
+        let none = Membrane {
+            top_row: None,
+            skin_rows: 0,
+            skin_top_row: None,
+            porosity: Vec::new(),
+            sublayer_porosity: f64::NAN,
+            pores: Pores {
+                count: 0,
+                mean_area: f64::NAN,
+                diameter: f64::NAN,
+            },
+            percolates: false,
+        };
+        let film = Membrane {
+            top_row: Some(2),
+            skin_rows: 1,
+            skin_top_row: Some(2),
+            porosity: vec![0.0, 0.25, 0.5],
+            sublayer_porosity: 0.375,
+            pores: Pores {
+                count: 1,
+                mean_area: 0.75,
+                diameter: 1.0,
+            },
+            percolates: true,
+        };
+        let rows = [(0.0, film), (5.0, none)];
+        let csv = membrane_csv(&rows, &grid, 0.3);
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines[0], MEMBRANE_COLUMNS);
+        assert_eq!(lines[1], "0.0,1.25,1.5,0.5,0.375,1,0.75,1.0,1,0.3");
+        assert_eq!(lines[2], "5.0,,0.0,0.0,,,,,0,0.3");
+        assert_eq!(
+            porosity_csv(&rows, &grid),
+            "t,depth,porosity\n0.0,0.0,0.0\n0.0,0.5,0.25\n0.0,1.0,0.5\n"
+        );
+    }
+}
