@@ -471,6 +471,12 @@ mod tests {
             ..g
         };
         assert!(!measure(&phi, &walled, &LEVELS).percolates, "cut at x = 0");
+        // Its mirror image wraps the other way, 5 → 6 → 7 → 0 → 1.
+        let mirror: Vec<f64> = (0..nx * ny)
+            .map(|i| phi[(nx - 1 - i % nx) + nx * (i / nx)])
+            .collect();
+        assert!(measure(&mirror, &g, &LEVELS).percolates);
+        assert!(!measure(&mirror, &walled, &LEVELS).percolates);
         // Close the channel at row 7.
         let row7 = (0..nx).find(|&x| phi[x + nx * 7] == LEAN).unwrap();
         set(&mut phi, nx, row7, 7, RICH);
