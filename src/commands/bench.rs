@@ -2,10 +2,10 @@
 
 use crate::config::{self, SceneConfig};
 use crate::error::Result;
-use crate::integrate::{explicit::Explicit, TimeStepper};
+use crate::integrate::{explicit::Explicit, ternary::TernaryConvexSplitting, TimeStepper};
 use crate::linsolve::{fourier_banded::FourierBanded, sparse::Direct, LinearSolver};
 use crate::run::stepper;
-use crate::scene::Scene;
+use crate::scene::{Scene, TernaryScene};
 use std::fmt::Write;
 use std::time::Instant;
 
@@ -137,6 +137,7 @@ pub fn run(quick: bool) -> Result<String> {
     }
     membrane(&mut r, budget, quick)?;
     beyond_the_paper(&mut r, quick)?;
+    ternary(&mut r, quick)?;
     Ok(r)
 }
 
@@ -217,6 +218,38 @@ fn beyond_the_paper(r: &mut String, quick: bool) -> Result<()> {
             "| {label} | {t_end} | {picked} | {t_default:.1} | {n_default} | {other} |"
         );
     }
+    Ok(())
+}
+
+/// The ternary scene (`configs/ternary-periodic.toml`) to its t_end with the two-field convex
+/// splitting: time, steps and the iterations per step.
+fn ternary(r: &mut String, quick: bool) -> Result<()> {
+    let end = if quick {
+        "time.t_end=200"
+    } else {
+        "time.t_end=2000"
+    };
+    let sets = [end.to_string(), "output.vtk_times=[]".to_string()];
+    let cfg = config::parse(config::TERNARY_SCENE, "ternary-periodic", &sets)?;
+    let t_end = cfg.time.t_end;
+    let s = TernaryScene::build(cfg)?;
+    let mut phi = s.initial_field()?;
+    let t0 = Instant::now();
+    let mut st = TernaryConvexSplitting::for_scene(&s)?;
+    let (mut newton, mut krylov) = (0, 0);
+    while st.time() < t_end {
+        let rep = st.step(&mut phi, t_end)?;
+        newton += rep.newton_iterations;
+        krylov += rep.solver_iterations;
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    let steps = st.steps() as f64;
+    let _ = writeln!(
+        r,
+        "\n## Ternary (100×100 periodic, two-field convex splitting, no output)\n\n| t_end | time (s) | steps | Newton per step | GMRES per Newton |\n|---|---|---|---|---|\n| {t_end} | {secs:.1} | {steps} | {:.1} | {:.1} |",
+        newton as f64 / steps,
+        krylov as f64 / newton.max(1) as f64
+    );
     Ok(())
 }
 

@@ -40,6 +40,8 @@ use toml::{Table, Value};
 pub const VALIDATION_SCENE: &str = include_str!("../../configs/validation.toml");
 /// The paper's membrane scene (§3.2), embedded for the benchmarks.
 pub const MEMBRANE_SCENE: &str = include_str!("../../configs/membrane.toml");
+/// `configs/ternary-periodic.toml`, for the benchmark.
+pub const TERNARY_SCENE: &str = include_str!("../../configs/ternary-periodic.toml");
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct SceneConfig {
@@ -607,8 +609,6 @@ mod tests {
             load(Some(&f), &[]).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
         }
     }
-
-    const TERNARY_SCENE: &str = include_str!("../../configs/ternary-periodic.toml");
 
     /// The [model] and [initial] sections of a recorded binary run (results/membrane/config.toml)
     /// come out of the resolved scene byte for byte: the ternary variants leave the binary
