@@ -292,17 +292,21 @@ fn order_one_is_positive_conservative_and_energy_stable_at_any_step() {
     }
 }
 
-/// Flat stripes at the ends of the tie-line through (0.2, 0.4) (periodic, half the box each,
-/// so the mean lies on that tie-line): the adaptive default (order 2) keeps each stripe's bulk
-/// within 5e-3 of its end, and F does not rise between rows.
+/// Flat stripes 0.03 off the ends of the tie-line through (0.2, 0.4) (periodic, half the box
+/// each, the mean on that tie-line): with the adaptive default (order 2) they relax to coexisting
+/// bulk phases on the code's tie-line within 5e-3, and F does not rise between rows.
 #[test]
 fn flat_stripes_relax_to_the_tie_line() {
     let fe = config(&[]).model.ternary().unwrap().free_energy.clone();
     let tie = tie_line_through(&fe, [0.2, 0.4]).expect("two phases");
     let (a, b) = (tie.alpha, tie.beta);
+    // Each stripe 0.03 off its end in φ_N, the mean unchanged: the stripes must move to coexist.
     let layers = format!(
         "initial.layers=[{{ y_max = 32.0, phi = [{:?}, {:?}] }}, {{ phi = [{:?}, {:?}] }}]",
-        a.p, a.n, b.p, b.n
+        a.p,
+        a.n + 0.03,
+        b.p,
+        b.n - 0.03
     );
     let s = scene(&[
         "domain.particles=[8,64]",
@@ -371,17 +375,19 @@ fn flat_stripes_relax_to_the_tie_line() {
 }
 
 /// The FFT's coupled solve of the two-field preconditioner, `(I − L A + L² B) x = r` with full
-/// 2×2 matrices A, B: the product through the CSR operator gives r back to 1e-11 (odd nx too),
+/// 2×2 matrices A, B: the product through the CSR operator gives r back to 1e-11 (odd nx, and 3D),
 /// and a singular mode is refused rather than inverted.
 #[test]
 fn fft_coupled_solve_inverts_the_two_field_operator() {
     use sphch::linsolve::{fft::FftSolver, LinearSolver};
-    for (nx, ny) in [(40, 30), (33, 27)] {
-        let s = scene(&[&format!("domain.particles=[{nx},{ny}]")]);
+    for counts in [&[40, 30][..], &[33, 27], &[12, 10, 8]] {
+        let particles = format!("domain.particles={counts:?}");
+        let boundary = format!("domain.boundary={:?}", vec!["periodic"; counts.len()]);
+        let s = scene(&[&particles, &boundary]);
         let n = s.len();
         let r: Vec<f64> = (0..2 * n).map(|i| hash01(i) - 0.5).collect();
         let (a, b) = ([[0.7, -0.4], [0.9, 2.0]], [[0.3, 0.1], [-0.2, 0.8]]);
-        let mut fft = FftSolver::new(&s.laplacian, &s.stencil, [nx, ny], 1.0);
+        let mut fft = FftSolver::lattice(&s.laplacian, &s.stencil, counts, 1.0);
         assert!(fft.prepare_coupled(a, b));
         let mut x = vec![0.0; 2 * n];
         fft.solve_coupled(&r, &mut x).unwrap();
@@ -404,7 +410,7 @@ fn fft_coupled_solve_inverts_the_two_field_operator() {
                 worst = worst.max((y - r[row * n + i]).abs());
             }
         }
-        assert!(worst < 1e-11, "{nx}×{ny}: residual {worst:e}");
+        assert!(worst < 1e-11, "{counts:?}: residual {worst:e}");
     }
     // 1 − λ α = 0 at the lattice mode (1, 0): that mode is singular, and the solver says no
     // (and then refuses to solve) rather than dividing by round-off.
@@ -414,4 +420,51 @@ fn fft_coupled_solve_inverts_the_two_field_operator() {
     assert!(!fft.prepare_coupled([[1.0 / l1, 0.0], [0.0, 1.0]], [[0.0; 2]; 2]));
     assert!(fft.solve_coupled(&[0.0; 512], &mut [0.0; 512]).is_err());
     assert!(fft.prepare_coupled([[0.5 / l1, 0.0], [0.0, 1.0]], [[0.0; 2]; 2]));
+}
+
+/// A constant mobility matrix with a strong off-diagonal, M = [[1, −2], [−2, 5]] (positive
+/// semi-definite: eigenvalues 0.17 and 5.83), where (M H)_PP < 0: one solve per field with the
+/// sparse direct solver (periodic) and with the Fourier-banded one (a free surface in y), adaptive
+/// order 2 through separation: each species' mass to 1e-12, every fraction positive after every
+/// step, F not rising between rows.
+#[test]
+fn matrix_mobility_on_the_per_field_solvers() {
+    for extra in [
+        &["solver.kind=direct"][..],
+        &["domain.boundary=[\"periodic\", \"free_surface\"]"][..],
+    ] {
+        let mut sets = vec!["domain.particles=[16,16]".to_string()];
+        sets.extend(extra.iter().map(|s| s.to_string()));
+        let s = with_mobility(&sets, TernaryMobility::Matrix([[1.0, -2.0], [-2.0, 5.0]]));
+        let mut phi = s.initial_field().unwrap();
+        let m0 = masses(&s, &phi);
+        let mut scratch = vec![0.0; phi.len()];
+        let mut e = ternary_energy(&s, &phi, &mut scratch);
+        let mut st = TernaryConvexSplitting::for_scene(&s).unwrap();
+        for t in (1..=7).map(|k| 100.0 * k as f64) {
+            while st.time() < t {
+                st.step(&mut phi, t).unwrap();
+                assert!(inside(&phi), "{extra:?}: left the simplex");
+            }
+            let m = masses(&s, &phi);
+            for a in 0..2 {
+                assert!(
+                    ((m[a] - m0[a]) / m0[a]).abs() < 1e-12,
+                    "{extra:?}: mass {a}"
+                );
+            }
+            let en = ternary_energy(&s, &phi, &mut scratch);
+            assert!(
+                en <= e + 1e-12 * e.abs(),
+                "{extra:?}, t = {t}: F rose from {e} to {en}"
+            );
+            e = en;
+        }
+        let n = s.len();
+        let (lo, hi) = (0..n).fold((1.0f64, 0.0f64), |(l, h), i| (l.min(phi[i]), h.max(phi[i])));
+        assert!(
+            hi - lo > 0.3,
+            "{extra:?}: φ_P in [{lo}, {hi}], not separated"
+        );
+    }
 }

@@ -24,6 +24,8 @@ pub struct Controller {
     /// The step the controller wants next (before landing on an output time).
     dt_next: f64,
     last_reason: String,
+    /// Fields in the vectors it judges, one after the other.
+    fields: usize,
 }
 
 /// What the controller carries from one step to the next (its limits come from the scene).
@@ -49,6 +51,15 @@ impl Controller {
             dt_max,
             dt_next: dt_initial.clamp(dt_min, dt_max),
             last_reason: String::new(),
+            fields: 1,
+        }
+    }
+
+    /// For vectors of `fields` fields one after the other (the ternary model's two).
+    pub fn with_fields(self, fields: usize) -> Self {
+        Controller {
+            fields: fields.max(1),
+            ..self
         }
     }
 
@@ -106,11 +117,16 @@ impl Controller {
         dt: f64,
     ) -> bool {
         let n = c2.len() as f64;
-        let mean = c2.iter().sum::<f64>() / n;
+        // The pattern of each field about its own mean (two fields: φ_P and φ_N one after the
+        // other, whose means differ by far more than their patterns).
+        let block = c2.len() / self.fields;
         let (mut e2, mut p2) = (0.0, 0.0);
-        for (a, b) in c1.iter().zip(c2) {
-            e2 += (a - b) * (a - b);
-            p2 += (b - mean) * (b - mean);
+        for (f1, f2) in c1.chunks(block).zip(c2.chunks(block)) {
+            let mean = f2.iter().sum::<f64>() / f2.len() as f64;
+            for (a, b) in f1.iter().zip(f2) {
+                e2 += (a - b) * (a - b);
+                p2 += (b - mean) * (b - mean);
+            }
         }
         // A (nearly) uniform field has no pattern to be relative to: below an RMS of
         // PATTERN_FLOOR the error is measured in units of the floor.
@@ -166,7 +182,8 @@ pub(crate) struct StepClock {
 }
 
 impl StepClock {
-    pub fn new(t: &StepControl) -> StepClock {
+    /// The clock of a stepper of `fields` fields.
+    pub fn new(t: &StepControl, fields: usize) -> StepClock {
         StepClock {
             t: 0.0,
             steps: 0,
@@ -180,6 +197,7 @@ impl StepClock {
                     t.dt_max,
                     t.dt_initial.or(t.dt).unwrap_or(1e-3),
                 )
+                .with_fields(fields)
             }),
             order: t.order,
         }

@@ -195,7 +195,7 @@ impl<'a> ConvexSplitting<'a> {
             dd: l * l / 16.0,
             total_volume: scene.volume.iter().sum(),
             has_pinv,
-            clock: StepClock::new(t),
+            clock: StepClock::new(t, 1),
             prev_c: z(),
             d: z(),
             full: (z(), z()),

@@ -66,7 +66,7 @@ impl<'a> TernaryConvexSplitting<'a> {
                 m_ref,
                 total_volume: scene.volume.iter().sum(),
             },
-            clock: StepClock::new(t),
+            clock: StepClock::new(t, 2),
             prev: z(),
             full: z(),
             half: z(),

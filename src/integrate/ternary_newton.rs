@@ -342,7 +342,7 @@ impl<'a> TernaryNewton<'a> {
         }
         // The preconditioner's constants: the V-means of M H (H of f_vex at φⁿ) and of M. The
         // coupled system where the solver has one (the FFT), else one solve per field.
-        let (mut mh, mut mbar) = ([[0.0; 2]; 2], [[0.0; 2]; 2]);
+        let (mut mh, mut mbar, mut diag) = ([[0.0; 2]; 2], [[0.0; 2]; 2], [0.0; 2]);
         for i in 0..n {
             let hv = fe.vex_hessian_at(&Composition::from_pn([phi[i], phi[n + i]]));
             let m = [
@@ -354,11 +354,14 @@ impl<'a> TernaryNewton<'a> {
                     mh[a][b] += v[i] * (m[a][0] * hv[0][b] + m[a][1] * hv[1][b]);
                     mbar[a][b] += v[i] * m[a][b];
                 }
+                diag[a] += v[i] * m[a][a] * hv[a][a];
             }
         }
         let total = p.total_volume;
         let ladder = |x: f64| 2f64.powf((x.log2() * LADDER).round() / LADDER);
-        let md = [ladder(mh[0][0] / total), ladder(mh[1][1] / total)];
+        // Per field M_aa H_aa, never negative (M_aa ≥ 0, H_aa > 0), where (M H)_aa can be: a
+        // constant M = [[1, −2], [−2, 5]] at (0.2, 0.4) has (M H)_PP = −2.25.
+        let md = diag.map(|x| ladder(x / total));
         let mm = [ladder(mbar[0][0] / total), ladder(mbar[1][1] / total)];
         let a = mh.map(|row| row.map(|x| tau * x / total));
         let b = [0, 1].map(|r| [0, 1].map(|c| tau * mbar[r][c] / total * kappa[c]));
@@ -435,6 +438,8 @@ impl<'a> TernaryNewton<'a> {
                     sr[i] = if keep { y[i] } else { 0.0 };
                     sr[n + i] = if keep { y[n + i] } else { 0.0 };
                 }
+                // From zero: an iterative solver starts from `out`, which holds an older vector.
+                out.iter_mut().for_each(|o| *o = 0.0);
                 if coupled {
                     solvers[0].solve_coupled(sr, out)?;
                 } else {
@@ -473,9 +478,11 @@ impl<'a> TernaryNewton<'a> {
             for i in 0..n {
                 let (xp, xn) = (self.x[i], self.x[n + i]);
                 let (dp, dn) = (self.delta[i], self.delta[n + i]);
-                for (x, d) in [(xp, dp), (xn, dn), (1.0 - xp - xn, -dp - dn)] {
+                // φ_S = 1 − φ_P − φ_N carries an absolute error of an ulp of 1, not of φ_S.
+                let xs = 1.0 - xp - xn;
+                for (x, d, ulps) in [(xp, dp, xp), (xn, dn, xn), (xs, -dp - dn, 1.0 - xs)] {
                     let sx = x * (1.0 - x);
-                    err = err.max((d.abs() - 4.0 * f64::EPSILON * x).max(0.0) / sx);
+                    err = err.max((d.abs() - 4.0 * f64::EPSILON * ulps).max(0.0) / sx);
                     big = big.max(d.abs() / sx);
                 }
             }
@@ -625,13 +632,11 @@ impl<'a> TernaryNewton<'a> {
         for i in 0..n {
             let c = Composition::from_pn([self.x[i], self.x[n + i]]);
             let y = c.log_ratios();
-            let j = c.jacobian_of_log_ratios();
-            let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
+            // (dφ/dy)⁻¹ δ in closed form (no determinant to cancel near an edge):
+            // Δy_a = δ_a/φ_a + (δ_P + δ_N)/φ_S.
             let (dp, dn) = (self.delta[i], self.delta[n + i]);
-            let mut dy = [
-                (j[1][1] * dp - j[0][1] * dn) / det,
-                (-j[1][0] * dp + j[0][0] * dn) / det,
-            ];
+            let ds = (dp + dn) / c.s;
+            let mut dy = [dp / c.p + ds, dn / c.n + ds];
             let largest = dy[0].abs().max(dy[1].abs());
             if largest > LOG_RATIO_STEP {
                 dy = dy.map(|d| d * LOG_RATIO_STEP / largest);

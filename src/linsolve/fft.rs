@@ -118,7 +118,7 @@ impl<'a> FftSolver<'a> {
             pinv_floor: 1e-12 * lambda.iter().fold(0.0f64, |m, l| m.max(l.abs())),
             lambda,
             coefficients: (0.0, 0.0),
-            coupled: vec![[0.0; 4]; half * ny],
+            coupled: vec![[0.0; 4]; len],
             coupled_coefficients: None,
             fwd_x,
             inv_x,
@@ -206,7 +206,7 @@ impl LinearSolver for FftSolver<'_> {
         if self.coupled_coefficients.is_none() {
             return Err("the FFT solver's coupled system is not prepared".into());
         }
-        let n = self.nx * self.ny;
+        let n = self.nx * self.ny * self.nz;
         let scale = 1.0 / n as f64;
         self.forward(&rhs[..n]);
         std::mem::swap(&mut self.tbuf, &mut self.tbuf2);
