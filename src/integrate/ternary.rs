@@ -147,8 +147,15 @@ impl TimeStepper for TernaryConvexSplitting<'_> {
         let adaptive = self.clock.adaptive();
         loop {
             let dt = self.clock.propose(t_stop, report.rejected)?;
+            // Adaptive: the half step becomes the next step's previous level, so it is checked too.
             let outcome = self.attempt(phi, dt).and_then(|cost| {
-                check_simplex(if adaptive { &self.double } else { &self.full }).map(|_| cost)
+                if adaptive {
+                    check_simplex(&self.half)?;
+                    check_simplex(&self.double)?;
+                } else {
+                    check_simplex(&self.full)?;
+                }
+                Ok(cost)
             });
             let Some((newton, krylov)) = self.clock.settle(outcome, dt)? else {
                 report.rejected += 1;

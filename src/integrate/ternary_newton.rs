@@ -709,6 +709,10 @@ impl<'a> TernaryNewton<'a> {
                 (dm[1][1] * e0 - dm[0][1] * e1) / det,
                 (-dm[1][0] * e0 + dm[0][0] * e1) / det,
             ];
+            if !(step[0].is_finite() && step[1].is_finite()) {
+                // A singular mass Jacobian: this point fails the line search's residual test.
+                break;
+            }
             lam[0] += step[0];
             lam[1] += step[1];
             if step[0].abs().max(step[1].abs()) <= 1e-15 * (1.0 + lam[0].abs().max(lam[1].abs())) {
