@@ -1,4 +1,5 @@
-//! Adaptive step control for the semi-implicit schemes.
+//! Adaptive step control for the implicit schemes, and the step loop (`StepClock`) that both
+//! convex-splitting steppers (binary and ternary) run around their own attempts.
 //!
 //! The error that matters is the error of the pattern, not of c itself: the initial noise is
 //! 5e-4, so an absolute test would step straight over the linear instability.
