@@ -53,6 +53,13 @@ impl Lattice {
         self.boundary.iter().all(|b| *b == Boundary::Periodic)
     }
 
+    /// Whether the scene builds its operator as layer stencils, without neighbour lists or a
+    /// matrix: a 3D lattice periodic along x and y (a periodic box or a film). 2D lattices keep
+    /// the assembled matrix, so their results stay bitwise what they were.
+    pub(crate) fn has_layer_stencils(&self) -> bool {
+        self.dim() == 3 && self.is_periodic(0) && self.is_periodic(1)
+    }
+
     /// Volume (area in 2D) of one particle.
     pub(crate) fn particle_volume(&self) -> f64 {
         self.spacing.powi(self.dim() as i32)

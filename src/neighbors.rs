@@ -24,10 +24,6 @@ impl NeighborList {
     pub fn neighbors(&self, i: usize) -> std::ops::Range<usize> {
         self.offsets[i]..self.offsets[i + 1]
     }
-
-    pub(crate) fn pairs(&self) -> usize {
-        self.index.len()
-    }
 }
 
 /// Find all pairs closer than `radius` (the particle itself excluded).

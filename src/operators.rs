@@ -6,6 +6,10 @@ use crate::kernel::Kernel;
 use crate::neighbors::NeighborList;
 use nalgebra_sparse::CsrMatrix;
 use rayon::prelude::*;
+use std::sync::OnceLock;
+
+mod layers;
+pub(crate) use layers::LayerStencils;
 
 /// Summation density (Eq. 8), `ρ_i = Σ_j m_j W_ij` with the self term; falls off near a free surface.
 pub fn summation_density(nl: &NeighborList, kernel: &dyn Kernel, mass: &[f64]) -> Vec<f64> {
@@ -161,104 +165,43 @@ impl Stencil {
     }
 }
 
-/// The unit-property Laplacian with a fast product. On a 2D lattice periodic along x the operator
-/// is translation invariant along x, so every row of particles (fixed y) shares one stencil and
-/// the product runs over it row by row (contiguous, vectorisable) instead of through the CSR
-/// indices; `apply_csr` is the general path it is tested against.
+/// The unit-property Laplacian with a fast product. On a lattice periodic along every axis but the
+/// last the operator is translation invariant along those axes, so every layer of particles
+/// (fixed last index) shares one stencil and the product runs over it row by row (contiguous,
+/// vectorisable) instead of through the CSR indices. 2D lattices keep their assembled matrix and
+/// read the stencils off it; 3D lattices build the stencils directly and assemble the matrix
+/// only if a solver or a variable mobility asks for it ([`Laplacian::matrix`]).
 pub struct Laplacian {
-    pub matrix: CsrMatrix<f64>,
-    lines: Option<LineStencils>,
-}
-
-/// The stencil of each row of particles of a lattice periodic along x.
-struct LineStencils {
-    nx: usize,
-    /// For row iy: (dx, jy, weight), the neighbour of particle ix being (ix + dx mod nx, jy).
-    rows: Vec<Vec<(usize, usize, f64)>>,
-}
-
-impl LineStencils {
-    /// The stencils read off the first particle of each row, if every other particle of the row
-    /// has the same one shifted.
-    fn from_matrix(m: &CsrMatrix<f64>, [nx, ny]: [usize; 2]) -> Option<LineStencils> {
-        if m.nrows() != nx * ny {
-            return None;
-        }
-        let rows: Vec<Vec<(usize, usize, f64)>> = (0..ny)
-            .map(|iy| {
-                let r = m.row(iy * nx);
-                r.col_indices()
-                    .iter()
-                    .zip(r.values())
-                    .map(|(&j, &v)| (j % nx, j / nx, v))
-                    .collect()
-            })
-            .collect();
-        // Positions differ in round-off, so the weights agree to round-off, not bitwise.
-        let tol = 1e-12 * m.values().iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        let invariant = (0..nx * ny).into_par_iter().all(|i| {
-            let (ix, iy) = (i % nx, i / nx);
-            let r = m.row(i);
-            let mut entries: Vec<(usize, usize, f64)> = r
-                .col_indices()
-                .iter()
-                .zip(r.values())
-                .map(|(&j, &v)| ((j % nx + nx - ix) % nx, j / nx, v))
-                .collect();
-            let mut expected = rows[iy].clone();
-            entries.sort_by_key(|e| (e.1, e.0));
-            expected.sort_by_key(|e| (e.1, e.0));
-            entries.len() == expected.len()
-                && entries
-                    .iter()
-                    .zip(&expected)
-                    .all(|(a, b)| a.0 == b.0 && a.1 == b.1 && (a.2 - b.2).abs() <= tol)
-        });
-        invariant.then_some(LineStencils { nx, rows })
-    }
-
-    fn apply(&self, x: &[f64], y: &mut [f64]) {
-        let nx = self.nx;
-        y.par_chunks_mut(nx)
-            .enumerate()
-            .for_each(|(iy, row)| self.apply_row(x, iy, row));
-    }
-
-    /// The same rows, one after the other: bitwise the parallel result (each row is summed in
-    /// the same order), without the scheduler's cost on small lattices.
-    fn apply_serial(&self, x: &[f64], y: &mut [f64]) {
-        for (iy, row) in y.chunks_mut(self.nx).enumerate() {
-            self.apply_row(x, iy, row);
-        }
-    }
-
-    fn apply_row(&self, x: &[f64], iy: usize, row: &mut [f64]) {
-        let nx = self.nx;
-        row.iter_mut().for_each(|r| *r = 0.0);
-        for &(dx, jy, w) in &self.rows[iy] {
-            let src = &x[jy * nx..][..nx];
-            // Neighbour of column ix is column (ix + dx) mod nx: two contiguous pieces.
-            let (head, tail) = row.split_at_mut(nx - dx);
-            for (r, &v) in head.iter_mut().zip(&src[dx..]) {
-                *r += w * v;
-            }
-            for (r, &v) in tail.iter_mut().zip(&src[..dx]) {
-                *r += w * v;
-            }
-        }
-    }
+    rows: usize,
+    csr: OnceLock<CsrMatrix<f64>>,
+    layers: Option<LayerStencils>,
 }
 
 impl Laplacian {
     /// `periodic_x_counts`: the lattice's [nx, ny] when it is 2D and periodic along x, enabling
     /// the fast path (kept only if the matrix is verified translation invariant along x).
     pub fn new(matrix: CsrMatrix<f64>, periodic_x_counts: Option<[usize; 2]>) -> Self {
-        let lines = periodic_x_counts.and_then(|c| LineStencils::from_matrix(&matrix, c));
-        Laplacian { matrix, lines }
+        let layers = periodic_x_counts
+            .filter(|[nx, ny]| nx * ny == matrix.nrows())
+            .and_then(|[nx, _]| LayerStencils::from_matrix(&matrix, [nx, 1]));
+        Laplacian {
+            rows: matrix.nrows(),
+            csr: OnceLock::from(matrix),
+            layers,
+        }
+    }
+
+    /// The operator of a lattice from its layer stencils alone.
+    pub(crate) fn from_layers(layers: LayerStencils) -> Self {
+        Laplacian {
+            rows: layers.len(),
+            csr: OnceLock::new(),
+            layers: Some(layers),
+        }
     }
 
     pub fn len(&self) -> usize {
-        self.matrix.nrows()
+        self.rows
     }
 
     pub fn is_empty(&self) -> bool {
@@ -267,12 +210,42 @@ impl Laplacian {
 
     /// Whether the row-stencil fast path is in use.
     pub fn has_fast_path(&self) -> bool {
-        self.lines.is_some()
+        self.layers.is_some()
+    }
+
+    /// The operator as a sparse matrix; on a 3D lattice assembled from the stencils on the first
+    /// call (it takes about 16 bytes per neighbour pair: 4 GB at 128³).
+    pub fn matrix(&self) -> &CsrMatrix<f64> {
+        self.csr.get_or_init(|| {
+            self.layers
+                .as_ref()
+                .expect("a Laplacian holds a matrix or layer stencils")
+                .to_csr()
+        })
+    }
+
+    /// Stored entries (the diagonal included), without assembling a matrix.
+    pub fn nnz(&self) -> usize {
+        match (&self.layers, self.csr.get()) {
+            (_, Some(m)) => m.nnz(),
+            (Some(l), None) => l.nnz(),
+            (None, None) => 0,
+        }
+    }
+
+    /// Fewest and most neighbours of a particle, without assembling a matrix.
+    pub fn neighbour_range(&self) -> (usize, usize) {
+        if let Some(l) = &self.layers {
+            return l.neighbour_range();
+        }
+        let offsets = self.matrix().row_offsets();
+        let counts = offsets.windows(2).map(|w| w[1] - w[0] - 1);
+        (counts.clone().min().unwrap_or(0), counts.max().unwrap_or(0))
     }
 
     /// `y = L x`, by the fastest path available.
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
-        match &self.lines {
+        match &self.layers {
             Some(s) => s.apply(x, y),
             None => self.apply_csr(x, y),
         }
@@ -281,7 +254,7 @@ impl Laplacian {
     /// `y = L x` by the fastest serial path: for the vector loops of the Newton–Krylov solver,
     /// where on 10⁴ particles the parallel scheduler costs more than it gains. Bitwise `apply`.
     pub(crate) fn apply_serial(&self, x: &[f64], y: &mut [f64]) {
-        match &self.lines {
+        match &self.layers {
             Some(s) => s.apply_serial(x, y),
             None => self.apply_csr_serial(x, y),
         }
@@ -289,11 +262,8 @@ impl Laplacian {
 
     /// `y = L x` through the CSR matrix, rows in parallel.
     pub fn apply_csr(&self, x: &[f64], y: &mut [f64]) {
-        let (offsets, cols, vals) = (
-            self.matrix.row_offsets(),
-            self.matrix.col_indices(),
-            self.matrix.values(),
-        );
+        let m = self.matrix();
+        let (offsets, cols, vals) = (m.row_offsets(), m.col_indices(), m.values());
         const ROWS: usize = 512;
         y.par_chunks_mut(ROWS).enumerate().for_each(|(b, chunk)| {
             for (k, yi) in chunk.iter_mut().enumerate() {
@@ -309,11 +279,8 @@ impl Laplacian {
 
     /// The plain serial CSR loop: the baseline the benchmarks compare against.
     pub fn apply_csr_serial(&self, x: &[f64], y: &mut [f64]) {
-        let (offsets, cols, vals) = (
-            self.matrix.row_offsets(),
-            self.matrix.col_indices(),
-            self.matrix.values(),
-        );
+        let m = self.matrix();
+        let (offsets, cols, vals) = (m.row_offsets(), m.col_indices(), m.values());
         for (i, yi) in y.iter_mut().enumerate() {
             let mut s = 0.0;
             for p in offsets[i]..offsets[i + 1] {
@@ -347,7 +314,7 @@ pub struct MobilityLaplacian<'a> {
 impl<'a> MobilityLaplacian<'a> {
     /// Scratch for the pattern of `base` (the unit Laplacian); weights are zero until `refresh`.
     pub fn new(base: &'a Laplacian) -> Self {
-        let m = &base.matrix;
+        let m = base.matrix();
         let offsets = m.row_offsets();
         let mut row = Vec::with_capacity(m.nnz());
         for i in 0..m.nrows() {
@@ -470,13 +437,23 @@ impl<'a> MobilityLaplacian<'a> {
     }
 }
 
-/// Bytes a scene of `n` particles in `dim` dimensions needs: neighbour list, CSR operator and,
-/// when the implicit scheme's solver `factorises`, the squared operator (2^dim × the pattern of L)
-/// and a sparse factor (fill-in of a nested dissection, about 8× L²; more in 3D, so a lower bound
-/// there). The transform solvers need no factor.
-pub(crate) fn memory_estimate(n: f64, neighbours: f64, dim: usize, factorises: bool) -> f64 {
+/// Bytes a scene of `n` particles in `dim` dimensions needs: its vectors and positions; the
+/// neighbour lists unless the operator is built as layer stencils (`layered`); the CSR operator
+/// where it is `stored`; and, when the implicit scheme's solver `factorises`, the squared
+/// operator (2^dim × the pattern of L) and a sparse factor (fill-in of a nested dissection, about
+/// 8× L²; more in 3D, so a lower bound there). The transform solvers need no factor.
+pub(crate) fn memory_estimate(
+    n: f64,
+    neighbours: f64,
+    dim: usize,
+    layered: bool,
+    stored: bool,
+    factorises: bool,
+) -> f64 {
     let pairs = n * neighbours;
-    let base = pairs * (4.0 + 24.0) + (pairs + n) * 12.0 + n * 8.0 * 12.0;
+    let lists = if layered { 0.0 } else { pairs * (4.0 + 24.0) };
+    let matrix = if stored { (pairs + n) * 12.0 } else { 0.0 };
+    let base = lists + matrix + n * 8.0 * 12.0 + n * 24.0;
     if factorises {
         base + 9.0 * f64::from(1u32 << dim) * (pairs + n) * 12.0
     } else {
@@ -540,7 +517,7 @@ mod tests {
             let x = vec![0.37; lat.len()];
             let mut y = vec![1.0; lat.len()];
             lap.apply_csr(&x, &mut y);
-            let diag = lap.matrix.get_entry(0, 0).unwrap().into_value().abs();
+            let diag = lap.matrix().get_entry(0, 0).unwrap().into_value().abs();
             assert!(
                 y.iter().all(|v| v.abs() < 1e-14 * diag),
                 "support {support}"

@@ -19,7 +19,6 @@ pub struct Particles {
     pub lattice: Lattice,
     pub positions: Vec<[f64; 3]>,
     pub kernel: Box<dyn Kernel>,
-    pub neighbors: NeighborList,
     /// Particle volumes V_i = m_i/ρ_i.
     pub volume: Vec<f64>,
     /// Unit-property Laplacian (α_i + α_j = 2).
@@ -71,38 +70,62 @@ pub fn kernel(cfg: &SceneConfig) -> QuinticSpline {
 }
 
 impl Particles {
-    /// The lattice, neighbour lists, volumes (the Shepard pass only where a free surface exists)
-    /// and the Laplacian.
+    /// The lattice, volumes (the Shepard pass only where a free surface exists) and the
+    /// Laplacian. A 3D lattice periodic in x and y (a box or a film) gets its operator as layer
+    /// stencils straight from the kernel, with no neighbour lists and no matrix: at 128³ those
+    /// would take 11 GB. Every other lattice goes through the neighbour lists and the assembled
+    /// matrix (2D keeps that path so its results stay bitwise what they were).
     pub fn build(config: SceneConfig) -> Particles {
         let lattice = config.domain.lattice();
         let kernel = kernel(&config);
         let positions = lattice.positions();
-        let neighbors = neighbors::search(&lattice, &positions, kernel.support_radius());
-        let v0 = lattice.particle_volume();
-        let mut volume = vec![v0; lattice.len()];
-        if !lattice.fully_periodic() {
-            // Free surfaces: volumes from the Shepard density (Eqs. 9–10), uniform masses ρ0 V0.
-            let mass = vec![v0; lattice.len()];
-            let rho = operators::shepard_density(&neighbors, &kernel, &mass, &volume);
-            for (v, (m, r)) in volume.iter_mut().zip(mass.iter().zip(&rho)) {
-                *v = m / r;
-            }
-        }
-        let matrix = operators::assemble_laplacian(&neighbors, &kernel, &volume, None);
+        let layered = lattice
+            .has_layer_stencils()
+            .then(|| operators::LayerStencils::on_lattice(&lattice, &kernel))
+            .flatten();
+        let (laplacian, volume) = match layered {
+            Some((layers, volume)) => (Laplacian::from_layers(layers), volume),
+            None => Self::assembled(&lattice, &kernel, &positions),
+        };
         let stencil = Stencil::lattice(&kernel, lattice.spacing, lattice.dim());
-        let periodic_x = (lattice.dim() == 2 && lattice.is_periodic(0))
-            .then_some([lattice.counts[0], lattice.counts[1]]);
-        let laplacian = Laplacian::new(matrix, periodic_x);
         Particles {
             config,
             lattice,
             positions,
             kernel: Box::new(kernel),
-            neighbors,
             volume,
             laplacian,
             stencil,
         }
+    }
+
+    /// The neighbour-list path: volumes, then the matrix of Eq. 11 (with the row-stencil fast
+    /// path on a 2D lattice periodic in x).
+    fn assembled(
+        lattice: &Lattice,
+        kernel: &QuinticSpline,
+        positions: &[[f64; 3]],
+    ) -> (Laplacian, Vec<f64>) {
+        let neighbors = neighbors::search(lattice, positions, kernel.support_radius());
+        let v0 = lattice.particle_volume();
+        let mut volume = vec![v0; lattice.len()];
+        if !lattice.fully_periodic() {
+            // Free surfaces: volumes from the Shepard density (Eqs. 9–10), uniform masses ρ0 V0.
+            let mass = vec![v0; lattice.len()];
+            let rho = operators::shepard_density(&neighbors, kernel, &mass, &volume);
+            for (v, (m, r)) in volume.iter_mut().zip(mass.iter().zip(&rho)) {
+                *v = m / r;
+            }
+        }
+        let matrix = operators::assemble_laplacian(&neighbors, kernel, &volume, None);
+        let periodic_x = (lattice.dim() == 2 && lattice.is_periodic(0))
+            .then_some([lattice.counts[0], lattice.counts[1]]);
+        (Laplacian::new(matrix, periodic_x), volume)
+    }
+
+    /// The neighbour lists, searched again: the scene keeps only its operator.
+    pub fn neighbor_list(&self) -> NeighborList {
+        neighbors::search(&self.lattice, &self.positions, self.kernel.support_radius())
     }
 
     pub fn len(&self) -> usize {

@@ -291,7 +291,7 @@ fn gmres_matches_dense_elimination_and_needs_the_right_preconditioner() {
     let m: Vec<f64> = cm.iter().map(|c| m0 * c * (1.0 - c)).collect();
     let d: Vec<f64> = x.iter().map(|c| kbt / (c * (1.0 - c))).collect();
     // Dense L from the CSR entries, L_M by the pair rule, J = I/τ − L_M (D − κ' L).
-    let csr = &s.laplacian.matrix;
+    let csr = s.laplacian.matrix();
     let mut lden = vec![0.0; n * n];
     for (i, row) in csr.row_iter().enumerate() {
         for (&j, &v) in row.col_indices().iter().zip(row.values()) {

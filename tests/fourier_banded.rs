@@ -97,7 +97,7 @@ fn pseudo_inverse_solves_minus_l_y_with_v_mean_free_y() {
         assert!(vy.abs() < 1e-12 * scale, "{nx}×{ny}: Σ V y = {vy:e}");
         // The bordered system [−L V⁻¹·… ] : [−L, 1; Vᵀ, 0] [y; λ] = [r; 0], solved directly.
         let mut a = vec![vec![0.0; n + 1]; n + 1];
-        let m = &s.laplacian.matrix;
+        let m = s.laplacian.matrix();
         for i in 0..n {
             let row = m.row(i);
             for (&j, &v) in row.col_indices().iter().zip(row.values()) {

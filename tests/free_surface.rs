@@ -62,7 +62,7 @@ fn operator_at_an_edge_and_a_corner_matches_a_hand_computation() {
     // summation (Eq. 8) misses the part of the kernel outside the box (measured: 0.77 at an
     // edge, 0.59 at a corner, the first particles sitting half a spacing inside).
     assert!(s.volume.iter().all(|&v| (v - 1.0).abs() < 1e-12));
-    let rho = summation_density(&s.neighbors, &*s.kernel, &vec![1.0; s.len()]);
+    let rho = summation_density(&s.neighbor_list(), &*s.kernel, &vec![1.0; s.len()]);
     assert!(
         rho[corner] < 0.62
             && rho[edge] < 0.8

@@ -26,7 +26,7 @@ fn fft_fused_images_equal_the_operator_products() {
         let mean = x.iter().sum::<f64>() / n as f64;
         let x: Vec<f64> = x.iter().map(|v| v - mean).collect();
         let mut fft = FftSolver::new(&s.laplacian, &s.stencil, [nx, ny], 1.0);
-        let mut direct = Direct::new(&s.laplacian.matrix).unwrap();
+        let mut direct = Direct::new(s.laplacian.matrix()).unwrap();
         let (a, b) = (0.3, 0.7);
         fft.prepare(a, b).unwrap();
         direct.prepare(a, b).unwrap();
@@ -79,7 +79,7 @@ fn fft_solver_equals_the_sparse_direct_solve() {
             .map(|i| 0.4 + 0.1 * (((i * 7919) % 1013) as f64 / 1013.0 - 0.5))
             .collect();
         let mut fft = FftSolver::new(&s.laplacian, &s.stencil, [40, 30], 1.0);
-        let mut direct = Direct::new(&s.laplacian.matrix).unwrap();
+        let mut direct = Direct::new(s.laplacian.matrix()).unwrap();
         for (a, b) in [(0.1 * 10.5, 0.1 * 2.0), (100.0 * 10.5, 100.0 * 2.0)] {
             fft.prepare(a, b).unwrap();
             direct.prepare(a, b).unwrap();

@@ -72,8 +72,9 @@ fn the_3d_kernel_is_normalised_on_the_lattice_and_the_laplacian_of_x2_is_2() {
     let by_hand = quintic(0.0).0 + offsets().iter().map(|(_, r)| quintic(*r).0).sum::<f64>();
     assert!((by_hand - 1.0).abs() < 1e-3, "Σ V W = {by_hand} by hand");
     let s = scene(&["domain.particles=[16,16,16]", PERIODIC]);
-    assert_eq!(s.neighbors.neighbors(0).len(), offsets().len());
-    let rho = summation_density(&s.neighbors, &*s.kernel, &vec![1.0; s.len()]);
+    let nl = s.neighbor_list();
+    assert_eq!(nl.neighbors(0).len(), offsets().len());
+    let rho = summation_density(&nl, &*s.kernel, &vec![1.0; s.len()]);
     assert!(
         rho.iter().all(|r| (r - by_hand).abs() < 1e-12),
         "Σ V W through the scene: {} .. {}",
@@ -124,7 +125,7 @@ fn fft_3d_equals_the_sparse_solve() {
         let mean = x.iter().sum::<f64>() / n as f64;
         let x: Vec<f64> = x.iter().map(|v| v - mean).collect();
         let mut fft = FftSolver::lattice(&s.laplacian, &s.stencil, &counts, 1.0);
-        let mut direct = Direct::new(&s.laplacian.matrix).unwrap();
+        let mut direct = Direct::new(s.laplacian.matrix()).unwrap();
         for (a, b) in [(0.1 * 10.5, 0.1 * 2.0), (100.0 * 10.5, 100.0 * 2.0)] {
             fft.prepare(a, b).unwrap();
             direct.prepare(a, b).unwrap();

@@ -105,10 +105,10 @@ fn solvers(cr: &mut Criterion) {
     g.sample_size(10);
     let mut fb = FourierBanded::new(&m.laplacian, [150, 300], 0).expect("x-periodic strip");
     factorise_and_solve(&mut g, "Fourier-banded", &mut fb, n);
-    let mut direct = Direct::new(&m.laplacian.matrix).expect("symbolic factorisation");
+    let mut direct = Direct::new(m.laplacian.matrix()).expect("symbolic factorisation");
     factorise_and_solve(&mut g, "direct Cholesky", &mut direct, n);
     drop(direct);
-    let mut cg = Cg::new(&m.laplacian.matrix, 1e-10, 10_000).expect("CG builds");
+    let mut cg = Cg::new(m.laplacian.matrix(), 1e-10, 10_000).expect("CG builds");
     factorise_and_solve(&mut g, "CG", &mut cg, n);
     g.finish();
 }

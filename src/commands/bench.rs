@@ -68,8 +68,8 @@ pub fn run(quick: bool) -> Result<String> {
         let t = Instant::now();
         let s = scene(&[&format!("domain.particles=[{n},{n}]")])?;
         let secs = t.elapsed().as_secs_f64();
-        let pairs = s.neighbors.pairs();
-        let mb = (pairs as f64 * (4.0 + 24.0) + s.laplacian.matrix.nnz() as f64 * 16.0) / 1e6;
+        let pairs = s.laplacian.nnz() - s.len();
+        let mb = (pairs as f64 * (4.0 + 24.0) + s.laplacian.nnz() as f64 * 16.0) / 1e6;
         let _ = writeln!(r, "| {n}×{n} | {secs:.3} | {pairs} | {mb:.0} |");
     }
 
@@ -83,7 +83,7 @@ pub fn run(quick: bool) -> Result<String> {
             .map(|i| ((i * 7919) % 1013) as f64 / 1013.0)
             .collect();
         let mut y = vec![0.0; s.len()];
-        let nnz = s.laplacian.matrix.nnz() as f64;
+        let nnz = s.laplacian.nnz() as f64;
         let serial = time_it(budget, || s.laplacian.apply_csr_serial(&x, &mut y));
         let csr = time_it(budget, || s.laplacian.apply_csr(&x, &mut y));
         let fast = time_it(budget, || s.laplacian.apply(&x, &mut y));
@@ -284,7 +284,7 @@ fn membrane(r: &mut String, budget: f64, quick: bool) -> Result<()> {
         t_fb_prep * 1e3,
         t_fb_solve * 1e3
     );
-    let mut direct = Direct::new(&s.laplacian.matrix).map_err(crate::error::Error::Output)?;
+    let mut direct = Direct::new(s.laplacian.matrix()).map_err(crate::error::Error::Output)?;
     let t0 = Instant::now();
     let (a, b) = fresh();
     direct.prepare(a, b).expect("factorises");

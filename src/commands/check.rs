@@ -4,7 +4,6 @@ use crate::config::{SceneConfig, TernaryMobility};
 use crate::error::Result;
 use crate::model::ternary_phase_diagram::{self, FamilyEnd, OnePhase, TernaryPhaseDiagram};
 use crate::model::{Composition, PhaseDiagram};
-use crate::operators::memory_estimate;
 use crate::scene::Scene;
 use crate::stability::{explicit_limit_from, lambda_min, linear_stability, max_curvature};
 use std::f64::consts::PI;
@@ -31,15 +30,10 @@ pub fn report(scene: &Scene) -> Result<String> {
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
             (lo.min(v), hi.max(v))
         });
-    let nl = &scene.neighbors;
-    let counts: Vec<usize> = (0..nl.len()).map(|i| nl.neighbors(i).len()).collect();
-    let (nmin, nmax) = (
-        counts.iter().min().copied().unwrap_or(0),
-        counts.iter().max().copied().unwrap_or(0),
-    );
-    let nmean = nl.pairs() as f64 / nl.len() as f64;
+    let (nmin, nmax) = scene.laplacian.neighbour_range();
+    let nmean = (scene.laplacian.nnz() - scene.len()) as f64 / scene.len() as f64;
     let implicit = !cfg.time.is_explicit();
-    let mem = memory_estimate(scene.len() as f64, nmean, l.dim(), cfg.factorises());
+    let mem = cfg.memory_estimate(nmean);
     let lmin = lambda_min(scene);
     let fe = &*scene.free_energy;
     let f2max = max_curvature(fe, range);
@@ -67,7 +61,7 @@ pub fn report(scene: &Scene) -> Result<String> {
     let _ = writeln!(
         s,
         "operator: {} nonzeros in L{}",
-        scene.laplacian.matrix.nnz(),
+        scene.laplacian.nnz(),
         if implicit {
             format!(", about {} in L²", nnz_squared_estimate(scene))
         } else {

@@ -243,6 +243,32 @@ impl SceneConfig {
         !self.time.is_explicit() && crate::linsolve::factorises(&self.domain, &self.solver.kind)
     }
 
+    /// Whether the scene holds its operator as a sparse matrix: always where it is assembled from
+    /// neighbour lists, and on a layered 3D lattice where a sparse solver, a variable mobility or
+    /// the ternary model's Newton solver asks for it.
+    fn stores_matrix(&self) -> bool {
+        let sparse_solver = !self.time.is_explicit()
+            && (self.factorises() || matches!(self.solver.kind, SolverKind::Cg(_)));
+        let variable = match &self.model {
+            ModelConfig::Binary(m) => !m.mobility.is_constant(),
+            ModelConfig::Ternary(_) => true,
+        };
+        !self.domain.lattice().has_layer_stencils() || sparse_solver || variable
+    }
+
+    /// Bytes the scene needs, with `neighbours` per particle ([`crate::operators::memory_estimate`]).
+    pub(crate) fn memory_estimate(&self, neighbours: f64) -> f64 {
+        let d = &self.domain;
+        crate::operators::memory_estimate(
+            d.particle_count(),
+            neighbours,
+            d.dim(),
+            d.lattice().has_layer_stencils(),
+            self.stores_matrix(),
+            self.factorises(),
+        )
+    }
+
     /// Every check that can be made without building the scene.
     fn validate(&self) -> Result<()> {
         if self.name.is_empty() || self.name.contains(['/', '\\']) {
@@ -265,12 +291,7 @@ impl SceneConfig {
             }
         }
         // Refuse sizes that cannot fit before anything is allocated.
-        let bytes = crate::operators::memory_estimate(
-            d.particle_count(),
-            self.kernel.neighbours_estimate(d.dim()),
-            d.dim(),
-            self.factorises(),
-        );
+        let bytes = self.memory_estimate(self.kernel.neighbours_estimate(d.dim()));
         if bytes > 16e9 {
             return Err(bad_input!(
                 "key `domain.particles` = {:?}: needs about {:.1} GB, more than the 16 GB this build allows",

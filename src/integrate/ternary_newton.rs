@@ -762,7 +762,7 @@ fn project_mass(v: &[f64], x: &[f64], delta: &mut [f64]) {
 /// The diagonals of K = −L and of K² (V taken symmetric), as `MobilityLaplacian::diagonals`
 /// computes them for M = 1.
 fn unit_diagonals(lap: &Laplacian, kd: &mut [f64], kkd: &mut [f64]) {
-    let m = &lap.matrix;
+    let m = lap.matrix();
     let (offsets, cols, vals) = (m.row_offsets(), m.col_indices(), m.values());
     for i in 0..kd.len() {
         let (mut k1, mut k2) = (0.0, 0.0);

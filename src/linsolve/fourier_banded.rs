@@ -64,7 +64,7 @@ impl<'a> FourierBanded<'a> {
         periodic_axis: usize,
     ) -> Result<Self, String> {
         let (np, nf) = (counts[periodic_axis], counts[1 - periodic_axis]);
-        let m = &laplacian.matrix;
+        let m = laplacian.matrix();
         if m.nrows() != np * nf {
             return Err(format!(
                 "operator has {} rows, lattice {} particles",
@@ -631,7 +631,7 @@ mod tests {
                 .position(|b| *b == Boundary::Periodic)
                 .unwrap();
             let mut fb = FourierBanded::new(&l, counts, axis).unwrap();
-            let mut direct = Direct::new(&l.matrix).unwrap();
+            let mut direct = Direct::new(l.matrix()).unwrap();
             let n = l.len();
             let rhs: Vec<f64> = (0..n)
                 .map(|i| ((i * 7919) % 101) as f64 / 101.0 - 0.5)

@@ -99,7 +99,7 @@ pub(crate) fn for_scene<'a>(
                 Ok(s) => Box::new(s),
                 // The stepper's description names the solver that runs.
                 Err(_) if *kind == SolverKind::Auto => {
-                    Box::new(sparse::Direct::new(&scene.laplacian.matrix).map_err(bad)?)
+                    Box::new(sparse::Direct::new(scene.laplacian.matrix()).map_err(bad)?)
                 }
                 Err(e) => return Err(bad(e)),
             }
@@ -110,10 +110,10 @@ pub(crate) fn for_scene<'a>(
             ))
         }
         (SolverKind::Direct | SolverKind::Auto, _) => {
-            Box::new(sparse::Direct::new(&scene.laplacian.matrix).map_err(bad)?)
+            Box::new(sparse::Direct::new(scene.laplacian.matrix()).map_err(bad)?)
         }
         (SolverKind::Cg(cg), _) => Box::new(
-            sparse::Cg::new(&scene.laplacian.matrix, cg.tol, solver.max_iterations).map_err(bad)?,
+            sparse::Cg::new(scene.laplacian.matrix(), cg.tol, solver.max_iterations).map_err(bad)?,
         ),
     })
 }

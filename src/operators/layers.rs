@@ -1,0 +1,410 @@
+//! The unit Laplacian of a lattice periodic along every axis but the last, stored as one stencil
+//! per layer (a row of particles in 2D, a plane in 3D) instead of as a sparse matrix.
+//!
+//! Along the periodic axes the operator is translation invariant, so every particle of a layer
+//! has the same neighbours shifted; only the layers near a free last axis differ (fewer
+//! neighbours, Shepard volumes). A 3D lattice of 128³ particles with support 3.1 has about 120
+//! neighbours per particle: its CSR matrix would take 4 GB and the neighbour lists it is built
+//! from 7 GB more, while its layer stencils take a few hundred kB. The product runs row by row over
+//! contiguous memory, which also makes it faster than the indexed CSR loop.
+
+use super::{norm, pair_weight};
+use crate::geometry::Lattice;
+use crate::kernel::Kernel;
+use nalgebra_sparse::CsrMatrix;
+use rayon::prelude::*;
+
+/// One neighbour in a layer's stencil: particle (ix, iy) of the layer reaches particle
+/// (ix + dx mod nx, iy + dy mod ny) of layer `layer` with `weight` (the diagonal included).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Entry {
+    dx: usize,
+    dy: usize,
+    layer: usize,
+    weight: f64,
+}
+
+/// The stencil of each layer of a lattice periodic along all axes but the last.
+pub(crate) struct LayerStencils {
+    /// Particles along the periodic axes: [nx, ny] in 3D, [nx, 1] in 2D.
+    plane: [usize; 2],
+    layers: Vec<Vec<Entry>>,
+}
+
+impl LayerStencils {
+    /// Read the stencils off the matrix of a lattice with `plane` particles per layer (particles
+    /// numbered along x fastest, then y, then the layer), if every particle of a layer has its
+    /// layer's stencil shifted; `None` otherwise.
+    pub(crate) fn from_matrix(m: &CsrMatrix<f64>, plane: [usize; 2]) -> Option<LayerStencils> {
+        let per_layer = plane[0] * plane[1];
+        if per_layer == 0 || !m.nrows().is_multiple_of(per_layer) {
+            return None;
+        }
+        let relative = |i: usize, j: usize| -> Entry {
+            let [nx, ny] = plane;
+            let (ix, iy) = (i % nx, (i / nx) % ny);
+            let (jx, jy) = (j % nx, (j / nx) % ny);
+            Entry {
+                dx: (jx + nx - ix) % nx,
+                dy: (jy + ny - iy) % ny,
+                layer: j / per_layer,
+                weight: 0.0,
+            }
+        };
+        let row_entries = |i: usize| -> Vec<Entry> {
+            let r = m.row(i);
+            r.col_indices()
+                .iter()
+                .zip(r.values())
+                .map(|(&j, &v)| Entry {
+                    weight: v,
+                    ..relative(i, j)
+                })
+                .collect()
+        };
+        let layers: Vec<Vec<Entry>> = (0..m.nrows() / per_layer)
+            .map(|l| row_entries(l * per_layer))
+            .collect();
+        // Positions differ in round-off, so the weights agree to round-off, not bitwise.
+        let tol = 1e-12 * m.values().iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let key = |e: &Entry| (e.layer, e.dy, e.dx);
+        let invariant = (0..m.nrows()).into_par_iter().all(|i| {
+            let mut got = row_entries(i);
+            let mut expected = layers[i / per_layer].clone();
+            got.sort_by_key(key);
+            expected.sort_by_key(key);
+            got.len() == expected.len()
+                && got
+                    .iter()
+                    .zip(&expected)
+                    .all(|(a, b)| key(a) == key(b) && (a.weight - b.weight).abs() <= tol)
+        });
+        invariant.then_some(LayerStencils { plane, layers })
+    }
+
+    /// The stencils of a 2D or 3D lattice built directly from the kernel, without neighbour lists
+    /// or a matrix, and the particle volumes (Shepard, Eqs. 9–10, where the last axis has free
+    /// surfaces; the lattice volume where every axis is periodic). `None` unless every axis but
+    /// the last is periodic and each periodic axis is longer than the stencil's diameter.
+    pub(crate) fn on_lattice(
+        lattice: &Lattice,
+        kernel: &dyn Kernel,
+    ) -> Option<(LayerStencils, Vec<f64>)> {
+        let dim = lattice.dim();
+        if dim < 2 {
+            return None;
+        }
+        let last = dim - 1;
+        if (0..last).any(|a| !lattice.is_periodic(a)) {
+            return None;
+        }
+        let spacing = lattice.spacing;
+        let support = kernel.support_radius();
+        let reach = (support / spacing).ceil() as i64;
+        let plane = if dim == 3 {
+            [lattice.counts[0], lattice.counts[1]]
+        } else {
+            [lattice.counts[0], 1]
+        };
+        let n_layers = lattice.counts[last] as i64;
+        let wrap = |n: usize, o: i64| o.rem_euclid(n as i64) as usize;
+        // Neighbour offsets along (x, y, layer) and their distances.
+        let mut offsets: Vec<([i64; 3], f64)> = Vec::new();
+        let span = |a: usize| if a < dim { -reach..=reach } else { 0..=0 };
+        for oz in span(2) {
+            for oy in span(1) {
+                for ox in span(0) {
+                    let o = [ox, oy, oz];
+                    let r = norm(&o.map(|v| v as f64 * spacing));
+                    if r > 0.0 && r < support {
+                        let (planar, layer) = if dim == 3 {
+                            ([ox, oy], oz)
+                        } else {
+                            ([ox, 0], oy)
+                        };
+                        offsets.push(([planar[0], planar[1], layer], r));
+                    }
+                }
+            }
+        }
+        // A periodic axis must be longer than the stencil so no particle is reached twice.
+        let widest = |axis: usize| {
+            offsets
+                .iter()
+                .map(|(o, _)| o[axis].abs())
+                .max()
+                .unwrap_or(0)
+        };
+        let lengths = [plane[0], plane[1], lattice.counts[last]];
+        let periodic = [true, true, lattice.is_periodic(last)];
+        if (0..3).any(|a| periodic[a] && lengths[a] as i64 <= 2 * widest(a)) {
+            return None;
+        }
+        let periodic_last = lattice.is_periodic(last);
+        let neighbour_layer = |l: i64, o: i64| -> Option<usize> {
+            let j = l + o;
+            if periodic_last {
+                Some(wrap(n_layers as usize, j))
+            } else {
+                (0..n_layers).contains(&j).then_some(j as usize)
+            }
+        };
+        let v0 = lattice.particle_volume();
+        let layer_volume: Vec<f64> = (0..n_layers)
+            .map(|l| {
+                if lattice.fully_periodic() {
+                    return v0;
+                }
+                // Uniform masses ρ0 V0 and volumes V0, as the neighbour-list path does.
+                let w0 = kernel.w(0.0);
+                let (mut num, mut den) = (v0 * w0, v0 * w0);
+                for (o, r) in &offsets {
+                    if neighbour_layer(l, o[2]).is_some() {
+                        let w = kernel.w(*r);
+                        num += v0 * w;
+                        den += v0 * w;
+                    }
+                }
+                v0 / (num / den)
+            })
+            .collect();
+        let layers = (0..n_layers)
+            .map(|l| {
+                let mut entries: Vec<Entry> = Vec::with_capacity(offsets.len() + 1);
+                let mut diagonal = 0.0;
+                for (o, r) in &offsets {
+                    if let Some(layer) = neighbour_layer(l, o[2]) {
+                        let w = 2.0 * pair_weight(kernel, layer_volume[layer], *r);
+                        entries.push(Entry {
+                            dx: wrap(plane[0], o[0]),
+                            dy: wrap(plane[1], o[1]),
+                            layer,
+                            weight: -w,
+                        });
+                        diagonal += w;
+                    }
+                }
+                entries.push(Entry {
+                    dx: 0,
+                    dy: 0,
+                    layer: l as usize,
+                    weight: diagonal,
+                });
+                // Source rows in memory order, for the cache.
+                entries.sort_by_key(|e| (e.layer, e.dy, e.dx));
+                entries
+            })
+            .collect();
+        let per_layer = plane[0] * plane[1];
+        let volume = (0..lattice.len())
+            .map(|i| layer_volume[i / per_layer])
+            .collect();
+        Some((LayerStencils { plane, layers }, volume))
+    }
+
+    pub(crate) fn len(&self) -> usize {
+        self.plane[0] * self.plane[1] * self.layers.len()
+    }
+
+    /// Stored entries of the equivalent matrix (the diagonal included).
+    pub(crate) fn nnz(&self) -> usize {
+        self.plane[0] * self.plane[1] * self.layers.iter().map(Vec::len).sum::<usize>()
+    }
+
+    /// Fewest and most neighbours of a particle (the diagonal not counted).
+    pub(crate) fn neighbour_range(&self) -> (usize, usize) {
+        let counts = self.layers.iter().map(|l| l.len() - 1);
+        (counts.clone().min().unwrap_or(0), counts.max().unwrap_or(0))
+    }
+
+    pub(crate) fn apply(&self, x: &[f64], y: &mut [f64]) {
+        y.par_chunks_mut(self.plane[0])
+            .enumerate()
+            .for_each(|(r, row)| self.apply_row(x, r, row));
+    }
+
+    /// The same rows one after the other: bitwise the parallel result (each row is summed in the
+    /// same order), without the scheduler's cost on small lattices.
+    pub(crate) fn apply_serial(&self, x: &[f64], y: &mut [f64]) {
+        for (r, row) in y.chunks_mut(self.plane[0]).enumerate() {
+            self.apply_row(x, r, row);
+        }
+    }
+
+    /// Row `r` (y index iy of layer l, r = l·ny + iy) of `L x`.
+    fn apply_row(&self, x: &[f64], r: usize, row: &mut [f64]) {
+        let [nx, ny] = self.plane;
+        let (layer, iy) = (r / ny, r % ny);
+        row.iter_mut().for_each(|v| *v = 0.0);
+        for e in &self.layers[layer] {
+            let jy = (iy + e.dy) % ny;
+            let src = &x[(e.layer * ny + jy) * nx..][..nx];
+            let w = e.weight;
+            // Neighbour of column ix is column (ix + dx) mod nx: two contiguous pieces.
+            let (head, tail) = row.split_at_mut(nx - e.dx);
+            for (v, &s) in head.iter_mut().zip(&src[e.dx..]) {
+                *v += w * s;
+            }
+            for (v, &s) in tail.iter_mut().zip(&src[..e.dx]) {
+                *v += w * s;
+            }
+        }
+    }
+
+    /// The equivalent sparse matrix, for the solvers and operators that need one (sparse
+    /// Cholesky, CG, a variable mobility).
+    pub(crate) fn to_csr(&self) -> CsrMatrix<f64> {
+        let [nx, ny] = self.plane;
+        let per_layer = nx * ny;
+        let rows: Vec<Vec<(usize, f64)>> = (0..self.len())
+            .into_par_iter()
+            .map(|i| {
+                let (ix, iy) = (i % nx, (i / nx) % ny);
+                let mut row: Vec<(usize, f64)> = self.layers[i / per_layer]
+                    .iter()
+                    .map(|e| {
+                        let j = (ix + e.dx) % nx + nx * ((iy + e.dy) % ny) + per_layer * e.layer;
+                        (j, e.weight)
+                    })
+                    .collect();
+                row.sort_by_key(|e| e.0);
+                row
+            })
+            .collect();
+        let mut offsets = Vec::with_capacity(self.len() + 1);
+        offsets.push(0);
+        let nnz = self.nnz();
+        let (mut cols, mut vals) = (Vec::with_capacity(nnz), Vec::with_capacity(nnz));
+        for row in rows {
+            for (j, v) in row {
+                cols.push(j);
+                vals.push(v);
+            }
+            offsets.push(cols.len());
+        }
+        CsrMatrix::try_from_csr_data(self.len(), self.len(), offsets, cols, vals)
+            .expect("rows are sorted and in range")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Boundary;
+    use crate::kernel::QuinticSpline;
+    use crate::neighbors::search;
+    use crate::operators::{assemble_laplacian, shepard_density};
+
+    /// The neighbour-list path: Shepard volumes where a surface exists, then the assembled matrix.
+    fn assembled(lat: &Lattice, k: &QuinticSpline) -> (CsrMatrix<f64>, Vec<f64>) {
+        let nl = search(lat, &lat.positions(), k.support_radius());
+        let v0 = lat.particle_volume();
+        let mut vol = vec![v0; lat.len()];
+        if !lat.fully_periodic() {
+            let rho = shepard_density(&nl, k, &vol.clone(), &vol);
+            vol.iter_mut().zip(&rho).for_each(|(v, r)| *v = v0 / r);
+        }
+        (assemble_laplacian(&nl, k, &vol, None), vol)
+    }
+
+    fn pattern(n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|i| ((i * 7919) % 1013) as f64 / 1013.0)
+            .collect()
+    }
+
+    #[test]
+    fn direct_stencils_equal_the_assembled_matrix_in_3d_and_2d() {
+        let cases = [
+            (
+                vec![12, 12, 20],
+                [
+                    Boundary::Periodic,
+                    Boundary::Periodic,
+                    Boundary::FreeSurface,
+                ],
+            ),
+            (vec![9, 11, 10], [Boundary::Periodic; 3]),
+        ];
+        for (counts, b) in cases {
+            for (support, spacing) in [(3.1, 1.0), (2.4, 0.8)] {
+                let dim = counts.len();
+                let lat = Lattice::new(counts.clone(), spacing, b[..dim].to_vec());
+                let k = QuinticSpline::with_support(support * spacing, dim);
+                let (m, vol) = assembled(&lat, &k);
+                let (layers, v) = LayerStencils::on_lattice(&lat, &k).expect("x, y periodic");
+                assert_eq!(layers.nnz(), m.nnz(), "{counts:?}");
+                let dv = vol
+                    .iter()
+                    .zip(&v)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                assert!(dv < 1e-14 * spacing.powi(3), "volumes differ by {dv}");
+                let x = pattern(lat.len());
+                let (mut a, mut b, mut c) =
+                    (vec![0.0; x.len()], vec![0.0; x.len()], vec![0.0; x.len()]);
+                layers.apply(&x, &mut a);
+                let csr = layers.to_csr();
+                crate::operators::Laplacian::new(m.clone(), None).apply_csr(&x, &mut b);
+                crate::operators::Laplacian::new(csr, None).apply_csr(&x, &mut c);
+                let scale = b.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+                for i in 0..x.len() {
+                    assert!(
+                        (a[i] - b[i]).abs() < 1e-12 * scale,
+                        "{counts:?} row {i}: {} vs {}",
+                        a[i],
+                        b[i]
+                    );
+                    assert!((c[i] - b[i]).abs() < 1e-12 * scale, "to_csr row {i}");
+                }
+                let mut s = vec![0.0; x.len()];
+                layers.apply_serial(&x, &mut s);
+                assert_eq!(a, s, "serial and parallel products differ");
+            }
+        }
+        // A 2D strip: the same stencils as read off its matrix.
+        let lat = Lattice::new(
+            vec![16, 13],
+            1.0,
+            vec![Boundary::Periodic, Boundary::FreeSurface],
+        );
+        let k = QuinticSpline::with_support(3.1, 2);
+        let (m, _) = assembled(&lat, &k);
+        let (direct, _) = LayerStencils::on_lattice(&lat, &k).unwrap();
+        let read = LayerStencils::from_matrix(&m, [16, 1]).expect("a strip is layered");
+        let x = pattern(lat.len());
+        let (mut a, mut b) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+        direct.apply(&x, &mut a);
+        read.apply(&x, &mut b);
+        let err = a
+            .iter()
+            .zip(&b)
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 1e-13, "2D direct against matrix: {err}");
+    }
+
+    #[test]
+    fn refused_where_a_planar_axis_is_bounded_or_too_short() {
+        let k = QuinticSpline::with_support(3.1, 3);
+        let free_x = Lattice::new(
+            vec![12, 12, 12],
+            1.0,
+            vec![
+                Boundary::FreeSurface,
+                Boundary::Periodic,
+                Boundary::Periodic,
+            ],
+        );
+        assert!(LayerStencils::on_lattice(&free_x, &k).is_none());
+        let short = Lattice::new(vec![6, 12, 12], 1.0, vec![Boundary::Periodic; 3]);
+        assert!(LayerStencils::on_lattice(&short, &k).is_none());
+        let lat = Lattice::new(vec![12, 12, 12], 1.0, vec![Boundary::Periodic; 3]);
+        let (m, _) = assembled(&lat, &k);
+        // A matrix that is not translation invariant is refused too.
+        let mut bent = m.clone();
+        bent.values_mut()[5] *= 1.01;
+        assert!(LayerStencils::from_matrix(&m, [12, 12]).is_some());
+        assert!(LayerStencils::from_matrix(&bent, [12, 12]).is_none());
+    }
+}
