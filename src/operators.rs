@@ -208,6 +208,11 @@ impl Laplacian {
         self.len() == 0
     }
 
+    /// The layer stencils, where the operator has them.
+    pub(crate) fn layers(&self) -> Option<&LayerStencils> {
+        self.layers.as_ref()
+    }
+
     /// Whether the row-stencil fast path is in use.
     pub fn has_fast_path(&self) -> bool {
         self.layers.is_some()

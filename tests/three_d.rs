@@ -8,6 +8,7 @@ use common::{scene, sphch};
 use sphch::diagnostics::{energy, mass};
 use sphch::integrate::{explicit::Explicit, TimeStepper};
 use sphch::io::{read_vtu, PvdCollection};
+use sphch::linsolve::fourier_banded::FourierBanded;
 use sphch::linsolve::{fft::FftSolver, sparse::Direct, LinearSolver, Multiplier};
 use sphch::operators::summation_density;
 use sphch::run::stepper;
@@ -16,6 +17,7 @@ use std::path::Path;
 use std::process::Output;
 
 const PERIODIC: &str = "domain.boundary=[\"periodic\",\"periodic\",\"periodic\"]";
+const FILM: &str = "domain.boundary=[\"periodic\",\"periodic\",\"free_surface\"]";
 const BOX: &str = "domain.boundary=[\"free_surface\",\"free_surface\",\"free_surface\"]";
 const SUPPORT: f64 = 3.1;
 
@@ -118,72 +120,101 @@ fn fft_3d_equals_the_sparse_solve() {
     for counts in [[16, 16, 16], [15, 16, 13], [12, 12, 20]] {
         let particles = format!("domain.particles={counts:?}").replace(' ', "");
         let s = scene(&[particles.as_str(), PERIODIC]);
-        let n = s.len();
-        let x: Vec<f64> = (0..n)
-            .map(|i| 0.1 * (((i * 7919) % 1013) as f64 / 1013.0 - 0.5))
-            .collect();
-        let mean = x.iter().sum::<f64>() / n as f64;
-        let x: Vec<f64> = x.iter().map(|v| v - mean).collect();
         let mut fft = FftSolver::lattice(&s.laplacian, &s.stencil, &counts, 1.0);
-        let mut direct = Direct::new(s.laplacian.matrix()).unwrap();
-        for (a, b) in [(0.1 * 10.5, 0.1 * 2.0), (100.0 * 10.5, 100.0 * 2.0)] {
-            fft.prepare(a, b).unwrap();
-            direct.prepare(a, b).unwrap();
-            let rhs: Vec<f64> = x.iter().map(|v| v + 0.4).collect();
-            let (mut x1, mut x2) = (vec![0.0; n], vec![0.0; n]);
-            let r1 = fft.solve(&rhs, &mut x1).unwrap();
-            let r2 = direct.solve(&rhs, &mut x2).unwrap();
-            assert!(
-                r1.residual < 1e-11 && r2.residual < 1e-11,
-                "{counts:?}: residuals {} {}",
-                r1.residual,
-                r2.residual
-            );
-            let d = max_diff(&x1, &x2);
-            assert!(d < 1e-10, "{counts:?} a = {a}: FFT against sparse {d:e}");
-        }
-        // Fused images: −L x through CSR, J⁻¹ x and J⁻¹(−L) x through the direct solve.
-        let mut kx = vec![0.0; n];
-        s.laplacian.apply_csr(&x, &mut kx);
-        kx.iter_mut().for_each(|v| *v = -*v);
-        let (mut jx, mut jkx) = (vec![0.0; n], vec![0.0; n]);
-        direct.solve(&x, &mut jx).unwrap();
-        direct.solve(&kx, &mut jkx).unwrap();
-        let (mut y1, mut y2) = (vec![0.0; n], vec![0.0; n]);
-        assert!(fft.apply_pair(
-            &x,
-            (Multiplier::SolveMinusLaplacian, &mut y1),
-            Some((Multiplier::Solve, &mut y2))
-        ));
-        assert!(
-            max_diff(&y1, &jkx) < 1e-10,
-            "J⁻¹K: {:e}",
-            max_diff(&y1, &jkx)
-        );
-        assert!(max_diff(&y2, &jx) < 1e-10, "J⁻¹: {:e}", max_diff(&y2, &jx));
-        assert!(fft.apply_pair(
-            &x,
-            (Multiplier::PseudoInverse, &mut y1),
-            Some((Multiplier::MinusLaplacian, &mut y2))
-        ));
-        assert!(max_diff(&y2, &kx) < 1e-12, "K: {:e}", max_diff(&y2, &kx));
-        // (−L)⁺ x is the mean-free y with −L y = x.
-        let mut back = vec![0.0; n];
-        s.laplacian.apply_csr(&y1, &mut back);
-        back.iter_mut().for_each(|v| *v = -*v);
-        assert!(
-            max_diff(&back, &x) < 1e-10,
-            "K K⁺: {:e}",
-            max_diff(&back, &x)
-        );
-        assert!(y1.iter().sum::<f64>().abs() < 1e-10, "K⁺x is mean-free");
-        let mut z = vec![0.0; n];
-        assert!(fft.pseudo_inverse(&x, &mut z));
-        assert!(
-            max_diff(&z, &y1) < 1e-13,
-            "pseudo_inverse against apply_pair"
-        );
+        exact_against_sparse(&s, &mut fft, &format!("FFT {counts:?}"));
     }
+}
+
+/// The Fourier-banded solver of a film (periodic x and y, free z) against the same references,
+/// on the 12 × 12 × 20, a cube and an odd-sized film; `auto` picks it for a film.
+#[test]
+fn fourier_banded_3d_equals_the_sparse_solve() {
+    for counts in [[12, 12, 20], [16, 16, 16], [13, 15, 11]] {
+        let particles = format!("domain.particles={counts:?}").replace(' ', "");
+        let s = scene(&[particles.as_str(), FILM]);
+        let mut fb = FourierBanded::film(&s.laplacian, counts).unwrap();
+        exact_against_sparse(&s, &mut fb, &format!("Fourier-banded {counts:?}"));
+    }
+    let s = scene(&[
+        "domain.particles=[12,12,20]",
+        FILM,
+        "time.scheme=\"semi_implicit\"",
+    ]);
+    let st = stepper(&s, &s.initial_field().unwrap()).unwrap();
+    assert!(
+        st.describe().contains("fourier-banded"),
+        "{}",
+        st.describe()
+    );
+}
+
+/// `solver` against the sparse direct solve and the CSR product: solves at two (a, b), the fused
+/// images J⁻¹(−L) x, J⁻¹ x, −L x, and the pseudo-inverse (−L)⁺ x of a mean-free x.
+fn exact_against_sparse(s: &sphch::scene::Scene, solver: &mut dyn LinearSolver, what: &str) {
+    let n = s.len();
+    let x: Vec<f64> = (0..n)
+        .map(|i| 0.1 * (((i * 7919) % 1013) as f64 / 1013.0 - 0.5))
+        .collect();
+    let mean = x.iter().sum::<f64>() / n as f64;
+    let x: Vec<f64> = x.iter().map(|v| v - mean).collect();
+    let mut direct = Direct::new(s.laplacian.matrix()).unwrap();
+    for (a, b) in [(0.1 * 10.5, 0.1 * 2.0), (100.0 * 10.5, 100.0 * 2.0)] {
+        solver.prepare(a, b).unwrap();
+        direct.prepare(a, b).unwrap();
+        let rhs: Vec<f64> = x.iter().map(|v| v + 0.4).collect();
+        let (mut x1, mut x2) = (vec![0.0; n], vec![0.0; n]);
+        let r1 = solver.solve(&rhs, &mut x1).unwrap();
+        let r2 = direct.solve(&rhs, &mut x2).unwrap();
+        assert!(
+            r1.residual < 1e-11 && r2.residual < 1e-11,
+            "{what}: residuals {} {}",
+            r1.residual,
+            r2.residual
+        );
+        let d = max_diff(&x1, &x2);
+        assert!(d < 1e-10, "{what} a = {a}: against sparse {d:e}");
+    }
+    // Fused images: −L x through CSR, J⁻¹ x and J⁻¹(−L) x through the direct solve.
+    let mut kx = vec![0.0; n];
+    s.laplacian.apply_csr(&x, &mut kx);
+    kx.iter_mut().for_each(|v| *v = -*v);
+    let (mut jx, mut jkx) = (vec![0.0; n], vec![0.0; n]);
+    direct.solve(&x, &mut jx).unwrap();
+    direct.solve(&kx, &mut jkx).unwrap();
+    let (mut y1, mut y2) = (vec![0.0; n], vec![0.0; n]);
+    assert!(solver.apply_pair(
+        &x,
+        (Multiplier::SolveMinusLaplacian, &mut y1),
+        Some((Multiplier::Solve, &mut y2))
+    ));
+    assert!(
+        max_diff(&y1, &jkx) < 1e-10,
+        "J⁻¹K: {:e}",
+        max_diff(&y1, &jkx)
+    );
+    assert!(max_diff(&y2, &jx) < 1e-10, "J⁻¹: {:e}", max_diff(&y2, &jx));
+    assert!(solver.apply_pair(
+        &x,
+        (Multiplier::PseudoInverse, &mut y1),
+        Some((Multiplier::MinusLaplacian, &mut y2))
+    ));
+    assert!(max_diff(&y2, &kx) < 1e-12, "K: {:e}", max_diff(&y2, &kx));
+    // (−L)⁺ x is the mean-free y with −L y = x.
+    let mut back = vec![0.0; n];
+    s.laplacian.apply_csr(&y1, &mut back);
+    back.iter_mut().for_each(|v| *v = -*v);
+    assert!(
+        max_diff(&back, &x) < 1e-10,
+        "K K⁺: {:e}",
+        max_diff(&back, &x)
+    );
+    assert!(y1.iter().sum::<f64>().abs() < 1e-10, "K⁺x is mean-free");
+    let mut z = vec![0.0; n];
+    assert!(solver.pseudo_inverse(&x, &mut z));
+    assert!(
+        max_diff(&z, &y1) < 1e-13,
+        "pseudo_inverse against apply_pair"
+    );
 }
 
 /// Growth rate of the single mode `m` on the periodic `counts` lattice, explicit Euler to t = 4,
@@ -391,11 +422,14 @@ fn three_d_refusals_and_check() {
         &v,
         &[
             "domain.particles=[8,8,12]",
-            "domain.boundary=[\"periodic\",\"periodic\",\"free_surface\"]",
+            "domain.boundary=[\"free_surface\",\"periodic\",\"free_surface\"]",
             "solver.kind=fourier_banded",
         ],
     );
-    refused(o, &["solver.kind", "fourier_banded", "2D"]);
+    refused(
+        o,
+        &["solver.kind", "fourier_banded", "periodic along x and y"],
+    );
     let o = run(
         &d,
         &v,

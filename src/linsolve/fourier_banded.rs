@@ -1,6 +1,7 @@
-//! Exact solver for a 2D lattice periodic along one axis and bounded (free surfaces) along the
-//! other — the membrane scene. Along the periodic axis the operator is translation invariant, so
-//! a Fourier transform along it splits `I − a L + b L²` into one small system per mode; across
+//! Exact solver for a lattice periodic along all axes but one and bounded (free surfaces) along
+//! that one: a 2D strip (the membrane scene) or a 3D film periodic in x and y. Along the periodic
+//! axes the operator is translation invariant, so a Fourier transform along them (1D in a strip,
+//! 2D over each layer of a film) splits `I − a L + b L²` into one small system per mode; across
 //! the bounded axis each mode's Laplacian is banded (half-bandwidth = the kernel's reach in
 //! spacings), so every mode is a banded SPD system of `nf` unknowns, factorised by banded
 //! Cholesky in O(nf·w²). A refactorisation costs about a millisecond where a sparse Cholesky of
@@ -8,7 +9,9 @@
 //!
 //! The structure is checked, not assumed: `new` fails (and the caller falls back to a general
 //! solver) unless every row of L equals the first one of its line shifted along the periodic
-//! axis, mirror-symmetric along it (real mode matrices), and each mode matrix is symmetric.
+//! axis, mirror-symmetric along it (real mode matrices), and each mode matrix is symmetric. A
+//! film's operator is translation invariant by construction (its layer stencils); `film` checks
+//! the mode matrices' symmetry.
 
 use super::{Audit, LinearSolver, Multiplier, SolveStats};
 use crate::operators::Laplacian;
@@ -22,13 +25,17 @@ use std::sync::Arc;
 const CACHED: usize = 4;
 
 pub struct FourierBanded<'a> {
-    /// Particles along the periodic and the bounded axis.
+    /// Particles along the periodic axes ([np, 1] in a strip, [nx, ny] in a film), their
+    /// product, and across the bounded axis.
+    plane: [usize; 2],
     np: usize,
     nf: usize,
+    /// A strip's periodic axis; a film's is x and y (0).
     periodic_axis: usize,
     /// Half-bandwidth of L across the bounded axis.
     w: usize,
-    /// Distinct modes m = 0..=np/2 (mode np − m has the same matrix as m).
+    /// Modes solved: in a strip m = 0..=np/2 (mode np − m is the conjugate of m); in a film all
+    /// np, numbered m = mx·ny + my.
     modes: usize,
     /// Mode Laplacians, banded: `lm[(m·nf + f)·(2w+1) + (d + w)] = L_m(f, f + d)`.
     lm: Vec<f64>,
@@ -38,10 +45,16 @@ pub struct FourierBanded<'a> {
     /// (SBDF2's half steps repeat theirs while Δt stays on one ladder value); half-bandwidth
     /// q = 2w: `factor[(m·nf + i)·(q+1) + k] = G_m(i, i − k)`.
     factors: Vec<((f64, f64), Vec<f64>)>,
+    /// Transforms along x (every line of every layer) and, in a film, along y.
     fwd: Arc<dyn Fft<f64>>,
     inv: Arc<dyn Fft<f64>>,
-    /// Lines along the periodic axis, one per position across (`nf` lines of `np`).
+    fwd_y: Option<Arc<dyn Fft<f64>>>,
+    inv_y: Option<Arc<dyn Fft<f64>>>,
+    /// Lines along the periodic axis, one per position across (`nf` lines of `np`); in a film
+    /// each layer's plane, x fastest.
     lines: Vec<Complex64>,
+    /// A film's layers transposed (y fastest), for the transform along y; empty in a strip.
+    columns: Vec<Complex64>,
     /// The same data mode-major: `spec[m·nf + f]`.
     spec: Vec<Complex64>,
     /// One function of L applied to `spec` (`apply_pair`), mode-major like it.
@@ -99,10 +112,78 @@ impl<'a> FourierBanded<'a> {
                 "the kernel reaches {w} spacings across an axis of {nf} particles"
             ));
         }
-        let band = 2 * w + 1;
         let (table, tol) = Self::line_table(m, &coords, &index, [np, nf], w)?;
         let modes = np / 2 + 1;
         let lm = Self::mode_bands(&table, [np, nf], w, modes);
+        Self::from_bands(laplacian, [np, 1], nf, periodic_axis, w, lm, tol)
+    }
+
+    /// The solver of a 3D film periodic in x and y (`counts` = [nx, ny, nz]), from the layer
+    /// stencils of its operator: each mode's band is `L_m(f, j) = Σ w cos(kx dx + ky dy)` over
+    /// the entries of layer f that reach layer j.
+    pub fn film(laplacian: &'a Laplacian, counts: [usize; 3]) -> Result<Self, String> {
+        let layers = laplacian
+            .layers()
+            .filter(|l| l.plane() == [counts[0], counts[1]] && l.layer_count() == counts[2])
+            .ok_or("the operator has no layer stencils of this film")?;
+        let ([nx, ny], nf) = (layers.plane(), counts[2]);
+        let np = nx * ny;
+        let mut w = 0;
+        let mut scale = 0.0f64;
+        for f in 0..nf {
+            for (_, _, j, v) in layers.stencil_of(f) {
+                w = w.max(j.abs_diff(f));
+                scale = scale.max(v.abs());
+            }
+        }
+        if 2 * w + 1 > nf {
+            return Err(format!(
+                "the kernel reaches {w} spacings across an axis of {nf} particles"
+            ));
+        }
+        let band = 2 * w + 1;
+        let table = |n: usize, trig: fn(f64) -> f64| -> Vec<f64> {
+            (0..n * n)
+                .map(|k| trig(2.0 * PI * ((k / n) * (k % n) % n) as f64 / n as f64))
+                .collect()
+        };
+        let (cx, sx, cy, sy) = (
+            table(nx, f64::cos),
+            table(nx, f64::sin),
+            table(ny, f64::cos),
+            table(ny, f64::sin),
+        );
+        let mut lm = vec![0.0; np * nf * band];
+        lm.par_chunks_mut(nf * band)
+            .enumerate()
+            .for_each(|(mode, lm)| {
+                let (mx, my) = (mode / ny, mode % ny);
+                for f in 0..nf {
+                    for (dx, dy, j, v) in layers.stencil_of(f) {
+                        let (c, s) = (cx[mx * nx + dx], sx[mx * nx + dx]);
+                        let (cc, ss) = (cy[my * ny + dy], sy[my * ny + dy]);
+                        lm[f * band + j + w - f] += v * (c * cc - s * ss);
+                    }
+                }
+            });
+        let tol = 1e-12 * scale.max(f64::MIN_POSITIVE);
+        Self::from_bands(laplacian, [nx, ny], nf, 0, w, lm, tol)
+    }
+
+    /// The rest of the solver from the mode bands `lm` (half-bandwidth w), after checking each
+    /// mode matrix is symmetric to `tol` per periodic particle.
+    fn from_bands(
+        laplacian: &'a Laplacian,
+        plane: [usize; 2],
+        nf: usize,
+        periodic_axis: usize,
+        w: usize,
+        lm: Vec<f64>,
+        tol: f64,
+    ) -> Result<Self, String> {
+        let band = 2 * w + 1;
+        let np = plane[0] * plane[1];
+        let modes = lm.len() / (nf * band);
         for mode in 0..modes {
             for f in 0..nf {
                 for d in 1..=w.min(nf - 1 - f) {
@@ -115,13 +196,26 @@ impl<'a> FourierBanded<'a> {
             }
         }
         let mut planner = FftPlanner::new();
-        let (fwd, inv) = (planner.plan_fft_forward(np), planner.plan_fft_inverse(np));
-        let scratch_len = fwd
-            .get_inplace_scratch_len()
-            .max(inv.get_inplace_scratch_len());
+        let [nx, ny] = plane;
+        let (fwd, inv) = (planner.plan_fft_forward(nx), planner.plan_fft_inverse(nx));
+        let (fwd_y, inv_y) = if ny > 1 {
+            (
+                Some(planner.plan_fft_forward(ny)),
+                Some(planner.plan_fft_inverse(ny)),
+            )
+        } else {
+            (None, None)
+        };
+        let scratch_len = [&fwd, &inv]
+            .into_iter()
+            .chain(fwd_y.iter().chain(&inv_y))
+            .map(|t| t.get_inplace_scratch_len())
+            .max()
+            .unwrap_or(0);
         let n = np * nf;
         let pinv = Self::factorise_minus_laplacian(&lm, nf, w, modes).ok();
         Ok(FourierBanded {
+            plane,
             np,
             nf,
             periodic_axis,
@@ -139,7 +233,10 @@ impl<'a> FourierBanded<'a> {
             factors: Vec::with_capacity(CACHED),
             fwd,
             inv,
+            fwd_y,
+            inv_y,
             lines: vec![Complex64::default(); n],
+            columns: vec![Complex64::default(); if ny > 1 { n } else { 0 }],
             spec: vec![Complex64::default(); n],
             spec2: vec![Complex64::default(); n],
             pinv,
@@ -223,6 +320,7 @@ impl<'a> FourierBanded<'a> {
         lm
     }
 
+    /// Particle at periodic position p (x fastest) on line or layer f.
     fn index(&self, p: usize, f: usize) -> usize {
         if self.periodic_axis == 0 {
             p + self.np * f
@@ -372,7 +470,7 @@ impl<'a> FourierBanded<'a> {
         Ok(())
     }
 
-    /// The transform of real `x` along the periodic axis into `spec`, mode-major.
+    /// The transform of real `x` along the periodic axes into `spec`, mode-major.
     fn forward(&mut self, x: &[f64]) {
         let (np, nf) = (self.np, self.nf);
         for f in 0..nf {
@@ -382,9 +480,24 @@ impl<'a> FourierBanded<'a> {
         }
         self.fwd
             .process_with_scratch(&mut self.lines, &mut self.scratch);
+        let modes = match &self.fwd_y {
+            None => &self.lines,
+            Some(fy) => {
+                let [nx, ny] = self.plane;
+                for f in 0..nf {
+                    for (x, column) in self.columns[f * np..][..np].chunks_mut(ny).enumerate() {
+                        for (y, v) in column.iter_mut().enumerate() {
+                            *v = self.lines[f * np + y * nx + x];
+                        }
+                    }
+                }
+                fy.process_with_scratch(&mut self.columns, &mut self.scratch);
+                &self.columns
+            }
+        };
         for f in 0..nf {
             for m in 0..np {
-                self.spec[m * nf + f] = self.lines[f * np + m];
+                self.spec[m * nf + f] = modes[f * np + m];
             }
         }
     }
@@ -399,9 +512,29 @@ impl<'a> FourierBanded<'a> {
                 *v = u.conj();
             }
         }
-        for f in 0..nf {
-            for m in 0..np {
-                self.lines[f * np + m] = self.spec2[m * nf + f];
+        match &self.inv_y {
+            None => {
+                for f in 0..nf {
+                    for m in 0..np {
+                        self.lines[f * np + m] = self.spec2[m * nf + f];
+                    }
+                }
+            }
+            Some(iy) => {
+                let [nx, ny] = self.plane;
+                for f in 0..nf {
+                    for m in 0..np {
+                        self.columns[f * np + m] = self.spec2[m * nf + f];
+                    }
+                }
+                iy.process_with_scratch(&mut self.columns, &mut self.scratch);
+                for f in 0..nf {
+                    for (x, column) in self.columns[f * np..][..np].chunks(ny).enumerate() {
+                        for (y, v) in column.iter().enumerate() {
+                            self.lines[f * np + y * nx + x] = *v;
+                        }
+                    }
+                }
             }
         }
         self.inv
@@ -511,46 +644,14 @@ impl LinearSolver for FourierBanded<'_> {
     }
 
     fn solve(&mut self, rhs: &[f64], x: &mut [f64]) -> Result<SolveStats, String> {
-        let (np, nf) = (self.np, self.nf);
-        for f in 0..nf {
-            for p in 0..np {
-                self.lines[f * np + p] = Complex64::new(rhs[self.index(p, f)], 0.0);
-            }
+        if self.factors.is_empty() {
+            return Err("solve before prepare".into());
         }
-        self.fwd
-            .process_with_scratch(&mut self.lines, &mut self.scratch);
-        for f in 0..nf {
-            for m in 0..np {
-                self.spec[m * nf + f] = self.lines[f * np + m];
-            }
-        }
-        let (factor_ab, factor) = self.factors.last().ok_or("solve before prepare")?;
-        let (q, modes) = (2 * self.w, self.modes);
-        // The data are real, so mode np − m is the conjugate of mode m: solve m ≤ np/2 only.
-        let (low, high) = self.spec.split_at_mut(modes * nf);
-        low.par_chunks_mut(nf).enumerate().for_each(|(m, x)| {
-            Self::substitute(&factor[m * nf * (q + 1)..(m + 1) * nf * (q + 1)], q, x);
-        });
-        for (k, x) in high.chunks_mut(nf).enumerate() {
-            let mirror = np - (modes + k);
-            for (v, u) in x.iter_mut().zip(&low[mirror * nf..(mirror + 1) * nf]) {
-                *v = u.conj();
-            }
-        }
-        for f in 0..nf {
-            for m in 0..np {
-                self.lines[f * np + m] = self.spec[m * nf + f];
-            }
-        }
-        self.inv
-            .process_with_scratch(&mut self.lines, &mut self.scratch);
-        let scale = 1.0 / np as f64;
-        for f in 0..nf {
-            for p in 0..np {
-                x[self.index(p, f)] = self.lines[f * np + p].re * scale;
-            }
-        }
-        let ab = *factor_ab;
+        self.forward(rhs);
+        let multiplied = self.multiply(Multiplier::Solve);
+        debug_assert!(multiplied, "a factorisation is there");
+        self.inverse_from_spec2(x);
+        let ab = self.factors.last().expect("checked above").0;
         self.audit
             .stats(self.laplacian, ab, rhs, x, &mut self.work, "Fourier-banded")
     }

@@ -73,7 +73,7 @@ pub enum Multiplier {
 
 /// The solver `solver.kind` asks for, or an error if it does not fit the scene's domain. `auto`
 /// picks: FFT on a fully periodic lattice (2D or 3D), Fourier-banded on a 2D lattice with one
-/// periodic axis, sparse Cholesky otherwise.
+/// periodic axis or a 3D film (periodic x and y, free z), sparse Cholesky otherwise.
 pub(crate) fn for_scene<'a>(
     scene: &'a Particles,
     solver: &SolverConfig,
@@ -82,9 +82,25 @@ pub(crate) fn for_scene<'a>(
     let periodic: Vec<usize> = (0..l.dim()).filter(|&a| l.is_periodic(a)).collect();
     let strip =
         (l.dim() == 2 && periodic.len() == 1).then(|| ([l.counts[0], l.counts[1]], periodic[0]));
+    let film = (l.has_layer_stencils() && !l.is_periodic(2))
+        .then(|| [l.counts[0], l.counts[1], l.counts[2]]);
     let bad = |e: String| crate::bad_input!("key `solver.kind`: {e}");
     let kind = &solver.kind;
+    let direct = || -> crate::error::Result<Box<dyn LinearSolver + 'a>> {
+        Ok(Box::new(
+            sparse::Direct::new(scene.laplacian.matrix()).map_err(bad)?,
+        ))
+    };
     Ok(match (kind, strip) {
+        (SolverKind::FourierBanded | SolverKind::Auto, None) if film.is_some() => {
+            let counts = film.expect("matched");
+            match FourierBanded::film(&scene.laplacian, counts) {
+                Ok(s) => Box::new(s),
+                // The stepper's description names the solver that runs.
+                Err(_) if *kind == SolverKind::Auto => direct()?,
+                Err(e) => return Err(bad(e)),
+            }
+        }
         (SolverKind::Fft | SolverKind::Auto, _) if l.fully_periodic() => Box::new(
             FftSolver::lattice(&scene.laplacian, &scene.stencil, &l.counts, l.spacing),
         ),
@@ -98,20 +114,16 @@ pub(crate) fn for_scene<'a>(
             match FourierBanded::new(&scene.laplacian, counts, axis) {
                 Ok(s) => Box::new(s),
                 // The stepper's description names the solver that runs.
-                Err(_) if *kind == SolverKind::Auto => {
-                    Box::new(sparse::Direct::new(scene.laplacian.matrix()).map_err(bad)?)
-                }
+                Err(_) if *kind == SolverKind::Auto => direct()?,
                 Err(e) => return Err(bad(e)),
             }
         }
         (SolverKind::FourierBanded, None) => {
             return Err(bad(
-                "\"fourier_banded\" needs a 2D domain with exactly one periodic axis (a 3D film is not built yet: use \"direct\" or \"cg\")".into(),
+                "\"fourier_banded\" needs a 2D domain with exactly one periodic axis, or a 3D film periodic along x and y and free along z".into(),
             ))
         }
-        (SolverKind::Direct | SolverKind::Auto, _) => {
-            Box::new(sparse::Direct::new(scene.laplacian.matrix()).map_err(bad)?)
-        }
+        (SolverKind::Direct | SolverKind::Auto, _) => direct()?,
         (SolverKind::Cg(cg), _) => Box::new(
             sparse::Cg::new(scene.laplacian.matrix(), cg.tol, solver.max_iterations).map_err(bad)?,
         ),
@@ -130,7 +142,12 @@ pub(crate) fn factorises(domain: &crate::config::Domain, kind: &SolverKind) -> b
     match kind {
         SolverKind::Direct => true,
         SolverKind::Fft | SolverKind::FourierBanded | SolverKind::Cg(_) => false,
-        SolverKind::Auto => periodic != domain.dim() && !(domain.dim() == 2 && periodic == 1),
+        SolverKind::Auto => {
+            let film = domain.dim() == 3
+                && domain.boundary[..2] == [Boundary::Periodic; 2]
+                && domain.boundary[2] == Boundary::FreeSurface;
+            periodic != domain.dim() && !(domain.dim() == 2 && periodic == 1) && !film
+        }
     }
 }
 

@@ -206,6 +206,25 @@ impl LayerStencils {
         self.plane[0] * self.plane[1] * self.layers.len()
     }
 
+    /// Particles along the periodic axes: [nx, ny] in 3D, [nx, 1] in 2D.
+    pub(crate) fn plane(&self) -> [usize; 2] {
+        self.plane
+    }
+
+    pub(crate) fn layer_count(&self) -> usize {
+        self.layers.len()
+    }
+
+    /// The stencil of layer `l`: `(dx, dy, layer, weight)` with offsets taken mod nx and ny.
+    pub(crate) fn stencil_of(
+        &self,
+        l: usize,
+    ) -> impl Iterator<Item = (usize, usize, usize, f64)> + '_ {
+        self.layers[l]
+            .iter()
+            .map(|e| (e.dx, e.dy, e.layer, e.weight))
+    }
+
     /// Stored entries of the equivalent matrix (the diagonal included).
     pub(crate) fn nnz(&self) -> usize {
         self.plane[0] * self.plane[1] * self.layers.iter().map(Vec::len).sum::<usize>()
