@@ -89,6 +89,9 @@ enum Command {
         /// Fewer repetitions and no 10⁶-particle case.
         #[arg(long)]
         quick: bool,
+        /// Only the 3D section (32³, 64³ and 128³; 16³ and 32³ with --quick).
+        #[arg(long = "3d")]
+        three_d: bool,
     },
 }
 
@@ -205,7 +208,9 @@ fn main() -> ExitCode {
                 }
             }
         }),
-        Command::Bench { quick } => commands::bench::run(quick).map(|r| print!("{r}")),
+        Command::Bench { quick, three_d } => {
+            commands::bench::run(quick, three_d).map(|r| print!("{r}"))
+        }
     }
     });
     match result {

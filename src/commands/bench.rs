@@ -53,7 +53,8 @@ fn machine() -> String {
     format!("{cpu}, {} threads (rayon)", rayon::current_num_threads())
 }
 
-pub fn run(quick: bool) -> Result<String> {
+/// The report; `only_3d` times the 3D section alone.
+pub fn run(quick: bool, only_3d: bool) -> Result<String> {
     let budget = if quick { 0.2 } else { 1.0 };
     let mut r = String::new();
     let _ = writeln!(
@@ -61,6 +62,10 @@ pub fn run(quick: bool) -> Result<String> {
         "# sphch bench\n\nMachine: {}. Build: release. Each figure is the median of 5 batches.\n",
         machine()
     );
+    if only_3d {
+        three_d(&mut r, budget, quick)?;
+        return Ok(r);
+    }
 
     let _ = writeln!(r, "## Neighbour search + assembly (default kernel, support 3.1)\n\n| particles | time (s) | neighbour pairs | memory of lists + CSR (MB) |\n|---|---|---|---|");
     let sizes: &[usize] = if quick { &[100, 300] } else { &[100, 1000] };
@@ -136,9 +141,108 @@ pub fn run(quick: bool) -> Result<String> {
         );
     }
     membrane(&mut r, budget, quick)?;
+    three_d(&mut r, budget, quick)?;
     beyond_the_paper(&mut r, quick)?;
     ternary(&mut r, quick)?;
     Ok(r)
+}
+
+/// 3D periodic lattices (the validation physics, 122 neighbours): building the scene, the
+/// Laplacian product (layer stencils; the CSR matrix beside it where it fits), one explicit step
+/// and one order-1 SBDF2 step with the FFT solve, per particle so the growth with size shows;
+/// and the explicit step and the FFT solve on one worker against two.
+fn three_d(r: &mut String, budget: f64, quick: bool) -> Result<()> {
+    let _ = writeln!(r, "\n## 3D periodic lattices (validation physics, support 3.1, 122 neighbours)\n\n| particles | build (s) | L product, layer stencils (ms) | L product, CSR (ms) | explicit step (ms) | SBDF2 order-1 step, FFT (ms) | SBDF2 step per particle (ns) |\n|---|---|---|---|---|---|---|");
+    let sizes: &[usize] = if quick { &[16, 32] } else { &[32, 64, 128] };
+    let periodic = "domain.boundary=[\"periodic\",\"periodic\",\"periodic\"]";
+    let fixed = [
+        "time.scheme=semi_implicit",
+        "time.adaptive=false",
+        "time.dt=1.0",
+        "time.order=1",
+    ];
+    for &n in sizes {
+        let particles = format!("domain.particles=[{n},{n},{n}]");
+        let mut keys = vec![particles.as_str(), periodic];
+        keys.extend(fixed);
+        let t0 = Instant::now();
+        let s = scene(&keys)?;
+        let build = t0.elapsed().as_secs_f64();
+        let c0 = s.initial_field()?;
+        let mut y = vec![0.0; s.len()];
+        let layers = time_it(budget, || s.laplacian.apply(&c0, &mut y));
+        // The matrix of 128³ would take 4 GB: timed where it fits in a few hundred MB.
+        let csr = if n <= 64 {
+            let t = time_it(budget, || s.laplacian.apply_csr(&c0, &mut y));
+            format!("{:.2}", t * 1e3)
+        } else {
+            "not built".into()
+        };
+        let mut c = c0.clone();
+        let mut ex = Explicit::new(&s, 0.001);
+        let t_ex = time_it(budget, || {
+            ex.step(&mut c, 1e15).expect("explicit step");
+        });
+        let mut c = c0.clone();
+        let mut si = stepper(&s, &c)?;
+        let t_si = time_it(budget, || {
+            si.step(&mut c, 1e15).expect("semi-implicit step");
+        });
+        let _ = writeln!(
+            r,
+            "| {n}³ | {build:.2} | {:.2} | {csr} | {:.2} | {:.2} | {:.0} |",
+            layers * 1e3,
+            t_ex * 1e3,
+            t_si * 1e3,
+            t_si * 1e9 / s.len() as f64
+        );
+    }
+    let n = if quick { 32 } else { 64 };
+    let _ = writeln!(r, "\nOne worker against two at {n}³ (rayon pools of 1 and 2 threads, same process):\n\n| kernel | 1 thread (ms) | 2 threads (ms) | speed-up |\n|---|---|---|---|");
+    let particles = format!("domain.particles=[{n},{n},{n}]");
+    let s = scene(&[particles.as_str(), periodic])?;
+    let c0 = s.initial_field()?;
+    let mut solver = crate::linsolve::fft::FftSolver::lattice(
+        &s.laplacian,
+        &s.stencil,
+        &s.lattice.counts,
+        s.lattice.spacing,
+    );
+    solver
+        .prepare(10.5, 2.0)
+        .map_err(crate::error::Error::Output)?;
+    let mut x = vec![0.0; s.len()];
+    let mut kernels: Vec<(&str, [f64; 2])> = Vec::new();
+    let mut timed = |label, f: &mut (dyn FnMut() + Send)| -> Result<()> {
+        let mut t = [0.0; 2];
+        for (k, threads) in [1, 2].into_iter().enumerate() {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map_err(|e| crate::error::Error::Output(e.to_string()))?;
+            t[k] = pool.install(|| time_it(budget, &mut *f));
+        }
+        kernels.push((label, t));
+        Ok(())
+    };
+    let mut c = c0.clone();
+    let mut ex = Explicit::new(&s, 0.001);
+    timed("explicit step", &mut || {
+        ex.step(&mut c, 1e15).expect("explicit step");
+    })?;
+    timed("FFT solve", &mut || {
+        solver.solve(&c0, &mut x).expect("FFT solve");
+    })?;
+    for (label, [one, two]) in kernels {
+        let _ = writeln!(
+            r,
+            "| {label} | {:.2} | {:.2} | {:.2}× |",
+            one * 1e3,
+            two * 1e3,
+            one / two
+        );
+    }
+    Ok(())
 }
 
 /// Seconds and steps of a run of `s` to its t_end with the stepper it asks for (no output).

@@ -28,7 +28,7 @@ use super::controller::{restore_controller, Controller};
 use super::{check_field, SemiImplicitState, StepReport, StepperState, TimeStepper};
 use crate::config::SemiImplicitConfig;
 use crate::error::{Error, Result};
-use crate::linsolve::{self, LinearSolver};
+use crate::linsolve::{self, LinearSolver, Multiplier};
 use crate::model::PhaseDiagram;
 use crate::operators::MobilityLaplacian;
 use crate::scene::Scene;
@@ -185,10 +185,22 @@ impl<'a> SemiImplicit<'a> {
         Ok(iterations)
     }
 
+    /// `y = L x`. In 3D the stencil has 122 neighbours and an exact transform solver applies L
+    /// for less (at 32³ an FFT solve takes 0.34 ms, the stencil product 1.7 ms: `sphch bench
+    /// --3d`); in 2D the stencil is the cheaper one, and 2D results stay bitwise what they were.
+    fn apply_laplacian(scene: &Scene, solver: &mut dyn LinearSolver, x: &[f64], y: &mut [f64]) {
+        if scene.lattice.dim() == 3 && solver.apply_pair(x, (Multiplier::MinusLaplacian, y), None) {
+            y.iter_mut().for_each(|v| *v = -*v);
+        } else {
+            scene.laplacian.apply(x, y);
+        }
+    }
+
     /// The explicit rate over the reference mobility, into `lg`: `L g(c)` with `g = f0'(c) − S c`
     /// for a constant M; `L_{M(c)} μ / M_ref − L(S c − κ L c)` for a variable one.
     fn explicit_part(
         scene: &Scene,
+        solver: &mut dyn LinearSolver,
         s: f64,
         g: &mut [f64],
         c: &[f64],
@@ -207,7 +219,7 @@ impl<'a> SemiImplicit<'a> {
             // L annihilates constants; removing the mean first keeps round-off from adding mass.
             let mean = g.iter().sum::<f64>() / g.len() as f64;
             g.iter_mut().for_each(|g| *g -= mean);
-            scene.laplacian.apply(g, lg);
+            Self::apply_laplacian(scene, solver, g, lg);
             return;
         };
         let kappa = scene.kappa;
@@ -260,6 +272,7 @@ impl<'a> SemiImplicit<'a> {
         // Keep the history's explicit parts consistent with the new S.
         Self::explicit_part(
             self.scene,
+            &mut *self.solver,
             s,
             &mut self.g,
             c,
@@ -269,6 +282,7 @@ impl<'a> SemiImplicit<'a> {
         if self.now_dt.is_some() {
             Self::explicit_part(
                 self.scene,
+                &mut *self.solver,
                 s,
                 &mut self.g,
                 &self.prev.c,
@@ -318,6 +332,7 @@ impl<'a> SemiImplicit<'a> {
             )?;
             Self::explicit_part(
                 sc,
+                solver,
                 s,
                 &mut self.g,
                 &self.half.c,
@@ -442,6 +457,7 @@ impl TimeStepper for SemiImplicit<'_> {
         if self.steps == 0 {
             Self::explicit_part(
                 self.scene,
+                &mut *self.solver,
                 self.stabilization,
                 &mut self.g,
                 c,
@@ -528,6 +544,7 @@ impl TimeStepper for SemiImplicit<'_> {
             self.steps += 1;
             Self::explicit_part(
                 self.scene,
+                &mut *self.solver,
                 self.stabilization,
                 &mut self.g,
                 c,
@@ -584,6 +601,7 @@ impl TimeStepper for SemiImplicit<'_> {
         self.prev.c.copy_from_slice(&s.prev_c);
         Self::explicit_part(
             self.scene,
+            &mut *self.solver,
             s.stabilization,
             &mut self.g,
             c,
@@ -593,6 +611,7 @@ impl TimeStepper for SemiImplicit<'_> {
         if self.now_dt.is_some() {
             Self::explicit_part(
                 self.scene,
+                &mut *self.solver,
                 s.stabilization,
                 &mut self.g,
                 &self.prev.c,
