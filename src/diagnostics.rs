@@ -1,7 +1,8 @@
-//! The quantities recorded in timeseries.csv: the discrete free energy, mass and interface length
-//! (2D only).
+//! The quantities recorded in timeseries.csv: the discrete free energy, mass and interface size
+//! (the iso-line's length in 2D, the isosurface's area in 3D).
 
 use crate::analysis::interface::contour_length;
+use crate::analysis::isosurface::isosurface_area;
 use crate::model::Composition;
 use crate::scene::{Scene, TernaryScene};
 use rayon::prelude::*;
@@ -35,22 +36,31 @@ pub fn mass(scene: &Scene, c: &[f64]) -> f64 {
     c.iter().zip(&scene.volume).map(|(c, v)| c * v).sum()
 }
 
-/// Length of the `level` iso-line of c on a 2D lattice; NaN in 3D, where the interface is a
-/// surface whose area is not measured yet (the `interface` column of timeseries.csv says NaN
-/// rather than a number that means something else).
+/// The interface size of c at `level`, the `interface` column: in 2D the length of the iso-line
+/// (marching squares), in 3D the area of the isosurface (marching tetrahedra). Both are totals
+/// over the box, not per area or volume, so a 3D column compares with a 2D one as area with
+/// length; divide by the box volume for the interface density. The name is kept from when only
+/// 2D was measured.
 pub(crate) fn interface_length(scene: &Scene, c: &[f64], level: f64) -> f64 {
     let l = &scene.lattice;
-    if l.dim() != 2 {
-        return f64::NAN;
+    match l.dim() {
+        2 => contour_length(
+            c,
+            l.counts[0],
+            l.counts[1],
+            l.spacing,
+            [l.is_periodic(0), l.is_periodic(1)],
+            level,
+        ),
+        3 => isosurface_area(
+            c,
+            [l.counts[0], l.counts[1], l.counts[2]],
+            l.spacing,
+            [l.is_periodic(0), l.is_periodic(1), l.is_periodic(2)],
+            level,
+        ),
+        _ => f64::NAN,
     }
-    contour_length(
-        c,
-        l.counts[0],
-        l.counts[1],
-        l.spacing,
-        [l.is_periodic(0), l.is_periodic(1)],
-        level,
-    )
 }
 
 /// The ternary model's discrete free energy (the variational derivatives are the exchange

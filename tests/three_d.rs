@@ -351,9 +351,25 @@ fn a_resumed_3d_run_equals_the_uninterrupted_one_bitwise() {
     );
     assert_eq!(a, b, "time series");
     assert_eq!(a.len(), 1 + 17);
-    // 2D-only diagnostics are absent in 3D, not wrong: the interface column holds NaN.
+    // In 3D the interface column is the area of the c = 0.5 isosurface (its known answers are
+    // the unit tests of `analysis::isosurface`): the last row's equals the final snapshot's.
     let col = a[0].split(',').position(|h| h == "interface").unwrap();
-    assert!(a[1..].iter().all(|r| r.split(',').nth(col) == Some("NaN")));
+    let last_area: f64 = a[a.len() - 1].split(',').nth(col).unwrap().parse().unwrap();
+    let rd = sphch::io::RunDir::open(&full).unwrap();
+    let snap = rd.snapshot(rd.entries().unwrap().len() - 1).unwrap();
+    assert_eq!(snap.t, 128.0);
+    let area = sphch::analysis::isosurface::isosurface_area(
+        snap.field("c").unwrap(),
+        [12, 12, 12],
+        1.0,
+        [true; 3],
+        0.5,
+    );
+    assert!(area.is_finite() && area >= 0.0, "{area}");
+    assert!(
+        (last_area - area).abs() <= 1e-12 * area.max(1.0),
+        "{last_area} against {area}"
+    );
     let (fa, fb) = (final_fields(&full), final_fields(&half));
     assert_eq!(fa.len(), 2);
     for ((na, va), (nb, vb)) in fa.iter().zip(&fb) {
@@ -451,11 +467,9 @@ fn three_d_refusals_and_check() {
     for (p, c) in pos.iter().zip(&data[0].1) {
         assert_eq!(*c, if p[2] < 6.0 { 0.4 } else { 0.01 }, "at {p:?}");
     }
-    // analyze and figures are 2D: refused on a 3D run, naming the key.
-    for what in ["analyze", "figures"] {
-        let o = sphch().arg(what).arg(&d).output().unwrap();
-        refused(o, &["domain.particles", "2D run", what]);
-    }
+    // figures is 2D: refused on a 3D run, naming the key.
+    let o = sphch().arg("figures").arg(&d).output().unwrap();
+    refused(o, &["domain.particles", "2D run", "figures"]);
 
     // check: the sphere's neighbour count, λ_min over the lattice's own wavenumbers, (π, π, π).
     let o = sphch()

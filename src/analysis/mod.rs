@@ -7,5 +7,6 @@ pub mod coarsening;
 pub mod difference;
 pub mod fit;
 pub mod interface;
+pub mod isosurface;
 pub mod membrane;
 pub mod structure;
