@@ -188,7 +188,7 @@ fn spinodal_wavelength_at_t50_matches_the_discrete_fastest_mode() {
     while ex.time() < 50.0 - 1e-9 {
         ex.step(&mut c, f64::INFINITY).unwrap();
     }
-    let sf = structure_factor(&c, 100, 100, 1.0);
+    let sf = structure_factor(&c, &[100, 100], 1.0);
     assert!(
         (sf.length_peak / fastest - 1.0).abs() < 0.1,
         "peak length {}, fastest mode {fastest}",

@@ -88,7 +88,7 @@ pub(crate) fn measure_run(dir: &Path, params: &CannyParams) -> Result<(RunDir, V
     for k in 0..entries.len() {
         let snapshot = run.snapshot(k)?;
         let c = snapshot.field("c")?;
-        let sf = structure_factor(c, nx, ny, spacing);
+        let sf = structure_factor(c, &[nx, ny], spacing);
         measures.push(Measures {
             t: snapshot.t,
             omega_canny: canny_omega(c, nx, ny, spacing, periodic, params),
