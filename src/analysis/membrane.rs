@@ -244,32 +244,13 @@ pub fn domain_sizes(mask: &[bool], nx: usize, periodic_x: bool) -> Vec<usize> {
     sizes
 }
 
-/// Whether a 4-connected path of `mask` sites joins the top row to row 0.
+/// Whether a 4-connected path of `mask` sites joins the top row to row 0 (the film's axis is
+/// the last one; [`super::percolation::spans`], which does the same in 3D).
 pub fn percolates(mask: &[bool], nx: usize, periodic_x: bool) -> bool {
-    let rows = mask.len() / nx.max(1);
-    if rows == 0 {
+    if nx == 0 {
         return false;
     }
-    let top = (rows - 1) * nx;
-    let mut seen = vec![false; mask.len()];
-    let mut stack: Vec<usize> = (top..top + nx).filter(|&i| mask[i]).collect();
-    for &i in &stack {
-        seen[i] = true;
-    }
-    let mut nb = [0usize; 4];
-    while let Some(i) = stack.pop() {
-        if i < nx {
-            return true;
-        }
-        let k = neighbours(i, nx, rows, periodic_x, &mut nb);
-        for &j in &nb[..k] {
-            if mask[j] && !seen[j] {
-                seen[j] = true;
-                stack.push(j);
-            }
-        }
-    }
-    false
+    super::percolation::spans(mask, &[nx, mask.len() / nx], &[periodic_x, false])
 }
 
 #[cfg(test)]

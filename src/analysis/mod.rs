@@ -1,6 +1,7 @@
-//! Measurements on concentration fields: interface length (iso-line and Canny edges), structure
-//! factor, the power-law fit of the coarsening regime, the difference between two runs, and the
-//! structure of a phase-inversion membrane (skin, pores, percolation).
+//! Measurements on concentration fields: interface length (iso-line and Canny edges) and, in
+//! 3D, isosurface area, structure factor, the power-law fit of the coarsening regime, the
+//! difference between two runs, the structure of a phase-inversion membrane (skin, pores) and
+//! the percolation of a phase through a film.
 
 pub mod canny;
 pub mod coarsening;
@@ -9,4 +10,5 @@ pub mod fit;
 pub mod interface;
 pub mod isosurface;
 pub mod membrane;
+pub mod percolation;
 pub mod structure;
