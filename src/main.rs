@@ -192,7 +192,7 @@ fn main() -> ExitCode {
                 let f = &a.fit;
                 println!(
                     "exponent {:.4} (95 % CI {:.4} .. {:.4}) over t = {} .. {} ({:.2} decades, {} snapshots)",
-                    f.canny.exponent, f.canny.ci95.0, f.canny.ci95.1, f.t_min, f.t_max, f.decades, f.canny.n
+                    f.omega.exponent, f.omega.ci95.0, f.omega.ci95.1, f.t_min, f.t_max, f.decades, f.omega.n
                 );
                 for p in a.files {
                     println!("{}", p.display());

@@ -11,12 +11,36 @@ const N: usize = 64;
 /// A run directory with the validation scene at 64 × 64 and snapshots of periodic tanh stripes
 /// with `m` periods at time `t` (plus a uniform field at t = 0), written as `sphch run` writes them.
 fn synthetic_run(dir: &Path, snapshots: &[(f64, usize)]) {
+    synthetic_run_on(dir, &[N, N], &[], 1, snapshots);
+}
+
+/// The same on a lattice of `n` (2 or 3 axes, cubic), the scene's keys overridden by `set`, the
+/// stripes varying along `axis`.
+fn synthetic_run_on(
+    dir: &Path,
+    n: &[usize],
+    set: &[&str],
+    axis: usize,
+    snapshots: &[(f64, usize)],
+) {
     std::fs::create_dir_all(dir).unwrap();
-    let cfg = config(&["domain.particles=[64,64]"]);
+    let particles = format!("domain.particles={n:?}");
+    let mut keys = vec![particles.as_str()];
+    keys.extend_from_slice(set);
+    let cfg = config(&keys);
     std::fs::write(dir.join("config.toml"), cfg.to_toml().unwrap()).unwrap();
     let mut pvd = PvdCollection::new(dir.join(format!("{}.pvd", cfg.name)));
-    let points: Vec<[f64; 3]> = (0..N * N)
-        .map(|k| [(k % N) as f64 + 0.5, (k / N) as f64 + 0.5, 0.0])
+    let total: usize = n.iter().product();
+    let points: Vec<[f64; 3]> = (0..total)
+        .map(|k| {
+            let mut p = [0.0; 3];
+            let mut rest = k;
+            for (a, &len) in n.iter().enumerate() {
+                p[a] = (rest % len) as f64 + 0.5;
+                rest /= len;
+            }
+            p
+        })
         .collect();
     for (i, &(t, m)) in snapshots.iter().enumerate() {
         let c: Vec<f64> = points
@@ -25,7 +49,7 @@ fn synthetic_run(dir: &Path, snapshots: &[(f64, usize)]) {
                 if m == 0 {
                     0.4
                 } else {
-                    let phase = 2.0 * std::f64::consts::PI * m as f64 * p[1] / N as f64;
+                    let phase = 2.0 * std::f64::consts::PI * m as f64 * p[axis] / n[axis] as f64;
                     0.5 + 0.49 * (3.0 * phase.sin()).tanh()
                 }
             })
@@ -111,6 +135,107 @@ fn analyze_writes_csv_json_and_png() {
     for e in std::fs::read_dir(&dir).unwrap() {
         let name = e.unwrap().file_name();
         assert!(!name.to_string_lossy().ends_with(".tmp"), "{name:?}");
+    }
+}
+
+/// 3D: the coarsening fit on the isosurface area, with the same files as in 2D. Stripes of m
+/// periods along z on a periodic 32³ lattice have 2m planes of 32 × 32, whose area marching
+/// tetrahedra give exactly.
+#[test]
+fn analyze_fits_the_isosurface_area_in_3d() {
+    const L: usize = 32;
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run3d");
+    let periodic = "domain.boundary=[\"periodic\",\"periodic\",\"periodic\"]";
+    let snaps = [
+        (0.0, 0),
+        (100.0, 8),
+        (200.0, 7),
+        (400.0, 6),
+        (800.0, 5),
+        (1600.0, 4),
+    ];
+    synthetic_run_on(&dir, &[L, L, L], &[periodic], 2, &snaps);
+    let r = sphch().arg("analyze").arg(&dir).output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(outputs(&dir), [true; 4]);
+    assert!(
+        !dir.join("percolation.csv").exists(),
+        "no free axis, no film"
+    );
+
+    let csv = std::fs::read_to_string(dir.join("coarsening.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("t,omega_canny,omega_contour,length_sk"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 6);
+    assert_eq!(rows[0][2], 0.0, "uniform field: no interface");
+    let mut pts = Vec::new();
+    for (row, m) in rows[1..].iter().zip([8.0, 7.0, 6.0, 5.0, 4.0]) {
+        assert!(row[1].is_nan(), "no Canny in 3D: {row:?}");
+        let exact = 2.0 * m * (L * L) as f64;
+        assert!((row[2] - exact).abs() <= 1e-9 * exact, "area {row:?}");
+        assert!(
+            row[3] > 0.0 && row[3] <= L as f64 / m + 1e-9,
+            "length {row:?}"
+        );
+        pts.push((row[0].ln(), exact.ln()));
+    }
+    // The least-squares slope of ln(2m·32²) against ln t, computed here on its own.
+    let k = pts.len() as f64;
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / k,
+        pts.iter().map(|p| p.1).sum::<f64>() / k,
+    );
+    let slope = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>()
+        / pts.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("coarsening.json")).unwrap())
+            .unwrap();
+    assert_eq!(json["omega"], "isosurface_area");
+    assert!(json["canny"].is_null());
+    assert_eq!(json["t_min"], 100.0);
+    assert_eq!(json["t_max"], 1600.0);
+    let a = json["exponent"].as_f64().unwrap();
+    assert!((a - slope).abs() < 1e-9, "exponent {a}, slope {slope}");
+    assert_eq!(json["run"]["particles"], serde_json::json!([L, L, L]));
+    for f in ["coarsening.png", "coarsening_slope.png"] {
+        assert_eq!(&std::fs::read(dir.join(f)).unwrap()[1..4], b"PNG");
+    }
+}
+
+/// With a free last axis (a film), `percolation.csv` says which phase joins the two faces:
+/// stripes across the film (varying along x) give slabs of both phases from face to face, stripes
+/// along it (varying along z) give closed layers that block both.
+#[test]
+fn analyze_reports_percolation_through_a_3d_film() {
+    const L: usize = 32;
+    let tmp = tempfile::tempdir().unwrap();
+    let film = "domain.boundary=[\"periodic\",\"periodic\",\"free_surface\"]";
+    let snaps = [
+        (0.0, 0),
+        (100.0, 8),
+        (200.0, 7),
+        (400.0, 6),
+        (800.0, 5),
+        (1600.0, 4),
+    ];
+    for (axis, spans) in [(0, "1,1"), (2, "0,0")] {
+        let dir = tmp.path().join(format!("film{axis}"));
+        synthetic_run_on(&dir, &[L, L, L], &[film], axis, &snaps);
+        let r = sphch().arg("analyze").arg(&dir).output().unwrap();
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let csv = std::fs::read_to_string(dir.join("percolation.csv")).unwrap();
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines[0], "t,film_top,rich_spans,lean_spans");
+        assert_eq!(lines.len(), 7);
+        // t = 0 is uniform c = 0.4: the lean phase fills the box, the film is the whole box.
+        assert_eq!(lines[1], "0.0,31.5,0,1");
+        for l in &lines[2..] {
+            assert!(l.ends_with(&format!(",31.5,{spans}")), "axis {axis}: {l}");
+        }
     }
 }
 

@@ -2,7 +2,11 @@
 //!
 //! **Range rule** (written into `coarsening.json` as `range_rule`):
 //!
-//! * *Start, t_min*: the first snapshot after which the Canny Ω decreases at every later
+//! Ω is the Canny edge length in 2D (as the paper measures it) and the area of the c = 0.5
+//! isosurface in 3D, where the paper has no counterpart and Canny's image steps were not
+//! carried over ([`Omega`]).
+//!
+//! * *Start, t_min*: the first snapshot after which Ω decreases at every later
 //!   snapshot up to t_max (the end of the early stage). Before it Ω rises, as the spinodal
 //!   modulation grows through the detector's absolute thresholds, peaks when interfaces exist
 //!   everywhere, and may still wobble while they sharpen; none of that is coarsening. Only the
@@ -20,10 +24,39 @@ use super::fit::{fit_power_law, PowerLawFit};
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Measures {
     pub t: f64,
+    /// Canny edge length (2D; NaN in 3D).
     pub omega_canny: f64,
+    /// Iso-line length (2D) or isosurface area (3D) at c = 0.5.
     pub omega_contour: f64,
     /// 2π/⟨k⟩ from the structure factor's first moment.
     pub length_sk: f64,
+}
+
+/// Which measure is Ω: the one the range rule orders and the main fit follows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Omega {
+    /// Canny edge length, the paper's measure (2D).
+    Canny,
+    /// The c = 0.5 iso-line's length (2D) or isosurface's area (3D).
+    Contour,
+}
+
+impl Omega {
+    /// This measure in `m`.
+    pub fn of(self, m: &Measures) -> f64 {
+        match self {
+            Omega::Canny => m.omega_canny,
+            Omega::Contour => m.omega_contour,
+        }
+    }
+
+    /// Its name in messages and labels.
+    pub fn name(self) -> &'static str {
+        match self {
+            Omega::Canny => "Ω_canny",
+            Omega::Contour => "Ω_contour",
+        }
+    }
 }
 
 /// The chosen range and the fits over it.
@@ -36,9 +69,11 @@ pub struct CoarseningFit {
     pub t_max: f64,
     /// log10(t_max / t_min).
     pub decades: f64,
-    /// Ω_canny ∝ t^a.
-    pub canny: PowerLawFit,
-    /// Ω_contour ∝ t^a over the same snapshots.
+    /// Which measure is Ω.
+    pub omega_measure: Omega,
+    /// Ω ∝ t^a.
+    pub omega: PowerLawFit,
+    /// Ω_contour ∝ t^a over the same snapshots (in 3D the same as `omega`).
     pub contour: Option<PowerLawFit>,
     /// 2π/⟨k⟩ ∝ t^b over the same snapshots (b = −a for a self-similar pattern).
     pub length_sk: Option<PowerLawFit>,
@@ -55,6 +90,7 @@ pub enum RangeError {
         t_min: f64,
         t_max: f64,
         length_limit: f64,
+        omega: Omega,
     },
 }
 
@@ -70,22 +106,25 @@ impl std::fmt::Display for RangeError {
                 t_min,
                 t_max,
                 length_limit,
+                omega,
             } => write!(
                 f,
                 "only {n} snapshot(s) in the coarsening range t = {t_min} .. {t_max} \
-                 (Ω_canny decreasing, 2π/<k> ≤ {length_limit}); a fit needs at least 3"
+                 ({} decreasing, 2π/<k> ≤ {length_limit}); a fit needs at least 3",
+                omega.name()
             ),
         }
     }
 }
 
-/// Apply the range rule (module docs) to `m` (sorted by t) and fit. `length_limit` is the largest
-/// structure length admitted (box_fraction × shorter box side).
+/// Apply the range rule (module docs) to `m` (sorted by t) with `omega` as Ω, and fit.
+/// `length_limit` is the largest structure length admitted (box_fraction × shorter box side).
 pub(crate) fn fit_coarsening(
     m: &[Measures],
     length_limit: f64,
+    omega: Omega,
 ) -> Result<CoarseningFit, RangeError> {
-    let usable = |x: &Measures| x.t > 0.0 && x.omega_canny > 0.0 && x.length_sk.is_finite();
+    let usable = |x: &Measures| x.t > 0.0 && omega.of(x) > 0.0 && x.length_sk.is_finite();
     // End: the last usable snapshot below the length limit, searching only up to the first
     // snapshot that exceeds it (a pattern that comes back below after saturating is not coarsening).
     let mut last = None;
@@ -101,20 +140,21 @@ pub(crate) fn fit_coarsening(
         }
     }
     let last = last.ok_or(RangeError::Empty { length_limit })?;
-    // Start: walk back from the end while Ω_canny keeps increasing going backwards.
+    // Start: walk back from the end while Ω keeps increasing going backwards.
     let mut first = last;
-    while first > 0 && usable(&m[first - 1]) && m[first - 1].omega_canny > m[first].omega_canny {
+    while first > 0 && usable(&m[first - 1]) && omega.of(&m[first - 1]) > omega.of(&m[first]) {
         first -= 1;
     }
     let n = last - first + 1;
-    let pts = |f: fn(&Measures) -> f64| -> Vec<(f64, f64)> {
+    let pts = |f: &dyn Fn(&Measures) -> f64| -> Vec<(f64, f64)> {
         m[first..=last].iter().map(|x| (x.t, f(x))).collect()
     };
-    let canny = fit_power_law(&pts(|x| x.omega_canny)).ok_or(RangeError::TooFew {
+    let fitted = fit_power_law(&pts(&|x| omega.of(x))).ok_or(RangeError::TooFew {
         n,
         t_min: m[first].t,
         t_max: m[last].t,
         length_limit,
+        omega,
     })?;
     Ok(CoarseningFit {
         first,
@@ -122,9 +162,10 @@ pub(crate) fn fit_coarsening(
         t_min: m[first].t,
         t_max: m[last].t,
         decades: (m[last].t / m[first].t).log10(),
-        canny,
-        contour: fit_power_law(&pts(|x| x.omega_contour)),
-        length_sk: fit_power_law(&pts(|x| x.length_sk)),
+        omega_measure: omega,
+        omega: fitted,
+        contour: fit_power_law(&pts(&|x| x.omega_contour)),
+        length_sk: fit_power_law(&pts(&|x| x.length_sk)),
     })
 }
 
@@ -194,15 +235,37 @@ mod tests {
     #[test]
     fn range_starts_after_the_peak_and_ends_at_the_length_limit() {
         let m = synthetic();
-        let f = fit_coarsening(&m, 40.0).unwrap();
+        let f = fit_coarsening(&m, 40.0, Omega::Canny).unwrap();
         // Peak: the last rising point is t = 5·10^0.8 ≈ 31.5 > 31, which is on the power law.
         assert!((f.t_min - 5.0 * 10f64.powf(0.8)).abs() < 1e-9, "{f:?}");
         // ℓ = 2 t^(1/3) ≤ 40 → t ≤ 8000: the last grid time below is 5·10^3.2 ≈ 7924.
         assert!((f.t_max - 5.0 * 10f64.powf(3.2)).abs() < 1e-6, "{f:?}");
-        assert!((f.canny.exponent + 1.0 / 3.0).abs() < 1e-12);
+        assert!((f.omega.exponent + 1.0 / 3.0).abs() < 1e-12);
         assert!((f.contour.unwrap().exponent + 1.0 / 3.0).abs() < 1e-12);
         assert!((f.length_sk.unwrap().exponent - 1.0 / 3.0).abs() < 1e-12);
         assert!((f.decades - 2.4).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_contour_measure_can_be_omega() {
+        // As in 3D: no Canny (NaN), the isosurface area with a rise at t ≈ 500 of its own.
+        let mut m = synthetic();
+        for x in &mut m {
+            x.omega_canny = f64::NAN;
+        }
+        let f = fit_coarsening(&m, 40.0, Omega::Contour).unwrap();
+        assert_eq!(f.omega_measure, Omega::Contour);
+        assert!((f.t_min - 5.0 * 10f64.powf(0.8)).abs() < 1e-9, "{f:?}");
+        assert!((f.omega.exponent + 1.0 / 3.0).abs() < 1e-12, "{f:?}");
+        let k = m.iter().position(|x| (x.t - 500.0).abs() < 1e-6).unwrap();
+        m[k].omega_contour *= 1.5;
+        let f = fit_coarsening(&m, 40.0, Omega::Contour).unwrap();
+        assert_eq!(f.first, k, "the start follows the contour's ordering");
+        // Canny as Ω finds nothing to fit on such a run.
+        assert_eq!(
+            fit_coarsening(&m, 40.0, Omega::Canny).unwrap_err(),
+            RangeError::Empty { length_limit: 40.0 }
+        );
     }
 
     #[test]
@@ -211,7 +274,7 @@ mod tests {
         // A bump at t ≈ 500 (index with t = 5·10^2): the decreasing run starts after it.
         let k = m.iter().position(|x| (x.t - 500.0).abs() < 1e-6).unwrap();
         m[k].omega_canny *= 1.5;
-        let f = fit_coarsening(&m, 40.0).unwrap();
+        let f = fit_coarsening(&m, 40.0, Omega::Canny).unwrap();
         assert_eq!(f.first, k);
     }
 
@@ -248,11 +311,11 @@ mod tests {
     #[test]
     fn too_few_snapshots_is_an_error() {
         let m = synthetic();
-        match fit_coarsening(&m, 7.0) {
+        match fit_coarsening(&m, 7.0, Omega::Canny) {
             Err(RangeError::TooFew { n, .. }) => assert!(n < 3),
             other => panic!("{other:?}"),
         }
-        match fit_coarsening(&m[..1], 40.0) {
+        match fit_coarsening(&m[..1], 40.0, Omega::Canny) {
             Err(RangeError::Empty { .. }) => {}
             other => panic!("{other:?}"),
         }

@@ -1,35 +1,43 @@
 //! `sphch analyze RUN_DIR`: the coarsening law from a binary run's snapshots (the paper's
-//! Fig. 2); a ternary run's membrane goes to [`crate::commands::membrane`] ([`analyze_run`]).
+//! Fig. 2), in 2D or 3D; a ternary run's membrane goes to [`crate::commands::membrane`]
+//! ([`analyze_run`]).
 //!
 //! For every snapshot in `RUN_DIR/<name>.pvd` it measures three sizes of the pattern in c:
 //!
 //! * `omega_canny`: the interface size Ω by Canny edge detection, as the paper does
 //!   ([`crate::analysis::canny`]; σ = 1 spacing, hysteresis thresholds 0.03 / 0.06 in c per
-//!   spacing, periodic axes wrapped);
+//!   spacing, periodic axes wrapped); 2D only, NaN in 3D;
 //! * `omega_contour`: the length of the c = 0.5 iso-line by marching squares
-//!   ([`crate::analysis::interface`]);
+//!   ([`crate::analysis::interface`]) in 2D, the area of the c = 0.5 isosurface by marching
+//!   tetrahedra ([`crate::analysis::isosurface`]) in 3D;
 //! * `length_sk`: the structure-factor length 2π/⟨k⟩ ([`crate::analysis::structure`]).
 //!
-//! It fits Ω_canny ∝ t^a over the coarsening range ([`crate::analysis::coarsening`]: from the
-//! end of the early stage to 2π/⟨k⟩ = ¼ of the box) and writes, all atomically and only once
-//! everything has been computed:
+//! It fits Ω ∝ t^a (Ω_canny in 2D, the isosurface area in 3D) over the coarsening range
+//! ([`crate::analysis::coarsening`]: from the end of the early stage to 2π/⟨k⟩ = ¼ of the
+//! box) and writes, all atomically and only once everything has been computed:
 //!
 //! * `coarsening.csv`: columns `t,omega_canny,omega_contour,length_sk`;
 //! * `coarsening.json`: `exponent`, `exponent_ci` (95 %), `t_min`, `t_max`, `method`, and more;
-//! * `coarsening.png`: Ω_canny and Ω_contour against t on log–log axes, the fit and t^(−1/3);
+//! * `coarsening.png`: Ω_canny (2D) and Ω_contour against t on log–log axes, the fit and
+//!   t^(−1/3);
 //! * `coarsening_slope.png`: the effective exponent d ln Ω / d ln t over sliding half-decade
 //!   windows against t, with −1/3 (also in the json as `local_exponents`): a straight power law
 //!   is a flat line here, so this shows whether, and where, the fitted range is one.
 
 use crate::analysis::canny::{canny_omega, CannyParams};
-use crate::analysis::coarsening::{fit_coarsening, local_exponents, CoarseningFit, Measures};
+use crate::analysis::coarsening::{
+    fit_coarsening, local_exponents, CoarseningFit, Measures, Omega,
+};
 use crate::analysis::fit::PowerLawFit;
 use crate::analysis::interface::contour_length;
+use crate::analysis::isosurface::isosurface_area;
+use crate::analysis::percolation::{film_spans, FilmSpan};
 use crate::analysis::structure::structure_factor;
 use crate::bad_input;
 use crate::commands::membrane::{analyze_membrane, MembraneAnalysis};
+use crate::config::InitialConfig;
 use crate::error::{Error, Result};
-use crate::io::{write_atomic, Lattice2d, RunDir};
+use crate::io::{write_atomic, RunDir};
 use crate::plot::{lines_png, loglog_png, LogLogSeries, PowerLaw};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -68,15 +76,47 @@ pub fn analyze_run(dir: &Path) -> Result<Outcome> {
     }
 }
 
-/// Load a run's scene and snapshots and measure each one (sorted by t).
-pub(crate) fn measure_run(dir: &Path, params: &CannyParams) -> Result<(RunDir, Vec<Measures>)> {
+/// A run's measures (sorted by t), which of them is Ω for its dimension (Canny in 2D, the
+/// isosurface area in 3D), and, with a free last axis, each snapshot's film percolation.
+pub(crate) struct Measured {
+    pub run: RunDir,
+    pub measures: Vec<Measures>,
+    pub omega: Omega,
+    /// `(t, film)` in t order, when the last axis is a free surface.
+    pub films: Option<Vec<(f64, FilmSpan)>>,
+}
+
+/// The mean c at a layered start's film surface: midway between the bottom band's c0 and the
+/// top band's (as the ternary membrane's surface level); `None` for any other start, whose film
+/// is the whole box.
+fn surface_level(run: &RunDir) -> Option<f64> {
+    match &run.config().initial {
+        InitialConfig::Layers(l) if l.layers.len() >= 2 => {
+            Some(0.5 * (l.layers[0].c0 + l.layers[l.layers.len() - 1].c0))
+        }
+        _ => None,
+    }
+}
+
+/// Load a run's scene and snapshots and measure each one.
+pub(crate) fn measure_run(dir: &Path, params: &CannyParams) -> Result<Measured> {
     let run = RunDir::open(dir)?;
-    let Lattice2d {
-        nx,
-        ny,
-        spacing,
-        periodic,
-    } = run.lattice_2d("analyze")?;
+    let counts = run.counts().to_vec();
+    let periodic = run.periodic();
+    let spacing = run.spacing();
+    let film = periodic.last() == Some(&false);
+    let surface = surface_level(&run);
+    let mut films = Vec::new();
+    let omega = match counts.len() {
+        2 => Omega::Canny,
+        3 => Omega::Contour,
+        d => {
+            return Err(bad_input!(
+                "{}: key `domain.particles` = {counts:?}: analyze needs a 2D or 3D run, this one has {d} axes",
+                run.config_path().display()
+            ))
+        }
+    };
     let entries = run.entries()?;
     if entries.is_empty() {
         return Err(bad_input!(
@@ -88,28 +128,54 @@ pub(crate) fn measure_run(dir: &Path, params: &CannyParams) -> Result<(RunDir, V
     for k in 0..entries.len() {
         let snapshot = run.snapshot(k)?;
         let c = snapshot.field("c")?;
-        let sf = structure_factor(c, &[nx, ny], spacing);
+        let sf = structure_factor(c, &counts, spacing);
+        let (omega_canny, omega_contour) = if omega == Omega::Canny {
+            let (n, p) = ([counts[0], counts[1]], [periodic[0], periodic[1]]);
+            (
+                canny_omega(c, n[0], n[1], spacing, p, params),
+                contour_length(c, n[0], n[1], spacing, p, CONTOUR_LEVEL),
+            )
+        } else {
+            let n = [counts[0], counts[1], counts[2]];
+            let p = [periodic[0], periodic[1], periodic[2]];
+            (f64::NAN, isosurface_area(c, n, spacing, p, CONTOUR_LEVEL))
+        };
         measures.push(Measures {
             t: snapshot.t,
-            omega_canny: canny_omega(c, nx, ny, spacing, periodic, params),
-            omega_contour: contour_length(c, nx, ny, spacing, periodic, CONTOUR_LEVEL),
+            omega_canny,
+            omega_contour,
             length_sk: sf.length_mean,
         });
+        if film {
+            let span = film_spans(c, &counts, &periodic, CONTOUR_LEVEL, surface);
+            films.push((snapshot.t, span));
+        }
     }
     measures.sort_by(|a, b| a.t.total_cmp(&b.t));
-    Ok((run, measures))
+    films.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Ok(Measured {
+        run,
+        measures,
+        omega,
+        films: film.then_some(films),
+    })
 }
 
 /// Run the whole analysis and write `coarsening.{csv,json,png}` into `dir`.
 pub fn analyze(dir: &Path) -> Result<Analysis> {
     let params = CannyParams::default();
-    let (run, measures) = measure_run(dir, &params)?;
+    let Measured {
+        run,
+        measures,
+        omega,
+        films,
+    } = measure_run(dir, &params)?;
     let box_length = run
         .counts()
         .iter()
         .map(|&n| n as f64 * run.spacing())
         .fold(f64::INFINITY, f64::min);
-    let fit = fit_coarsening(&measures, BOX_FRACTION * box_length)
+    let fit = fit_coarsening(&measures, BOX_FRACTION * box_length, omega)
         .map_err(|e| bad_input!("{}: {e}", run.pvd_path().display()))?;
 
     // Everything is computed; now write.
@@ -124,9 +190,7 @@ pub fn analyze(dir: &Path) -> Result<Analysis> {
     }
     write_atomic(&csv_path, csv.as_bytes())?;
     let json_path = dir.join("coarsening.json");
-    let local = local_exponents(&measures, fit.first, LOCAL_WINDOW_DECADES, |x| {
-        x.omega_canny
-    });
+    let local = local_exponents(&measures, fit.first, LOCAL_WINDOW_DECADES, |x| omega.of(x));
     let local_contour = local_exponents(&measures, fit.first, LOCAL_WINDOW_DECADES, |x| {
         x.omega_contour
     });
@@ -136,17 +200,49 @@ pub fn analyze(dir: &Path) -> Result<Analysis> {
     figure(&png_path, run.name(), &measures, &fit)?;
     let slope_path = dir.join("coarsening_slope.png");
     slope_figure(&slope_path, run.name(), &local, &local_contour, &fit)?;
+    let mut files = vec![csv_path, json_path, png_path, slope_path];
+    if let Some(films) = &films {
+        let path = dir.join("percolation.csv");
+        write_atomic(&path, percolation_csv(films, run.spacing()).as_bytes())?;
+        files.push(path);
+    }
     Ok(Analysis {
         measures,
         fit,
         params,
         box_length,
-        files: vec![csv_path, json_path, png_path, slope_path],
+        files,
     })
 }
 
+/// `percolation.csv`: `t,film_top,rich_spans,lean_spans`, one row per snapshot; `film_top` is
+/// the coordinate along the last axis of the film's top layer (empty without a film), the others
+/// 1 when the phase c ≥ 0.5 (rich) or c < 0.5 (lean) joins the film's two faces, else 0.
+fn percolation_csv(films: &[(f64, FilmSpan)], spacing: f64) -> String {
+    let mut csv = String::from("t,film_top,rich_spans,lean_spans\n");
+    for (t, f) in films {
+        let top = f.top.map_or(String::new(), |k| {
+            format!("{:?}", (k as f64 + 0.5) * spacing)
+        });
+        let _ = writeln!(
+            csv,
+            "{t:?},{top},{},{}",
+            u8::from(f.spans[0]),
+            u8::from(f.spans[1])
+        );
+    }
+    csv
+}
+
 /// How Ω was measured and the range chosen, for the json's `method`.
-pub(crate) fn method_text(params: &CannyParams) -> String {
+pub(crate) fn method_text(params: &CannyParams, omega: Omega) -> String {
+    if omega == Omega::Contour {
+        return "Area of the c = 0.5 isosurface of the lattice image of c by marching tetrahedra \
+                (six Kuhn tetrahedra per lattice cell, c linear in each), periodic axes wrapped; \
+                Omega = total area in the box. Least-squares fit of ln Omega = a ln t + b over \
+                the range rule, 95% interval from Student t with n-2 degrees of freedom."
+            .to_string();
+    }
     format!(
         "Canny edge detection on the lattice image of c: Gaussian smoothing sigma = {} spacing, \
          central-difference gradient, non-maximum suppression along the gradient at unit distance \
@@ -159,10 +255,14 @@ pub(crate) fn method_text(params: &CannyParams) -> String {
 }
 
 /// The range rule, for the json's `range_rule`.
-pub(crate) fn range_rule_text() -> String {
+pub(crate) fn range_rule_text(omega: Omega) -> String {
+    let name = match omega {
+        Omega::Canny => "Omega_canny",
+        Omega::Contour => "Omega_contour",
+    };
     format!(
         "t > 0; end t_max = last snapshot with 2pi/<k> <= {BOX_FRACTION} x shorter box side \
-         (finite-size saturation); start t_min = first snapshot after which Omega_canny decreases \
+         (finite-size saturation); start t_min = first snapshot after which {name} decreases \
          at every snapshot up to t_max (end of the early spinodal stage)"
     )
 }
@@ -222,9 +322,12 @@ struct Report {
     decades: f64,
     n_points: usize,
     snapshots: usize,
+    /// What Ω is: `"canny"` (2D) or `"isosurface_area"` (3D).
+    omega: &'static str,
     method: String,
     range_rule: String,
-    canny: CannyJson,
+    /// The Canny parameters; null in 3D, where Ω is the isosurface area.
+    canny: Option<CannyJson>,
     box_length: f64,
     length_limit: f64,
     contour_fit: Option<FitJson>,
@@ -243,7 +346,7 @@ impl Report {
         snapshots: usize,
         local: &[(f64, f64)],
     ) -> Report {
-        let c = &fit.canny;
+        let c = &fit.omega;
         let mut warnings = Vec::new();
         if fit.decades < 1.0 {
             warnings.push(format!(
@@ -262,13 +365,17 @@ impl Report {
             decades: fit.decades,
             n_points: c.n,
             snapshots,
-            method: method_text(params),
-            range_rule: range_rule_text(),
-            canny: CannyJson {
+            omega: match fit.omega_measure {
+                Omega::Canny => "canny",
+                Omega::Contour => "isosurface_area",
+            },
+            method: method_text(params, fit.omega_measure),
+            range_rule: range_rule_text(fit.omega_measure),
+            canny: (fit.omega_measure == Omega::Canny).then_some(CannyJson {
                 sigma: params.sigma,
                 low: params.low,
                 high: params.high,
-            },
+            }),
             box_length,
             length_limit: BOX_FRACTION * box_length,
             contour_fit: fit.contour.as_ref().map(FitJson::new),
@@ -293,6 +400,14 @@ impl Report {
     }
 }
 
+/// The contour measure's legend: the iso-line in 2D, the isosurface in 3D.
+fn contour_label(fit: &CoarseningFit) -> &'static str {
+    match fit.omega_measure {
+        Omega::Canny => "Ω contour c = 0.5",
+        Omega::Contour => "Ω isosurface area c = 0.5",
+    }
+}
+
 fn figure(path: &Path, name: &str, m: &[Measures], fit: &CoarseningFit) -> Result<()> {
     let canny: Vec<(f64, f64)> = m.iter().map(|x| (x.t, x.omega_canny)).collect();
     let contour: Vec<(f64, f64)> = m.iter().map(|x| (x.t, x.omega_contour)).collect();
@@ -301,41 +416,47 @@ fn figure(path: &Path, name: &str, m: &[Measures], fit: &CoarseningFit) -> Resul
     let line: Vec<(f64, f64)> = (0..=k)
         .map(|i| {
             let t = fit.t_min * (fit.t_max / fit.t_min).powf(i as f64 / k as f64);
-            (t, fit.canny.eval(t))
+            (t, fit.omega.eval(t))
         })
         .collect();
-    let c = &fit.canny;
+    let c = &fit.omega;
     let label = format!(
         "fit t^a, a = {:.3} [{:.3}, {:.3}], t = {} .. {}",
         c.exponent, c.ci95.0, c.ci95.1, fit.t_min, fit.t_max
     );
     let mid = (fit.t_min * fit.t_max).sqrt();
+    let mut series = Vec::with_capacity(3);
+    if fit.omega_measure == Omega::Canny {
+        series.push(LogLogSeries {
+            label: "Ω Canny",
+            points: &canny,
+            line: false,
+        });
+    }
+    series.push(LogLogSeries {
+        label: contour_label(fit),
+        points: &contour,
+        line: false,
+    });
+    series.push(LogLogSeries {
+        label: &label,
+        points: &line,
+        line: true,
+    });
+    let y_label = match fit.omega_measure {
+        Omega::Canny => "Ω (interface length)",
+        Omega::Contour => "Ω (interface area)",
+    };
     loglog_png(
         path,
         &format!("{name}: interface size against time"),
         "t",
-        "Ω (interface length)",
-        &[
-            LogLogSeries {
-                label: "Ω Canny",
-                points: &canny,
-                line: false,
-            },
-            LogLogSeries {
-                label: "Ω contour c = 0.5",
-                points: &contour,
-                line: false,
-            },
-            LogLogSeries {
-                label: &label,
-                points: &line,
-                line: true,
-            },
-        ],
+        y_label,
+        &series,
         &[PowerLaw {
             label: "t^(-1/3)",
             slope: -1.0 / 3.0,
-            through: (mid, 1.15 * fit.canny.eval(mid)),
+            through: (mid, 1.15 * fit.omega.eval(mid)),
             span: None,
         }],
     )
@@ -345,7 +466,7 @@ fn figure(path: &Path, name: &str, m: &[Measures], fit: &CoarseningFit) -> Resul
 fn slope_figure(
     path: &Path,
     name: &str,
-    canny: &[(f64, f64)],
+    omega: &[(f64, f64)],
     contour: &[(f64, f64)],
     fit: &CoarseningFit,
 ) -> Result<()> {
@@ -353,35 +474,39 @@ fn slope_figure(
         |v: &[(f64, f64)]| -> Vec<(f64, f64)> { v.iter().map(|p| (p.0.log10(), p.1)).collect() };
     let (a, b) = (fit.t_min.log10(), fit.t_max.log10());
     let reference = vec![(a, -1.0 / 3.0), (b, -1.0 / 3.0)];
-    let fitted = vec![(a, fit.canny.exponent), (b, fit.canny.exponent)];
+    let fitted = vec![(a, fit.omega.exponent), (b, fit.omega.exponent)];
     let fit_label = format!("fit over t = {} .. {}", fit.t_min, fit.t_max);
+    let (omega, contour) = (log(omega), log(contour));
+    let mut series = Vec::with_capacity(4);
+    // In 3D Ω is the contour measure: one curve, not the same one twice.
+    if fit.omega_measure == Omega::Canny {
+        series.push(LogLogSeries {
+            label: "Ω Canny",
+            points: &omega,
+            line: true,
+        });
+    }
+    series.push(LogLogSeries {
+        label: contour_label(fit),
+        points: &contour,
+        line: true,
+    });
+    series.push(LogLogSeries {
+        label: &fit_label,
+        points: &fitted,
+        line: true,
+    });
+    series.push(LogLogSeries {
+        label: "-1/3",
+        points: &reference,
+        line: true,
+    });
     lines_png(
         path,
         &format!("{name}: effective exponent over half-decade windows"),
         "log10 t (window centre)",
         "d ln Ω / d ln t",
-        &[
-            LogLogSeries {
-                label: "Ω Canny",
-                points: &log(canny),
-                line: true,
-            },
-            LogLogSeries {
-                label: "Ω contour c = 0.5",
-                points: &log(contour),
-                line: true,
-            },
-            LogLogSeries {
-                label: &fit_label,
-                points: &fitted,
-                line: true,
-            },
-            LogLogSeries {
-                label: "-1/3",
-                points: &reference,
-                line: true,
-            },
-        ],
+        &series,
     )
     .map_err(Error::Output)
 }
