@@ -206,6 +206,83 @@ fn analyze_fits_the_isosurface_area_in_3d() {
     }
 }
 
+/// `analyze` on the snapshots of a real 20³ run (about 1 s): it succeeds, writes the same files
+/// as in 2D, each snapshot's Ω is the `interface` column the run recorded at that t, and the
+/// exponent is the least-squares slope of ln Ω against ln t over the range it reports. The run is
+/// the early smoothing of c0 = 0.5 noise, not coarsening (a 3D box holds a coarsening range only
+/// from about 4 × 12 = 48 spacings a side, too slow for a test), so only the pipeline is checked.
+#[test]
+fn analyze_succeeds_on_a_small_3d_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let r = sphch()
+        .args(["run", "--quiet", "--out"])
+        .arg(&dir)
+        .args([
+            "--set",
+            "domain.particles=[20,20,20]",
+            "--set",
+            "domain.boundary=[\"periodic\",\"periodic\",\"periodic\"]",
+            "--set",
+            "initial.c0=0.5",
+            "--set",
+            "initial.amplitude=0.05",
+            "--set",
+            "time.t_end=0.16",
+            "--set",
+            "output.every=0.01",
+            "--set",
+            "output.vtk_times=[0.01,0.02,0.04,0.08]",
+        ])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let r = sphch().arg("analyze").arg(&dir).output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(outputs(&dir), [true; 4]);
+
+    let table = |name: &str| -> (Vec<String>, Vec<Vec<f64>>) {
+        let text = std::fs::read_to_string(dir.join(name)).unwrap();
+        let mut lines = text.lines();
+        let head = lines.next().unwrap().split(',').map(String::from).collect();
+        let rows = lines
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect();
+        (head, rows)
+    };
+    let (_, coarsening) = table("coarsening.csv");
+    let (head, series) = table("timeseries.csv");
+    let col = |h: &str| head.iter().position(|x| x == h).unwrap();
+    assert_eq!(coarsening.len(), 6);
+    for row in &coarsening {
+        let rec = series.iter().find(|s| s[col("t")] == row[0]).unwrap();
+        assert_eq!(row[2], rec[col("interface")], "t = {}", row[0]);
+        assert!(row[1].is_nan() && row[2] > 0.0, "{row:?}");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("coarsening.json")).unwrap())
+            .unwrap();
+    let (t0, t1) = (
+        json["t_min"].as_f64().unwrap(),
+        json["t_max"].as_f64().unwrap(),
+    );
+    let pts: Vec<(f64, f64)> = coarsening
+        .iter()
+        .filter(|r| r[0] >= t0 && r[0] <= t1)
+        .map(|r| (r[0].ln(), r[2].ln()))
+        .collect();
+    assert!(pts.len() >= 3 && json["n_points"] == pts.len(), "{json}");
+    let k = pts.len() as f64;
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / k,
+        pts.iter().map(|p| p.1).sum::<f64>() / k,
+    );
+    let slope = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>()
+        / pts.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>();
+    let a = json["exponent"].as_f64().unwrap();
+    assert!((a - slope).abs() < 1e-9, "exponent {a}, slope {slope}");
+}
+
 /// With a free last axis (a film), `percolation.csv` says which phase joins the two faces:
 /// stripes across the film (varying along x) give slabs of both phases from face to face, stripes
 /// along it (varying along z) give closed layers that block both.
