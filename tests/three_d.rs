@@ -467,9 +467,20 @@ fn three_d_refusals_and_check() {
     for (p, c) in pos.iter().zip(&data[0].1) {
         assert_eq!(*c, if p[2] < 6.0 { 0.4 } else { 0.01 }, "at {p:?}");
     }
-    // figures is 2D: refused on a 3D run, naming the key.
+    // figures in 3D: the three mid-plane slices per snapshot and, across the free z, the
+    // layer profile; the film's mid-plane xz slice is 8 wide and 12 high.
     let o = sphch().arg("figures").arg(&d).output().unwrap();
-    refused(o, &["domain.particles", "2D run", "figures"]);
+    ok(&o, "figures");
+    for f in [
+        "slices_xy.png",
+        "slices_xz.png",
+        "slices_yz.png",
+        "profile.png",
+    ] {
+        assert_eq!(&std::fs::read(d.join(f)).unwrap()[1..4], b"PNG", "{f}");
+    }
+    let layers = std::fs::read_to_string(d.join("layers.csv")).unwrap();
+    assert!(layers.starts_with("t,z_top_layer,"), "{layers}");
 
     // check: the sphere's neighbour count, λ_min over the lattice's own wavenumbers, (π, π, π).
     let o = sphch()

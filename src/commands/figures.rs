@@ -3,6 +3,8 @@
 //! interface length against t on log–log axes (Fig. 2); a study directory gives error against
 //! wall time and, for the fixed-step methods, error against Δt. A ternary run gives a series per
 //! component and the film's composition path on the ternary diagram ([`ternary_run_figures`]).
+//! A 3D run gives its three mid-plane slices at every snapshot and the isosurface area against t
+//! ([`run_figures_3d`]).
 
 use crate::bad_input;
 use crate::error::{Error, Result};
@@ -33,6 +35,9 @@ fn run_figures(dir: &Path) -> Result<Vec<PathBuf>> {
     let run = RunDir::open(dir)?;
     if run.config().model.is_ternary() {
         return ternary_run_figures(dir, &run);
+    }
+    if run.counts().len() == 3 {
+        return run_figures_3d(dir, &run);
     }
     let lattice = run.lattice_2d("figures")?;
     let (nx, ny) = (lattice.nx, lattice.ny);
@@ -67,10 +72,140 @@ fn run_figures(dir: &Path) -> Result<Vec<PathBuf>> {
 
     let mut out = vec![series];
     if !lattice.periodic[1] {
-        out.extend(layer_figures(dir, &fields, nx, ny, lattice.spacing)?);
+        out.extend(layer_figures(dir, &fields, nx, ny, lattice.spacing, "y")?);
     }
+    out.extend(interface_figure(
+        dir,
+        times,
+        interface,
+        "Interface length of the c = 0.5 iso-line",
+        "interface length",
+    )?);
+    Ok(out)
+}
 
-    // Interface length against time, from the time series.
+/// A 3D run: the mid-plane slices of c at every snapshot, one series per plane laid out as the
+/// 2D `series.png` (`slices_xy.png` at z = the middle layer, `slices_xz.png`, `slices_yz.png`;
+/// the second axis named points up), the isosurface area against t (`interface.png`) and, with
+/// a free last axis, the layer-averaged profile along z (`profile.png`, `layers.csv`).
+fn run_figures_3d(dir: &Path, run: &RunDir) -> Result<Vec<PathBuf>> {
+    let n = [run.counts()[0], run.counts()[1], run.counts()[2]];
+    let periodic = run.periodic();
+    // Read everything before writing anything.
+    let snapshots = run.snapshots()?;
+    if snapshots.is_empty() {
+        return Err(bad_input!(
+            "{}: lists no snapshots",
+            run.pvd_path().display()
+        ));
+    }
+    let mut fields = Vec::with_capacity(snapshots.len());
+    for s in &snapshots {
+        fields.push((s.t, format!("t = {}", s.t), s.field("c")?));
+    }
+    let ts = run.timeseries()?;
+    let (times, interface) = (ts.numbers("t")?, ts.numbers("interface")?);
+
+    let slices: Vec<[Vec<f64>; 3]> = fields.iter().map(|f| mid_slices(f.2, n)).collect();
+    let mut out = Vec::new();
+    for (p, (name, w, h, at)) in [
+        (
+            "xy",
+            n[0],
+            n[1],
+            format!("z = {}", mid_coordinate(n[2], run.spacing())),
+        ),
+        (
+            "xz",
+            n[0],
+            n[2],
+            format!("y = {}", mid_coordinate(n[1], run.spacing())),
+        ),
+        (
+            "yz",
+            n[1],
+            n[2],
+            format!("x = {}", mid_coordinate(n[0], run.spacing())),
+        ),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let panels: Vec<(String, &[f64])> = fields
+            .iter()
+            .zip(&slices)
+            .map(|(f, s)| (f.1.clone(), s[p].as_slice()))
+            .collect();
+        let path = dir.join(format!("slices_{name}.png"));
+        let px = (600 / w.max(h)).clamp(1, 4) as u32;
+        field_series_png(
+            &path,
+            &format!("{}: c on the {name} mid-plane {at} (dark = 1)", run.name()),
+            &panels,
+            w,
+            h,
+            px,
+            panels.len().clamp(1, 6),
+        )
+        .map_err(Error::Output)?;
+        out.push(path);
+    }
+    if !periodic[2] {
+        out.extend(layer_figures(
+            dir,
+            &fields,
+            n[0] * n[1],
+            n[2],
+            run.spacing(),
+            "z",
+        )?);
+    }
+    out.extend(interface_figure(
+        dir,
+        times,
+        interface,
+        "Interface area of the c = 0.5 isosurface",
+        "interface area",
+    )?);
+    Ok(out)
+}
+
+/// The coordinate of the mid-plane layer `n / 2` of an axis of `n` particles (for even `n` the
+/// layer just above the box's middle).
+fn mid_coordinate(n: usize, spacing: f64) -> f64 {
+    (n / 2) as f64 * spacing + 0.5 * spacing
+}
+
+/// The three mid-plane slices of `c` on an `n` lattice (index `ix + n0·(iy + n1·iz)`): the xy
+/// plane at `iz = n2/2` (index `ix + n0·iy`), the xz plane at `iy = n1/2` (`ix + n0·iz`) and the yz
+/// plane at `ix = n0/2` (`iy + n1·iz`), each laid out as a 2D field with its first axis fastest.
+fn mid_slices(c: &[f64], n: [usize; 3]) -> [Vec<f64>; 3] {
+    let at = |i: usize, j: usize, k: usize| c[i + n[0] * (j + n[1] * k)];
+    let (i0, j0, k0) = (n[0] / 2, n[1] / 2, n[2] / 2);
+    let xy = (0..n[1])
+        .flat_map(|j| (0..n[0]).map(move |i| (i, j)))
+        .map(|(i, j)| at(i, j, k0))
+        .collect();
+    let xz = (0..n[2])
+        .flat_map(|k| (0..n[0]).map(move |i| (i, k)))
+        .map(|(i, k)| at(i, j0, k))
+        .collect();
+    let yz = (0..n[2])
+        .flat_map(|k| (0..n[1]).map(move |j| (j, k)))
+        .map(|(j, k)| at(i0, j, k))
+        .collect();
+    [xy, xz, yz]
+}
+
+/// `interface.png`: the time series' `interface` column against t on log–log axes, with a
+/// t^(−1/3) guide; nothing when no row has t > 0 and an interface.
+fn interface_figure(
+    dir: &Path,
+    times: Vec<f64>,
+    interface: Vec<f64>,
+    title: &str,
+    y_label: &str,
+) -> Result<Option<PathBuf>> {
     let pts: Vec<(f64, f64)> = times
         .into_iter()
         .zip(interface)
@@ -80,9 +215,9 @@ fn run_figures(dir: &Path) -> Result<Vec<PathBuf>> {
         let path = dir.join("interface.png");
         loglog_png(
             &path,
-            "Interface length of the c = 0.5 iso-line",
+            title,
             "t",
-            "interface length",
+            y_label,
             &[LogLogSeries {
                 label: "sphch",
                 points: &pts,
@@ -96,9 +231,9 @@ fn run_figures(dir: &Path) -> Result<Vec<PathBuf>> {
             }],
         )
         .map_err(Error::Output)?;
-        out.push(path);
+        return Ok(Some(path));
     }
-    Ok(out)
+    Ok(None)
 }
 
 /// The point arrays of a ternary run's components, their file-name stems and titles.
@@ -213,15 +348,18 @@ fn film_rows(cfg: &crate::config::SceneConfig, ny: usize) -> (usize, String) {
 /// the top polymer-rich layer (layers.csv): the crest of the highest band whose row mean exceeds
 /// ½, and whether that row is unbroken (its smallest c above ½) — the paper's "first layer
 /// remains" check.
+/// In 3D a "row" is a whole layer of constant z (`nx` = its sites, `ny` = the layers), and
+/// `axis` names the last axis in the chart and the csv's header.
 fn layer_figures(
     dir: &Path,
     fields: &[(f64, String, &[f64])],
     nx: usize,
     ny: usize,
     spacing: f64,
+    axis: &str,
 ) -> Result<Vec<PathBuf>> {
     let mut profiles = Vec::new();
-    let mut csv = String::from("t,y_top_layer,row_mean,row_min\n");
+    let mut csv = format!("t,{axis}_top_layer,row_mean,row_min\n");
     for (t, label, c) in fields {
         let rows: Vec<(f64, f64)> = (0..ny)
             .map(|iy| {
@@ -263,8 +401,12 @@ fn layer_figures(
     lines_png(
         &path,
         "Row-averaged concentration across the free surfaces",
-        "y",
-        "mean of c over x",
+        axis,
+        if axis == "z" {
+            "mean of c over x and y"
+        } else {
+            "mean of c over x"
+        },
         &series,
     )
     .map_err(Error::Output)?;
@@ -443,7 +585,33 @@ fn kernel_suffixes(kernels: &[&str]) -> Vec<String> {
 
 #[cfg(test)]
 mod tests {
-    use super::kernel_suffixes;
+    use super::{kernel_suffixes, mid_coordinate, mid_slices};
+
+    #[test]
+    fn mid_slices_cut_each_axis_at_its_middle() {
+        // c = i + 100 j + 10⁴ k on 5 × 4 × 7: every value says where it came from.
+        let n = [5, 4, 7];
+        let c: Vec<f64> = (0..5 * 4 * 7)
+            .map(|m| (m % 5) as f64 + 100.0 * (m / 5 % 4) as f64 + 1e4 * (m / 20) as f64)
+            .collect();
+        let [xy, xz, yz] = mid_slices(&c, n);
+        assert_eq!((xy.len(), xz.len(), yz.len()), (20, 35, 28));
+        for j in 0..4 {
+            for i in 0..5 {
+                assert_eq!(xy[i + 5 * j], i as f64 + 100.0 * j as f64 + 3e4);
+            }
+        }
+        for k in 0..7 {
+            for i in 0..5 {
+                assert_eq!(xz[i + 5 * k], i as f64 + 200.0 + 1e4 * k as f64);
+            }
+            for j in 0..4 {
+                assert_eq!(yz[j + 4 * k], 2.0 + 100.0 * j as f64 + 1e4 * k as f64);
+            }
+        }
+        assert_eq!(mid_coordinate(7, 1.0), 3.5, "the middle particle of 7");
+        assert_eq!(mid_coordinate(4, 0.5), 1.25, "just above the middle of 4");
+    }
 
     #[test]
     fn kernels_after_the_first_name_their_files() {
