@@ -60,6 +60,17 @@ fn synthetic_run_on(
     }
 }
 
+/// A numeric CSV: its header and its rows.
+fn read_table(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let head = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    (head, rows)
+}
+
 fn outputs(dir: &Path) -> Vec<bool> {
     [
         "coarsening.csv",
@@ -77,17 +88,7 @@ fn analyze_writes_csv_json_and_png() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
     // Stripe periods 64/8 = 8 .. 64/4 = 16 = ¼ of the box: all inside the range rule's limit.
-    synthetic_run(
-        &dir,
-        &[
-            (0.0, 0),
-            (100.0, 8),
-            (200.0, 7),
-            (400.0, 6),
-            (800.0, 5),
-            (1600.0, 4),
-        ],
-    );
+    synthetic_run(&dir, &STRIPES);
     let r = sphch().arg("analyze").arg(&dir).output().unwrap();
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(r.status.success(), "{err}");
@@ -95,12 +96,8 @@ fn analyze_writes_csv_json_and_png() {
     assert!(out.contains("exponent"), "{out}");
     assert_eq!(outputs(&dir), [true; 4]);
 
-    let csv = std::fs::read_to_string(dir.join("coarsening.csv")).unwrap();
-    let mut lines = csv.lines();
-    assert_eq!(lines.next(), Some("t,omega_canny,omega_contour,length_sk"));
-    let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-        .collect();
+    let (head, rows) = read_table(&dir.join("coarsening.csv"));
+    assert_eq!(head, ["t", "omega_canny", "omega_contour", "length_sk"]);
     assert_eq!(rows.len(), 6);
     assert_eq!(rows[0][..3], [0.0, 0.0, 0.0], "uniform field: no interface");
     // m stripes across a periodic box: 2m straight interfaces of length 64 each.
@@ -138,6 +135,27 @@ fn analyze_writes_csv_json_and_png() {
     }
 }
 
+/// Snapshots `(t, m)`: a uniform start, then stripes of 8 down to 4 periods at t = 100 · 2^j.
+const STRIPES: [(f64, usize); 6] = [
+    (0.0, 0),
+    (100.0, 8),
+    (200.0, 7),
+    (400.0, 6),
+    (800.0, 5),
+    (1600.0, 4),
+];
+
+/// The least-squares slope of `(x, y)` points, computed here independently of the code's fit.
+fn least_squares_slope(pts: &[(f64, f64)]) -> f64 {
+    let k = pts.len() as f64;
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / k,
+        pts.iter().map(|p| p.1).sum::<f64>() / k,
+    );
+    pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>()
+        / pts.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>()
+}
+
 /// 3D: the coarsening fit on the isosurface area, with the same files as in 2D. Stripes of m
 /// periods along z on a periodic 32³ lattice have 2m planes of 32 × 32, whose area marching
 /// tetrahedra give exactly.
@@ -147,15 +165,7 @@ fn analyze_fits_the_isosurface_area_in_3d() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run3d");
     let periodic = "domain.boundary=[\"periodic\",\"periodic\",\"periodic\"]";
-    let snaps = [
-        (0.0, 0),
-        (100.0, 8),
-        (200.0, 7),
-        (400.0, 6),
-        (800.0, 5),
-        (1600.0, 4),
-    ];
-    synthetic_run_on(&dir, &[L, L, L], &[periodic], 2, &snaps);
+    synthetic_run_on(&dir, &[L, L, L], &[periodic], 2, &STRIPES);
     let r = sphch().arg("analyze").arg(&dir).output().unwrap();
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     assert_eq!(outputs(&dir), [true; 4]);
@@ -164,12 +174,8 @@ fn analyze_fits_the_isosurface_area_in_3d() {
         "no free axis, no film"
     );
 
-    let csv = std::fs::read_to_string(dir.join("coarsening.csv")).unwrap();
-    let mut lines = csv.lines();
-    assert_eq!(lines.next(), Some("t,omega_canny,omega_contour,length_sk"));
-    let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-        .collect();
+    let (head, rows) = read_table(&dir.join("coarsening.csv"));
+    assert_eq!(head, ["t", "omega_canny", "omega_contour", "length_sk"]);
     assert_eq!(rows.len(), 6);
     assert_eq!(rows[0][2], 0.0, "uniform field: no interface");
     let mut pts = Vec::new();
@@ -183,14 +189,7 @@ fn analyze_fits_the_isosurface_area_in_3d() {
         );
         pts.push((row[0].ln(), exact.ln()));
     }
-    // The least-squares slope of ln(2m·32²) against ln t, computed here on its own.
-    let k = pts.len() as f64;
-    let (mx, my) = (
-        pts.iter().map(|p| p.0).sum::<f64>() / k,
-        pts.iter().map(|p| p.1).sum::<f64>() / k,
-    );
-    let slope = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>()
-        / pts.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>();
+    let slope = least_squares_slope(&pts);
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("coarsening.json")).unwrap())
             .unwrap();
@@ -241,17 +240,8 @@ fn analyze_succeeds_on_a_small_3d_run() {
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     assert_eq!(outputs(&dir), [true; 4]);
 
-    let table = |name: &str| -> (Vec<String>, Vec<Vec<f64>>) {
-        let text = std::fs::read_to_string(dir.join(name)).unwrap();
-        let mut lines = text.lines();
-        let head = lines.next().unwrap().split(',').map(String::from).collect();
-        let rows = lines
-            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-            .collect();
-        (head, rows)
-    };
-    let (_, coarsening) = table("coarsening.csv");
-    let (head, series) = table("timeseries.csv");
+    let (_, coarsening) = read_table(&dir.join("coarsening.csv"));
+    let (head, series) = read_table(&dir.join("timeseries.csv"));
     let col = |h: &str| head.iter().position(|x| x == h).unwrap();
     assert_eq!(coarsening.len(), 6);
     for row in &coarsening {
@@ -272,13 +262,7 @@ fn analyze_succeeds_on_a_small_3d_run() {
         .map(|r| (r[0].ln(), r[2].ln()))
         .collect();
     assert!(pts.len() >= 3 && json["n_points"] == pts.len(), "{json}");
-    let k = pts.len() as f64;
-    let (mx, my) = (
-        pts.iter().map(|p| p.0).sum::<f64>() / k,
-        pts.iter().map(|p| p.1).sum::<f64>() / k,
-    );
-    let slope = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>()
-        / pts.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>();
+    let slope = least_squares_slope(&pts);
     let a = json["exponent"].as_f64().unwrap();
     assert!((a - slope).abs() < 1e-9, "exponent {a}, slope {slope}");
 }
@@ -291,17 +275,9 @@ fn analyze_reports_percolation_through_a_3d_film() {
     const L: usize = 32;
     let tmp = tempfile::tempdir().unwrap();
     let film = "domain.boundary=[\"periodic\",\"periodic\",\"free_surface\"]";
-    let snaps = [
-        (0.0, 0),
-        (100.0, 8),
-        (200.0, 7),
-        (400.0, 6),
-        (800.0, 5),
-        (1600.0, 4),
-    ];
     for (axis, spans) in [(0, "1,1"), (2, "0,0")] {
         let dir = tmp.path().join(format!("film{axis}"));
-        synthetic_run_on(&dir, &[L, L, L], &[film], axis, &snaps);
+        synthetic_run_on(&dir, &[L, L, L], &[film], axis, &STRIPES);
         let r = sphch().arg("analyze").arg(&dir).output().unwrap();
         assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
         let csv = std::fs::read_to_string(dir.join("percolation.csv")).unwrap();

@@ -9,7 +9,7 @@
 use crate::bad_input;
 use crate::error::{Error, Result};
 use crate::io::rundir::read_study_csv;
-use crate::io::{write_atomic, RunDir};
+use crate::io::{write_atomic, RunDir, Snapshot};
 use crate::plot::{field_series_png, lines_png, loglog_png, LogLogSeries, PowerLaw};
 use std::path::{Path, PathBuf};
 
@@ -42,19 +42,8 @@ fn run_figures(dir: &Path) -> Result<Vec<PathBuf>> {
     let lattice = run.lattice_2d("figures")?;
     let (nx, ny) = (lattice.nx, lattice.ny);
     // Read everything before writing anything.
-    let snapshots = run.snapshots()?;
-    if snapshots.is_empty() {
-        return Err(bad_input!(
-            "{}: lists no snapshots",
-            run.pvd_path().display()
-        ));
-    }
-    let mut fields = Vec::with_capacity(snapshots.len());
-    for s in &snapshots {
-        fields.push((s.t, format!("t = {}", s.t), s.field("c")?));
-    }
-    let ts = run.timeseries()?;
-    let (times, interface) = (ts.numbers("t")?, ts.numbers("interface")?);
+    let (snapshots, times, interface) = read_binary_run(&run)?;
+    let fields = labelled_fields(&snapshots)?;
 
     let panels: Vec<(String, &[f64])> = fields.iter().map(|(_, l, c)| (l.clone(), *c)).collect();
     let series = dir.join("series.png");
@@ -92,19 +81,8 @@ fn run_figures_3d(dir: &Path, run: &RunDir) -> Result<Vec<PathBuf>> {
     let n = [run.counts()[0], run.counts()[1], run.counts()[2]];
     let periodic = run.periodic();
     // Read everything before writing anything.
-    let snapshots = run.snapshots()?;
-    if snapshots.is_empty() {
-        return Err(bad_input!(
-            "{}: lists no snapshots",
-            run.pvd_path().display()
-        ));
-    }
-    let mut fields = Vec::with_capacity(snapshots.len());
-    for s in &snapshots {
-        fields.push((s.t, format!("t = {}", s.t), s.field("c")?));
-    }
-    let ts = run.timeseries()?;
-    let (times, interface) = (ts.numbers("t")?, ts.numbers("interface")?);
+    let (snapshots, times, interface) = read_binary_run(run)?;
+    let fields = labelled_fields(&snapshots)?;
 
     let slices: Vec<[Vec<f64>; 3]> = fields.iter().map(|f| mid_slices(f.2, n)).collect();
     let mut out = Vec::new();
@@ -234,6 +212,27 @@ fn interface_figure(
         return Ok(Some(path));
     }
     Ok(None)
+}
+
+/// A binary run's snapshots (at least one) and its time series' `t` and `interface` columns.
+fn read_binary_run(run: &RunDir) -> Result<(Vec<Snapshot>, Vec<f64>, Vec<f64>)> {
+    let snapshots = run.snapshots()?;
+    if snapshots.is_empty() {
+        return Err(bad_input!(
+            "{}: lists no snapshots",
+            run.pvd_path().display()
+        ));
+    }
+    let ts = run.timeseries()?;
+    Ok((snapshots, ts.numbers("t")?, ts.numbers("interface")?))
+}
+
+/// Each snapshot's `(t, caption, c)`; an error names a snapshot without `c`.
+fn labelled_fields(snapshots: &[Snapshot]) -> Result<Vec<(f64, String, &[f64])>> {
+    snapshots
+        .iter()
+        .map(|s| Ok((s.t, format!("t = {}", s.t), s.field("c")?)))
+        .collect()
 }
 
 /// The point arrays of a ternary run's components, their file-name stems and titles.
