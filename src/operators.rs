@@ -442,7 +442,8 @@ impl<'a> MobilityLaplacian<'a> {
     }
 }
 
-/// Bytes a scene of `n` particles in `dim` dimensions needs: its vectors and positions; the
+/// Bytes a scene of `n` particles in `dim` dimensions needs: its vectors (about 64 per particle)
+/// and positions; the
 /// neighbour lists unless the operator is built as layer stencils (`layered`); the CSR operator
 /// where it is `stored`; and, when the implicit scheme's solver `factorises`, the squared
 /// operator (2^dim × the pattern of L) and a sparse factor (fill-in of a nested dissection, about
@@ -458,7 +459,9 @@ pub(crate) fn memory_estimate(
     let pairs = n * neighbours;
     let lists = if layered { 0.0 } else { pairs * (4.0 + 24.0) };
     let matrix = if stored { (pairs + n) * 12.0 } else { 0.0 };
-    let base = lists + matrix + n * 8.0 * 12.0 + n * 24.0;
+    // The vectors of the schemes, solvers and output: measured peaks are about 650 bytes per
+    // particle at 64³ and 410 at 128³ (results/bench.md), of which positions take 24.
+    let base = lists + matrix + n * 8.0 * 64.0 + n * 24.0;
     if factorises {
         base + 9.0 * f64::from(1u32 << dim) * (pairs + n) * 12.0
     } else {
