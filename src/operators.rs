@@ -229,6 +229,12 @@ impl Laplacian {
         })
     }
 
+    /// Whether the sparse matrix has been assembled (always on the neighbour-list path; on
+    /// layer stencils only once something asked for it).
+    pub fn holds_matrix(&self) -> bool {
+        self.csr.get().is_some()
+    }
+
     /// Stored entries (the diagonal included), without assembling a matrix.
     pub fn nnz(&self) -> usize {
         match (&self.layers, self.csr.get()) {

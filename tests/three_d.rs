@@ -148,6 +148,37 @@ fn fourier_banded_3d_equals_the_sparse_solve() {
     );
 }
 
+/// A 3D lattice periodic in x and y holds its operator as layer stencils: stepping with the FFT
+/// (a box) or the Fourier-banded solver (a film) never assembles the sparse matrix, while a
+/// sparse solver does, on first use. Its neighbour counts come from the stencils.
+#[test]
+fn transform_solvers_in_3d_never_assemble_the_matrix() {
+    for (boundary, kind, assembles) in [
+        (PERIODIC, "auto", false),
+        (FILM, "auto", false),
+        (FILM, "cg", true),
+    ] {
+        let solver = format!("solver.kind=\"{kind}\"");
+        let s = scene(&[
+            "domain.particles=[12,12,14]",
+            boundary,
+            "time.scheme=\"semi_implicit\"",
+            solver.as_str(),
+        ]);
+        assert!(!s.laplacian.holds_matrix(), "{boundary} built a matrix");
+        let free_z = boundary == FILM;
+        let (fewest, most) = s.laplacian.neighbour_range();
+        assert_eq!(most, offsets().len());
+        assert_eq!(fewest < most, free_z, "{boundary}: {fewest}..{most}");
+        let mut c = s.initial_field().unwrap();
+        let mut st = stepper(&s, &c).unwrap();
+        for _ in 0..3 {
+            st.step(&mut c, 1e9).unwrap();
+        }
+        assert_eq!(s.laplacian.holds_matrix(), assembles, "{boundary} {kind}");
+    }
+}
+
 /// `solver` against the sparse direct solve and the CSR product: solves at two (a, b), the fused
 /// images J⁻¹(−L) x, J⁻¹ x, −L x, and the pseudo-inverse (−L)⁺ x of a mean-free x.
 fn exact_against_sparse(s: &sphch::scene::Scene, solver: &mut dyn LinearSolver, what: &str) {
