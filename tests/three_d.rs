@@ -298,36 +298,48 @@ fn single_modes_grow_and_decay_at_the_rate_of_the_3d_symbol() {
 /// decomposition: mass to 1e-12, the free energy never rising.
 #[test]
 fn a_3d_run_conserves_mass_and_decreases_energy() {
-    let s = scene(&["domain.particles=[16,16,16]", PERIODIC]);
-    let mut c = s.initial_field().unwrap();
-    let mut st = stepper(&s, &c).unwrap();
-    assert!(st.describe().contains("fft"), "{}", st.describe());
-    let mut lc = vec![0.0; c.len()];
-    let m0 = mass(&s, &c);
-    let e0 = energy(&s, &c, &mut lc);
-    let mut e_prev = e0;
-    while st.time() < 200.0 {
-        st.step(&mut c, 200.0).unwrap();
-        let e = energy(&s, &c, &mut lc);
-        assert!(
-            e <= e_prev + 1e-12 * e0.abs(),
-            "energy rose from {e_prev} to {e} at t = {}",
-            st.time()
-        );
-        e_prev = e;
-        let m = mass(&s, &c);
-        assert!(
-            ((m - m0) / m0).abs() < 1e-12,
-            "mass {m0} -> {m} at t = {}",
-            st.time()
-        );
+    // The shallow quench on a periodic box (SBDF2, FFT), and a deep one on a film (convex
+    // splitting, whose Newton–Krylov solve is preconditioned by the Fourier-banded solver).
+    for (keys, t_end, solver) in [
+        (vec!["domain.particles=[16,16,16]", PERIODIC], 200.0, "fft"),
+        (
+            vec!["domain.particles=[12,12,16]", FILM, "model.kbt=0.05"],
+            50.0,
+            "fourier-banded",
+        ),
+    ] {
+        let s = scene(&keys);
+        let mut c = s.initial_field().unwrap();
+        let mut st = stepper(&s, &c).unwrap();
+        assert!(st.describe().contains(solver), "{}", st.describe());
+        let mut lc = vec![0.0; c.len()];
+        let m0 = mass(&s, &c);
+        let e0 = energy(&s, &c, &mut lc);
+        let mut e_prev = e0;
+        while st.time() < t_end {
+            st.step(&mut c, t_end).unwrap();
+            let e = energy(&s, &c, &mut lc);
+            assert!(
+                e <= e_prev + 1e-12 * e0.abs(),
+                "{keys:?}: energy rose from {e_prev} to {e} at t = {}",
+                st.time()
+            );
+            e_prev = e;
+            let m = mass(&s, &c);
+            assert!(
+                ((m - m0) / m0).abs() < 1e-12,
+                "{keys:?}: mass {m0} -> {m} at t = {}",
+                st.time()
+            );
+        }
+        // It separated: the phases reached the binodal's neighbourhood and the energy fell.
+        let (lo, hi) = c
+            .iter()
+            .fold((1.0f64, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
+        assert!(lo > 0.0 && hi < 1.0, "{keys:?}: left (0, 1): [{lo}, {hi}]");
+        assert!(lo < 0.05 && hi > 0.95, "{keys:?}: range [{lo}, {hi}]");
+        assert!(e_prev < 0.7 * e0, "{keys:?}: energy {e0} -> {e_prev}");
     }
-    // It separated: the phases reached the binodal's neighbourhood and the energy fell.
-    let (lo, hi) = c
-        .iter()
-        .fold((1.0f64, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
-    assert!(lo < 0.05 && hi > 0.95, "range [{lo}, {hi}]");
-    assert!(e_prev < 0.7 * e0, "energy {e0} -> {e_prev}");
 }
 
 fn run(out: &Path, scene: &str, sets: &[&str]) -> Output {
