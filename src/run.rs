@@ -14,7 +14,9 @@ use crate::integrate::{
     TimeStepper,
 };
 use crate::interrupt;
-use crate::io::{truncate_csv_rows, write_atomic, write_vtu, CsvWriter, PvdCollection, RunDir};
+use crate::io::{
+    truncate_csv_rows, write_atomic, write_vti, CsvWriter, ImageGrid, PvdCollection, RunDir,
+};
 use crate::scene::{Particles, Scene, TernaryScene};
 use crate::stability;
 use std::path::{Path, PathBuf};
@@ -639,10 +641,14 @@ fn advance(
             k.rows += 1;
         }
         if snapshot {
-            let file = format!("{}_{:06}.vtu", cfg.name, pvd.entries().len());
+            // Every scene is a lattice: its snapshot is the lattice's grid, which ParaView's
+            // Contour, Slice and Clip filters work on (they find nothing on vertex cells).
+            let file = format!("{}_{:06}.vti", cfg.name, pvd.entries().len());
             let data = scene.snapshot(c);
             let fields: Vec<(&str, &[f64])> = data.iter().map(|(k, v)| (*k, &v[..])).collect();
-            write_vtu(&dir.join(&file), &scene.particles().positions, &fields)?;
+            let lattice = &scene.particles().lattice;
+            let grid = ImageGrid::lattice(&lattice.counts, lattice.spacing);
+            write_vti(&dir.join(&file), &grid, &fields)?;
             pvd.add(t, &file)?;
         }
         if t >= next_ck - eps || i + 1 == schedule.len() {

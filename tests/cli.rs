@@ -3,7 +3,7 @@
 
 mod common;
 use common::sphch;
-use sphch::io::{read_vtu, PvdCollection};
+use sphch::io::{read_snapshot, PvdCollection};
 use std::path::Path;
 
 fn small_run(out: &Path, extra: &[&str]) -> std::process::Output {
@@ -51,7 +51,7 @@ fn run_writes_config_timeseries_snapshots_and_pvd() {
     let pvd = PvdCollection::load(&out.join("validation.pvd")).unwrap();
     let times: Vec<f64> = pvd.entries().iter().map(|e| e.0).collect();
     assert_eq!(times, vec![0.0, 0.02, 0.05]);
-    let (points, data) = read_vtu(&out.join(&pvd.entries()[2].1)).unwrap();
+    let (points, data) = read_snapshot(&out.join(&pvd.entries()[2].1)).unwrap();
     assert_eq!(points.len(), 24 * 24);
     let names: Vec<&str> = data.iter().map(|d| d.0.as_str()).collect();
     assert_eq!(names, vec!["c", "mu"]);
@@ -78,7 +78,7 @@ fn an_initial_file_reproduces_the_built_in_field_exactly() {
     let a = dir.path().join("a");
     assert!(small_run(&a, &[]).status.success());
     // Write the t = 0 snapshot as x,y,c in reverse order.
-    let (points, data) = read_vtu(&a.join("validation_000000.vtu")).unwrap();
+    let (points, data) = read_snapshot(&a.join("validation_000000.vti")).unwrap();
     let mut text = String::from("x,y,c\n");
     for (p, c) in points.iter().zip(&data[0].1).rev() {
         text.push_str(&format!("{:?},{:?},{:?}\n", p[0], p[1], c));
@@ -104,10 +104,10 @@ fn an_initial_file_reproduces_the_built_in_field_exactly() {
     std::fs::write(&scene_file, cfg).unwrap();
     let r = cmd.arg(&scene_file).output().unwrap();
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-    for f in ["validation_000001.vtu", "validation_000002.vtu"] {
+    for f in ["validation_000001.vti", "validation_000002.vti"] {
         assert_eq!(
-            read_vtu(&a.join(f)).unwrap().1,
-            read_vtu(&b.join(f)).unwrap().1,
+            read_snapshot(&a.join(f)).unwrap().1,
+            read_snapshot(&b.join(f)).unwrap().1,
             "{f}"
         );
     }
@@ -283,7 +283,7 @@ fn a_numerical_failure_leaves_a_coherent_directory() {
     let pvd = PvdCollection::load(&out.join("validation.pvd")).unwrap();
     assert!(!pvd.entries().is_empty());
     for (_, file) in pvd.entries() {
-        let (_, data) = read_vtu(&out.join(file)).unwrap();
+        let (_, data) = read_snapshot(&out.join(file)).unwrap();
         assert!(
             data.iter().all(|(_, v)| v.iter().all(|x| x.is_finite())),
             "{file} holds a non-finite value"

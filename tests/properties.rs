@@ -1,7 +1,7 @@
 //! Property tests: whatever text a user feeds in — a mangled scene file, a wild `--set`, a broken
 //! initial CSV — the parsers answer with a value or an error, never a panic. The scene side stops
 //! before `Scene::build` (which allocates by the scene's size) but includes the output schedule.
-//! A run directory's files (the `.pvd`, a `.vtu`, `timeseries.csv`) mutated, truncated, replaced by
+//! A run directory's files (the `.pvd`, a `.vti`, `timeseries.csv`) mutated, truncated, replaced by
 //! garbage or by another file: `analyze`, `figures`, `compare` and `resume` exit 0 or 2, and a
 //! refusal names the file (and the line for a text file).
 
@@ -268,7 +268,7 @@ fn copy_run(into: &Path, name: &str) -> PathBuf {
     to
 }
 
-const RUN_FILES: &[&str] = &["validation.pvd", "validation_000001.vtu", "timeseries.csv"];
+const RUN_FILES: &[&str] = &["validation.pvd", "validation_000001.vti", "timeseries.csv"];
 
 #[derive(Clone, Copy, Debug)]
 enum Reader {
@@ -311,7 +311,7 @@ fn reader() -> impl Strategy<Value = Reader> {
 /// time series).
 fn reads(reader: Reader, file: &str) -> bool {
     match reader {
-        Reader::Resume => !file.ends_with(".vtu"),
+        Reader::Resume => !file.ends_with(".vti"),
         Reader::Analyze => file != "timeseries.csv",
         _ => true,
     }
@@ -353,7 +353,7 @@ proptest! {
         let err = check_no_panic(&o)?;
         if o.status.code() == Some(2) {
             prop_assert!(
-                err.contains(file) || err.contains(".vtu") || err.contains(".pvd")
+                err.contains(file) || err.contains(".vti") || err.contains(".pvd")
                     || err.contains(&*dir.to_string_lossy()),
                 "{:?} on {}: {}", reader, file, err
             );
@@ -368,14 +368,14 @@ proptest! {
         damage in prop_oneof![
             prop::collection::vec(any::<u8>(), 1..200).prop_map(Damage::Garbage),
             (0.0..1.0f64).prop_map(Damage::Truncate),
-            prop::sample::select(vec!["config.toml", "validation.pvd", "timeseries.csv", "validation_000000.vtu"])
+            prop::sample::select(vec!["config.toml", "validation.pvd", "timeseries.csv", "validation_000000.vti"])
                 .prop_map(Damage::Foreign),
         ],
         reader in reader(),
     ) {
         prop_assume!(reads(reader, file));
         if let Damage::Foreign(other) = damage {
-            prop_assume!(other != file && !(other.ends_with(".vtu") && file.ends_with(".vtu")));
+            prop_assume!(other != file && !(other.ends_with(".vti") && file.ends_with(".vti")));
         }
         let tmp = tempfile::tempdir().unwrap();
         let dir = copy_run(tmp.path(), "run");
@@ -385,7 +385,7 @@ proptest! {
         let damaged = match &damage {
             Damage::Garbage(g) => g.clone(),
             Damage::Truncate(at) => {
-                // Cut before the root element closes (.pvd, .vtu), or within a line (.csv), so
+                // Cut before the root element closes (.pvd, .vti), or within a line (.csv), so
                 // that what remains is not a shorter valid file.
                 let end = if file.ends_with(".csv") {
                     bytes.len() - 1
@@ -407,7 +407,7 @@ proptest! {
         let err = check_no_panic(&o)?;
         prop_assert_eq!(o.status.code(), Some(2), "{:?} on damaged {}: accepted", reader, file);
         prop_assert!(err.contains(file), "{:?} on {}: {}", reader, file, err);
-        if !file.ends_with(".vtu") {
+        if !file.ends_with(".vti") {
             prop_assert!(err.contains(", line "), "{:?} on {}: no line in {}", reader, file, err);
         }
     }

@@ -4,7 +4,7 @@
 
 mod common;
 use common::sphch;
-use sphch::io::{read_vtu, PvdCollection};
+use sphch::io::{read_snapshot, PvdCollection};
 use std::path::Path;
 use std::process::Output;
 use std::time::{Duration, Instant};
@@ -89,7 +89,7 @@ fn pvd_times(dir: &Path, name: &str) -> Vec<f64> {
 fn final_fields(dir: &Path, name: &str) -> Vec<(String, Vec<f64>)> {
     let pvd = PvdCollection::load(&dir.join(format!("{name}.pvd"))).unwrap();
     let last = &pvd.entries().last().unwrap().1;
-    read_vtu(&dir.join(last)).unwrap().1
+    read_snapshot(&dir.join(last)).unwrap().1
 }
 
 /// Same build, same thread count: the fields must agree bitwise (which implies the 1e-12 the

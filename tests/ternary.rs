@@ -606,7 +606,8 @@ fn run_writes_the_ternary_columns_and_refuses_the_stabilised_schemes() {
         "step,t,dt,energy,mass_p,mass_n,phi_p_min,phi_p_max,phi_n_min,phi_n_max,phi_s_min,wall_s,rejected,solver_iterations,newton_iterations"
     );
     assert_eq!(csv.lines().count(), 4, "{csv}");
-    let (points, data) = sphch::io::read_vtu(&out.join("ternary-periodic_000001.vtu")).unwrap();
+    let (points, data) =
+        sphch::io::read_snapshot(&out.join("ternary-periodic_000001.vti")).unwrap();
     let names: Vec<&str> = data.iter().map(|(n, _)| n.as_str()).collect();
     assert_eq!(names, ["phi_p", "phi_s", "phi_n", "mu_p", "mu_n"]);
     for i in 0..points.len() {

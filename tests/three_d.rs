@@ -7,7 +7,7 @@ mod common;
 use common::{scene, sphch};
 use sphch::diagnostics::{energy, mass};
 use sphch::integrate::{explicit::Explicit, TimeStepper};
-use sphch::io::{read_vtu, PvdCollection};
+use sphch::io::{read_snapshot, PvdCollection};
 use sphch::linsolve::fourier_banded::FourierBanded;
 use sphch::linsolve::{fft::FftSolver, sparse::Direct, LinearSolver, Multiplier};
 use sphch::operators::summation_density;
@@ -339,7 +339,7 @@ fn rows(path: &Path) -> Vec<String> {
 fn final_fields(dir: &Path) -> Vec<(String, Vec<f64>)> {
     let pvd = PvdCollection::load(&dir.join("validation.pvd")).unwrap();
     let last = &pvd.entries().last().unwrap().1;
-    read_vtu(&dir.join(last)).unwrap().1
+    read_snapshot(&dir.join(last)).unwrap().1
 }
 
 fn validation() -> String {
@@ -410,7 +410,7 @@ fn a_resumed_3d_run_equals_the_uninterrupted_one_bitwise() {
     }
     // The snapshots hold the 3D positions.
     let pvd = PvdCollection::load(&full.join("validation.pvd")).unwrap();
-    let (pos, _) = read_vtu(&full.join(&pvd.entries()[0].1)).unwrap();
+    let (pos, _) = read_snapshot(&full.join(&pvd.entries()[0].1)).unwrap();
     assert_eq!(pos.len(), 12 * 12 * 12);
     assert_eq!(pos[12 * 12 * 11], [0.5, 0.5, 11.5]);
 }
@@ -498,7 +498,7 @@ fn three_d_refusals_and_check() {
         "3D film",
     );
     let pvd = PvdCollection::load(&d.join("membrane.pvd")).unwrap();
-    let (pos, data) = read_vtu(&d.join(&pvd.entries()[0].1)).unwrap();
+    let (pos, data) = read_snapshot(&d.join(&pvd.entries()[0].1)).unwrap();
     for (p, c) in pos.iter().zip(&data[0].1) {
         assert_eq!(*c, if p[2] < 6.0 { 0.4 } else { 0.01 }, "at {p:?}");
     }

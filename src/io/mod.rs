@@ -1,12 +1,16 @@
 //! Files in and out of a run directory.
 //!
 //! * [`atomic`]: whole-file writes through a temporary sibling, fsync and rename;
-//! * [`vtu`]: VTK XML UnstructuredGrid snapshots (write, and read back with vtkio);
+//! * [`vti`]: VTK XML ImageData snapshots, the lattice as a uniform grid (write, and read back
+//!   with vtkio); [`read_snapshot`] reads either format by its extension;
+//! * [`vtu`]: VTK XML UnstructuredGrid snapshots, one vertex per particle, which runs wrote before
+//!   the `.vti` (still read; ParaView's Contour finds nothing on them);
+//! * [`vtk`]: what the two share;
 //! * [`pvd`]: the ParaView collection listing the snapshots (written by hand, parsed with quick-xml);
 //! * [`csv`]: the append-only time series writer, and a reader that names file and line;
 //! * [`rundir`]: the one reader of a run directory, used by `analyze`, `figures`, `compare` and
-//!   `resume`: the resolved scene, the collection, snapshots placed on the lattice by particle
-//!   position, the time series and study CSVs.
+//!   `resume`: the resolved scene, the collection, snapshots checked against (`.vti`) or placed
+//!   on (`.vtu`, by particle position) the scene's lattice, the time series and study CSVs.
 //!
 //! Writers report [`OutputError::Io`] / [`OutputError::Invalid`] / [`OutputError::Vtk`] (exit code
 //! 1); anything read back that is missing, malformed, truncated or foreign is
@@ -17,6 +21,8 @@ pub mod atomic;
 pub mod csv;
 pub mod pvd;
 pub mod rundir;
+pub mod vti;
+pub mod vtk;
 pub mod vtu;
 
 pub(crate) use atomic::write_atomic;
@@ -24,6 +30,8 @@ pub(crate) use csv::truncate_csv_rows;
 pub use csv::{CsvTable, CsvWriter};
 pub use pvd::PvdCollection;
 pub use rundir::{Lattice2d, RunDir, Snapshot};
+pub use vti::{read_snapshot, read_vti, write_vti, ImageGrid};
+pub use vtk::PointData;
 pub use vtu::{read_vtu, write_vtu};
 
 use std::path::{Path, PathBuf};

@@ -1,8 +1,11 @@
 //! The one reader of a run directory, as `sphch run` writes it: `config.toml` (the resolved
-//! scene), `<name>.pvd` and its `.vtu` snapshots, `timeseries.csv`. `analyze`, `figures`,
-//! `compare` and `resume` read runs through [`RunDir`] and nothing else.
+//! scene), `<name>.pvd` and its `.vti` snapshots (`.vtu` in runs of older versions),
+//! `timeseries.csv`. `analyze`, `figures`, `compare` and `resume` read runs through [`RunDir`] and
+//! nothing else.
 //!
-//! A snapshot's point data are placed on the scene's lattice by each point's position, never by
+//! A `.vti` snapshot is a grid: it must be the scene's lattice (counts, and origin and spacing to
+//! the f32 precision the file holds), and its point order is the particles' order. A `.vtu`
+//! snapshot's point data are placed on the scene's lattice by each point's position, never by
 //! the order of the points in the file: a point must lie within [`POSITION_TOLERANCE`] spacings of
 //! a lattice site, and every site must get exactly one point. Anything missing, malformed,
 //! truncated or foreign is bad input (exit code 2) and the error names the file, and the line for
@@ -13,6 +16,8 @@ use std::path::{Path, PathBuf};
 
 use super::csv::{read_csv, read_csv_rows, CsvTable};
 use super::pvd::PvdCollection;
+use super::vti::{not_a_snapshot, read_vti, ImageGrid};
+use super::vtk::PointData;
 use super::vtu::read_vtu;
 use super::{malformed, read_text, OutputError};
 use crate::bad_input;
@@ -203,7 +208,7 @@ impl RunDir {
         Ok(self.collection()?.entries())
     }
 
-    /// Snapshot `k` of the collection, placed on the lattice by particle position.
+    /// Snapshot `k` of the collection, on the lattice (see the module doc).
     pub fn snapshot(&self, k: usize) -> Result<Snapshot> {
         let entries = self.entries()?;
         let (t, file) = entries.get(k).ok_or_else(|| {
@@ -214,8 +219,7 @@ impl RunDir {
             )
         })?;
         let path = self.dir.join(file);
-        let (points, arrays) = read_vtu(&path)?;
-        let fields = place_on_lattice(&path, &points, arrays, self.counts(), self.spacing())?;
+        let fields = read_on_lattice(&path, self.counts(), self.spacing())?;
         Ok(Snapshot {
             t: *t,
             path,
@@ -281,19 +285,55 @@ pub(crate) fn read_study_csv(path: &Path) -> Result<CsvTable> {
     Ok(read_csv(path)?)
 }
 
-/// Place a snapshot's point arrays on the lattice of `counts` × `spacing` (particle
+/// The point arrays of the snapshot file `path`, on the lattice of `counts` × `spacing`, by its
+/// extension: a `.vti` must be that lattice's grid, a `.vtu` is placed by position
+/// ([`place_on_lattice`]). A value that is not finite is refused, naming the file and the site.
+fn read_on_lattice(
+    path: &Path,
+    counts: &[usize],
+    spacing: f64,
+) -> std::result::Result<PointData, OutputError> {
+    match path.extension().and_then(|e| e.to_str()) {
+        Some("vti") => {
+            let (grid, arrays) = read_vti(path)?;
+            let lattice = ImageGrid::lattice(counts, spacing);
+            lattice.check_file_grid(path, &grid)?;
+            for (name, values) in &arrays {
+                if let Some(k) = values.iter().position(|v| !v.is_finite()) {
+                    let p = lattice.position(k);
+                    return Err(malformed(
+                        path,
+                        None,
+                        format!(
+                            "point field `{name}` is {} at point {k} ({}, {}, {})",
+                            values[k], p[0], p[1], p[2]
+                        ),
+                    ));
+                }
+            }
+            Ok(arrays)
+        }
+        Some("vtu") => {
+            let (points, arrays) = read_vtu(path)?;
+            place_on_lattice(path, &points, arrays, counts, spacing)
+        }
+        _ => Err(not_a_snapshot(path)),
+    }
+}
+
+/// Place a `.vtu` snapshot's point arrays on the lattice of `counts` × `spacing` (particle
 /// `(i0, i1, ..)` at `((i0 + ½)·spacing, ..)`, axis 0 fastest) by each point's position. Refused,
 /// naming `path`: a point count other than the lattice's, an array of another length, a point
 /// off the lattice (by more than [`POSITION_TOLERANCE`] spacings, outside the box, or with a
 /// coordinate along an axis the lattice lacks), two points on one site, a site without a point,
 /// and a value that is not finite.
-pub(crate) fn place_on_lattice(
+fn place_on_lattice(
     path: &Path,
     points: &[[f64; 3]],
-    arrays: Vec<(String, Vec<f64>)>,
+    arrays: PointData,
     counts: &[usize],
     spacing: f64,
-) -> std::result::Result<Vec<(String, Vec<f64>)>, OutputError> {
+) -> std::result::Result<PointData, OutputError> {
     let n: usize = counts.iter().product();
     let bad = |msg: String| malformed(path, None, msg);
     let shape = counts

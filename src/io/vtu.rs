@@ -1,15 +1,20 @@
 //! VTK XML UnstructuredGrid snapshots (.vtu): one vertex cell per particle, Float64 point data.
+//! Runs before the `.vti` snapshots wrote these; they are still read (by [`read_vtu`], and placed on
+//! the lattice by position in [`super::rundir`]). ParaView draws them, but its Contour, Slice and
+//! Clip filters find no cells to work on, which is why new runs write [`super::vti`] files.
 //! Written with vtkio (base64 inline, little endian, UInt64 headers) atomically; read back with
 //! vtkio's reader.
 
 use std::path::Path;
 
 use vtkio::model::{
-    Attribute, Attributes, ByteOrder, CellType, Cells, DataSet, IOBuffer, Piece,
-    UnstructuredGridPiece, Version, VertexNumbers, Vtk,
+    ByteOrder, CellType, Cells, DataSet, IOBuffer, Piece, UnstructuredGridPiece, Version,
+    VertexNumbers, Vtk,
 };
 
-use super::{invalid, malformed, write_atomic, OutputError};
+use super::vtk::PointData;
+use super::vtk::{check_point_data, encode, parse, point_arrays, point_attributes, read_bytes};
+use super::{malformed, write_atomic, OutputError};
 
 /// Write one VTK XML UnstructuredGrid (.vtu) file: `points` as Float64
 /// coordinates, one `VTK_VERTEX` cell per point, and one Float64 scalar
@@ -22,37 +27,10 @@ pub fn write_vtu(
     point_data: &[(&str, &[f64])],
 ) -> Result<(), OutputError> {
     let n = points.len();
-    for (i, (name, values)) in point_data.iter().enumerate() {
-        if values.len() != n {
-            return Err(invalid(
-                path,
-                format!(
-                    "point data array '{name}' has {} values, expected {n} (one per point)",
-                    values.len()
-                ),
-            ));
-        }
-        if name.is_empty() {
-            return Err(invalid(path, "point data array with empty name"));
-        }
-        if point_data[..i].iter().any(|(other, _)| other == name) {
-            return Err(invalid(
-                path,
-                format!("duplicate point data array '{name}'"),
-            ));
-        }
-    }
-
+    check_point_data(path, n, point_data)?;
     let coords: Vec<f64> = points.iter().flat_map(|p| p.iter().copied()).collect();
     let connectivity: Vec<u64> = (0..n as u64).collect();
     let offsets: Vec<u64> = (1..=n as u64).collect();
-    let attributes = Attributes {
-        point: point_data
-            .iter()
-            .map(|(name, values)| Attribute::scalars(*name, 1).with_data(values.to_vec()))
-            .collect(),
-        cell: Vec::new(),
-    };
     let vtk = Vtk {
         version: Version::new_xml(1, 0),
         byte_order: ByteOrder::LittleEndian,
@@ -67,15 +45,10 @@ pub fn write_vtu(
                 },
                 types: vec![CellType::Vertex; n],
             },
-            data: attributes,
+            data: point_attributes(point_data),
         }),
     };
-
-    let mut bytes = Vec::with_capacity(64 + n * (3 + point_data.len()) * 12);
-    bytes.extend_from_slice(b"<?xml version=\"1.0\"?>\n");
-    vtk.write_xml(&mut bytes)
-        .map_err(|e| OutputError::Vtk(format!("writing {}: {e}", path.display())))?;
-    bytes.push(b'\n');
+    let mut bytes = encode(path, vtk, 64 + n * (3 + point_data.len()) * 12)?;
     if n == 0 {
         // vtkio omits zero-valued NumberOfPoints/NumberOfCells, which VTK's
         // reader rejects ("Piece 0 is missing its NumberOfPoints attribute").
@@ -98,9 +71,6 @@ fn patch_empty_piece(bytes: Vec<u8>) -> Vec<u8> {
     }
 }
 
-/// Named point-data arrays, in file order.
-pub type PointData = Vec<(String, Vec<f64>)>;
-
 /// Read back a .vtu (as written by [`write_vtu`]) with vtkio's reader.
 /// Returns the points and every point-data array (converted to f64, in file
 /// order; multi-component arrays are returned flattened). Cells are ignored.
@@ -108,17 +78,14 @@ pub type PointData = Vec<(String, Vec<f64>)>;
 /// [`OutputError::Malformed`] naming the file.
 pub fn read_vtu(path: &Path) -> Result<(Vec<[f64; 3]>, PointData), OutputError> {
     let vtk_err = |msg: String| malformed(path, None, msg);
-    let bytes =
-        std::fs::read(path).map_err(|e| malformed(path, None, format!("cannot read: {e}")))?;
-    let vtk = Vtk::parse_xml(&bytes[..])
-        .map_err(|e| vtk_err(format!("not a readable VTK XML file ({e})")))?;
+    let vtk = parse(path, &read_bytes(path)?)?;
     let pieces = match vtk.data {
         DataSet::UnstructuredGrid { pieces, .. } => pieces,
         _ => return Err(vtk_err("not an UnstructuredGrid file".into())),
     };
 
     let mut points: Vec<[f64; 3]> = Vec::new();
-    let mut arrays: Vec<(String, Vec<f64>)> = Vec::new();
+    let mut arrays: PointData = Vec::new();
     for (k, piece) in pieces.into_iter().enumerate() {
         let piece = match piece {
             Piece::Inline(p) => *p,
@@ -136,34 +103,21 @@ pub fn read_vtu(path: &Path) -> Result<(Vec<[f64; 3]>, PointData), OutputError> 
         }
         points.extend(coords.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
 
-        let mut idx = 0;
-        for attr in piece.data.point {
-            let Attribute::DataArray(da) = attr else {
-                continue;
-            };
-            let values = da
-                .data
-                .cast_into::<f64>()
-                .ok_or_else(|| vtk_err(format!("array '{}' is not numeric", da.name)))?;
-            if k == 0 {
-                arrays.push((da.name, values));
-            } else {
-                // Further pieces must carry the same arrays in the same order.
-                match arrays.get_mut(idx) {
-                    Some((name, v)) if *name == da.name => v.extend(values),
-                    _ => {
-                        return Err(vtk_err(format!(
-                            "piece {k} has a different set of point arrays"
-                        )))
-                    }
-                }
-            }
-            idx += 1;
+        let piece_arrays = point_arrays(path, piece.data.point)?;
+        if k == 0 {
+            arrays = piece_arrays;
+            continue;
         }
-        if k > 0 && idx != arrays.len() {
+        // Further pieces must carry the same arrays in the same order.
+        let same = piece_arrays.len() == arrays.len()
+            && piece_arrays.iter().zip(&arrays).all(|(a, b)| a.0 == b.0);
+        if !same {
             return Err(vtk_err(format!(
                 "piece {k} has a different set of point arrays"
             )));
+        }
+        for ((_, v), (_, values)) in arrays.iter_mut().zip(piece_arrays) {
+            v.extend(values);
         }
     }
     Ok((points, arrays))
@@ -173,6 +127,7 @@ pub fn read_vtu(path: &Path) -> Result<(Vec<[f64; 3]>, PointData), OutputError> 
 mod tests {
     use super::*;
     use std::fs;
+    use vtkio::model::Attribute;
 
     fn sample_points() -> Vec<[f64; 3]> {
         vec![
