@@ -466,6 +466,50 @@ mod tests {
         assert_eq!(placed[1], ("mu".to_string(), mu));
     }
 
+    /// A .vti is read back bitwise in the particles' order; a grid other than the scene's, a value
+    /// that is not finite and a file of another kind are refused naming the file.
+    #[test]
+    fn a_vti_snapshot_is_the_lattice_or_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let (counts, h) = ([4, 3, 2], 0.3);
+        let lattice = crate::geometry::Lattice::new(
+            counts.to_vec(),
+            h,
+            vec![
+                Boundary::Periodic,
+                Boundary::Periodic,
+                Boundary::FreeSurface,
+            ],
+        );
+        let c: Vec<f64> = (0..24).map(|k| (k as f64).sqrt() / 7.0).collect();
+        let path = dir.path().join("s.vti");
+        let grid = ImageGrid::lattice(&lattice.counts, lattice.spacing);
+        crate::io::write_vti(&path, &grid, &[("c", &c)]).unwrap();
+        assert_eq!(grid.positions()[17], lattice.position(17));
+        let fields = read_on_lattice(&path, &counts, h).unwrap();
+        assert_eq!(fields, vec![("c".to_string(), c.clone())]);
+
+        let refused =
+            |counts: &[usize], h: f64| read_on_lattice(&path, counts, h).unwrap_err().to_string();
+        assert!(refused(&[4, 3, 2], 0.30001).contains("spacing"));
+        assert!(refused(&[4, 6], h).contains("a 4 × 3 × 2 grid, the scene's lattice is 4 × 6 × 1"));
+        let mut bad = c.clone();
+        bad[5] = f64::INFINITY;
+        crate::io::write_vti(&path, &grid, &[("c", &bad)]).unwrap();
+        let err = refused(&counts, h);
+        assert!(
+            err.contains("s.vti") && err.contains("`c` is inf at point 5"),
+            "{err}"
+        );
+        let other = dir.path().join("s.csv");
+        std::fs::write(&other, "x,c\n").unwrap();
+        let err = read_on_lattice(&other, &counts, h).unwrap_err().to_string();
+        assert!(
+            err.contains("s.csv") && err.contains("not a snapshot file"),
+            "{err}"
+        );
+    }
+
     #[test]
     fn off_lattice_duplicate_missing_and_nan_are_refused() {
         let path = Path::new("snap.vtu");
