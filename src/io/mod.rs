@@ -5,7 +5,7 @@
 //!   with vtkio); [`read_snapshot`] reads either format by its extension;
 //! * [`vtu`]: VTK XML UnstructuredGrid snapshots, one vertex per particle, which runs wrote before
 //!   the `.vti` (still read; ParaView's Contour finds nothing on them);
-//! * [`vtk`]: what the two share;
+//! * [`vtk`]: what the two share; `xml`: the element walk of the XML files checked by hand;
 //! * [`pvd`]: the ParaView collection listing the snapshots (written by hand, parsed with quick-xml);
 //! * [`csv`]: the append-only time series writer, and a reader that names file and line;
 //! * [`rundir`]: the one reader of a run directory, used by `analyze`, `figures`, `compare` and
@@ -24,6 +24,7 @@ pub mod rundir;
 pub mod vti;
 pub mod vtk;
 pub mod vtu;
+mod xml;
 
 pub(crate) use atomic::write_atomic;
 pub(crate) use csv::truncate_csv_rows;

@@ -3,9 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use quick_xml::events::Event;
-use quick_xml::Reader;
-
+use super::xml::{self, attribute, walk, Fault, Item};
 use super::{invalid, malformed, read_text, write_atomic, OutputError};
 
 fn xml_escape(s: &str) -> String {
@@ -129,64 +127,30 @@ impl PvdCollection {
 }
 
 /// The entries of a .pvd's text, or the byte offset and cause of the first fault.
-fn parse(text: &str) -> Result<Vec<(f64, String)>, (usize, String)> {
-    let mut reader = Reader::from_str(text);
+fn parse(text: &str) -> Result<Vec<(f64, String)>, Fault> {
     let mut entries = Vec::new();
-    // Open elements, outermost first.
-    let mut stack: Vec<String> = Vec::new();
     let mut root_seen = false;
     let mut collections = 0;
-    loop {
-        let before = reader.buffer_position() as usize;
-        let event = reader.read_event().map_err(|e| {
-            (
-                reader.error_position() as usize,
-                format!("not well-formed XML: {e}"),
-            )
-        })?;
-        let (element, empty) = match &event {
-            Event::Start(e) => (e, false),
-            Event::Empty(e) => (e, true),
-            Event::End(_) => {
-                stack.pop();
-                continue;
-            }
-            Event::Text(t) => {
-                let raw: &[u8] = t.as_ref();
-                if !raw.iter().all(u8::is_ascii_whitespace) {
-                    let at = before
-                        + raw
-                            .iter()
-                            .position(|b| !b.is_ascii_whitespace())
-                            .unwrap_or(0);
-                    return Err((at, "unexpected text between elements".into()));
-                }
-                continue;
-            }
-            Event::CData(_) => return Err((before, "unexpected CDATA section".into())),
-            Event::Eof => break,
-            _ => continue, // declaration, comments, processing instructions, doctype
-        };
-        let name = String::from_utf8_lossy(element.name().as_ref()).into_owned();
-        let attr = |key: &str| -> Result<Option<String>, (usize, String)> {
-            for a in element.attributes() {
-                let a = a.map_err(|e| (before, format!("<{name}>: bad attribute: {e}")))?;
-                if a.key.as_ref() == key.as_bytes() {
-                    let v = a
-                        .unescape_value()
-                        .map_err(|e| (before, format!("<{name}>: attribute `{key}`: {e}")))?;
-                    return Ok(Some(v.into_owned()));
+    let open = walk(text.as_bytes(), |at, stack, item| {
+        let element = match item {
+            Item::Element { element, .. } => element,
+            Item::Text(raw) => {
+                return match raw.iter().position(|b| !b.is_ascii_whitespace()) {
+                    Some(k) => Err((at + k, "unexpected text between elements".into())),
+                    None => Ok(()),
                 }
             }
-            Ok(None)
+            Item::CData => return Err((at, "unexpected CDATA section".into())),
         };
+        let name = xml::name(element);
+        let attr = |key: &str| attribute(element, key).map_err(|m| (at, m));
         match (stack.len(), name.as_str()) {
             (0, "VTKFile") if !root_seen => {
                 root_seen = true;
                 let kind = attr("type")?;
                 if kind.as_deref() != Some("Collection") {
                     return Err((
-                        before,
+                        at,
                         format!(
                             "<VTKFile type=\"{}\">: not a collection (.pvd) file",
                             kind.unwrap_or_default()
@@ -194,49 +158,44 @@ fn parse(text: &str) -> Result<Vec<(f64, String)>, (usize, String)> {
                     ));
                 }
             }
-            (0, _) => return Err((before, format!("<{name}>: expected one <VTKFile> root"))),
+            (0, _) => return Err((at, format!("<{name}>: expected one <VTKFile> root"))),
             (1, "Collection") => collections += 1,
             (2, "DataSet") if stack[1] == "Collection" => {
-                let ts = attr("timestep")?.ok_or_else(|| {
-                    (before, "<DataSet> without `timestep` attribute".to_string())
-                })?;
-                let time: f64 = ts.trim().parse().map_err(|_| {
-                    (
-                        before,
-                        format!("<DataSet>: timestep `{ts}` is not a number"),
-                    )
-                })?;
+                let ts = attr("timestep")?
+                    .ok_or_else(|| (at, "<DataSet> without `timestep` attribute".to_string()))?;
+                let time: f64 = ts
+                    .trim()
+                    .parse()
+                    .map_err(|_| (at, format!("<DataSet>: timestep `{ts}` is not a number")))?;
                 if !time.is_finite() {
-                    return Err((before, format!("<DataSet>: timestep `{ts}` is not finite")));
+                    return Err((at, format!("<DataSet>: timestep `{ts}` is not finite")));
                 }
                 let file = attr("file")?
-                    .ok_or_else(|| (before, "<DataSet> without `file` attribute".to_string()))?;
+                    .ok_or_else(|| (at, "<DataSet> without `file` attribute".to_string()))?;
                 if file.is_empty() {
-                    return Err((before, "<DataSet>: empty `file` attribute".into()));
+                    return Err((at, "<DataSet>: empty `file` attribute".into()));
                 }
                 entries.push((time, file));
             }
             _ => {
                 return Err((
-                    before,
+                    at,
                     format!("unexpected <{name}> inside <{}>", stack.join("><")),
                 ))
             }
         }
-        if !empty {
-            stack.push(name);
-        }
-    }
+        Ok(())
+    })?;
     if !root_seen {
         return Err((
             text.len(),
             "no <VTKFile type=\"Collection\"> element; not a .pvd file".into(),
         ));
     }
-    if !stack.is_empty() {
+    if !open.is_empty() {
         return Err((
             text.len(),
-            format!("truncated: <{}> is not closed", stack.join("><")),
+            format!("truncated: <{}> is not closed", open.join("><")),
         ));
     }
     if collections != 1 {

@@ -18,12 +18,11 @@
 
 use std::path::Path;
 
-use quick_xml::events::{BytesStart, Event};
-use quick_xml::Reader;
 use vtkio::model::{ByteOrder, DataSet, Extent, ImageDataPiece, Piece, Version, Vtk};
 
 use super::vtk::PointData;
 use super::vtk::{check_point_data, encode, parse, point_arrays, point_attributes, read_bytes};
+use super::xml::{self, attribute, walk, Item};
 use super::{invalid, malformed, write_atomic, OutputError};
 
 /// A uniform grid: `counts[a]` points along axis `a` (1 on the axes a lattice lacks), the first
@@ -234,78 +233,62 @@ struct Header {
 /// `0 n0−1 0 n1−1 0 n2−1` (a grid of at most 2⁴⁰ points, so that nothing downstream overflows),
 /// one `<Piece>` with the same extent, no cell data, and every element closed.
 fn scan(bytes: &[u8]) -> Result<Header, String> {
-    let mut reader = Reader::from_reader(bytes);
-    let mut stack: Vec<Vec<u8>> = Vec::new();
-    let mut root: Option<String> = None;
+    let mut root = false;
     let mut whole: Option<[i64; 6]> = None;
     let mut pieces = 0;
     let mut point_arrays = Vec::new();
-    loop {
-        let event = reader.read_event().map_err(|e| {
-            format!(
-                "not well-formed XML at byte {}: {e}",
-                reader.error_position()
-            )
-        })?;
-        let (element, empty) = match &event {
-            Event::Start(e) => (e, false),
-            Event::Empty(e) => (e, true),
-            Event::End(_) => {
-                stack.pop();
-                continue;
-            }
-            Event::Eof => break,
-            _ => continue,
+    let open = walk(bytes, |at, stack, item| {
+        let Item::Element { element, empty } = item else {
+            return Ok(());
         };
-        let name = element.name().as_ref().to_vec();
-        let attr = |key: &str| attribute(element, key);
-        match (stack.len(), name.as_slice()) {
-            (0, b"VTKFile") => {
+        let fault = |m: String| (at, m);
+        let attr = |key: &str| attribute(element, key).map_err(fault);
+        match (stack.len(), xml::name(element).as_str()) {
+            (0, "VTKFile") => {
                 let kind = attr("type")?.unwrap_or_default();
                 if kind != "ImageData" {
-                    return Err(format!(
+                    return Err(fault(format!(
                         "<VTKFile type=\"{kind}\">: not an ImageData (.vti) file"
-                    ));
+                    )));
                 }
-                root = Some(kind);
+                root = true;
             }
-            (1, b"ImageData") => {
-                let text =
-                    attr("WholeExtent")?.ok_or("<ImageData> without a `WholeExtent` attribute")?;
-                whole = Some(parse_extent(&text)?);
+            (1, "ImageData") => {
+                let text = attr("WholeExtent")?
+                    .ok_or_else(|| fault("<ImageData> without a `WholeExtent` attribute".into()))?;
+                whole = Some(parse_extent(&text).map_err(fault)?);
             }
-            (2, b"Piece") => {
+            (2, "Piece") => {
                 pieces += 1;
                 if pieces > 1 {
-                    return Err("more than one <Piece>; a snapshot has one".into());
+                    return Err(fault("more than one <Piece>; a snapshot has one".into()));
                 }
                 if let Some(text) = attr("Extent")? {
-                    let extent = parse_extent(&text)?;
-                    if Some(extent) != whole {
-                        return Err(format!("<Piece Extent=\"{text}\"> is not the whole extent"));
+                    if Some(parse_extent(&text).map_err(fault)?) != whole {
+                        return Err(fault(format!(
+                            "<Piece Extent=\"{text}\"> is not the whole extent"
+                        )));
                     }
                 }
             }
-            (3, b"CellData") if !empty => {
-                return Err("cell data in a snapshot, which has point data only".into())
+            (3, "CellData") if !empty => {
+                return Err(fault(
+                    "cell data in a snapshot, which has point data only".into(),
+                ))
             }
-            (4, b"DataArray") if stack[3] == b"PointData" => {
+            (4, "DataArray") if stack[3] == "PointData" => {
                 point_arrays.push(attr("Name")?.unwrap_or_default());
             }
             _ => {}
         }
-        if !empty {
-            stack.push(name);
-        }
-    }
-    if root.is_none() {
+        Ok(())
+    })
+    .map_err(|(at, m)| format!("{m} (at byte {at})"))?;
+    if !root {
         return Err("no <VTKFile type=\"ImageData\"> element; not a .vti file".into());
     }
-    if let Some(open) = stack.last() {
-        return Err(format!(
-            "truncated: <{}> is not closed",
-            String::from_utf8_lossy(open)
-        ));
+    if let Some(last) = open.last() {
+        return Err(format!("truncated: <{last}> is not closed"));
     }
     let whole = whole.ok_or("no <ImageData> element")?;
     if pieces == 0 {
@@ -315,19 +298,6 @@ fn scan(bytes: &[u8]) -> Result<Header, String> {
         counts: [0, 1, 2].map(|a| whole[2 * a + 1] as usize + 1),
         point_arrays,
     })
-}
-
-/// The unescaped value of attribute `key` of `element`, if present.
-fn attribute(element: &BytesStart, key: &str) -> Result<Option<String>, String> {
-    let tag = String::from_utf8_lossy(element.name().as_ref()).into_owned();
-    match element.try_get_attribute(key) {
-        Ok(Some(a)) => a
-            .unescape_value()
-            .map(|v| Some(v.into_owned()))
-            .map_err(|e| format!("<{tag}>: attribute `{key}`: {e}")),
-        Ok(None) => Ok(None),
-        Err(e) => Err(format!("<{tag}>: bad attribute: {e}")),
-    }
 }
 
 /// Six integers `0 n0−1 0 n1−1 0 n2−1`, each count at least 1 and their product at most 2⁴⁰.
@@ -375,12 +345,26 @@ mod tests {
         (grid, c, mu)
     }
 
-    #[test]
-    fn vti_roundtrip_is_bitwise_and_the_grid_is_the_lattice() {
+    /// [`sample`] written to `file` in a fresh directory (kept alive by the returned guard).
+    fn written(
+        file: &str,
+    ) -> (
+        tempfile::TempDir,
+        std::path::PathBuf,
+        ImageGrid,
+        Vec<f64>,
+        Vec<f64>,
+    ) {
         let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("s_000000.vti");
+        let path = dir.path().join(file);
         let (grid, c, mu) = sample();
         write_vti(&path, &grid, &[("c", &c), ("mu", &mu)]).unwrap();
+        (dir, path, grid, c, mu)
+    }
+
+    #[test]
+    fn vti_roundtrip_is_bitwise_and_the_grid_is_the_lattice() {
+        let (dir, path, grid, c, mu) = written("s_000000.vti");
         assert!(!dir.path().join("s_000000.vti.tmp").exists());
 
         let text = fs::read_to_string(&path).unwrap();
@@ -485,10 +469,7 @@ mod tests {
     /// Truncated, foreign and damaged files: a Malformed error naming the file and the fault.
     #[test]
     fn damaged_files_are_refused_with_the_cause() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("d.vti");
-        let (grid, c, mu) = sample();
-        write_vti(&path, &grid, &[("c", &c), ("mu", &mu)]).unwrap();
+        let (dir, path, grid, c, _) = written("d.vti");
         let good = fs::read_to_string(&path).unwrap();
         let vtu = dir.path().join("u.vtu");
         crate::io::write_vtu(&vtu, &grid.positions(), &[("c", &c)]).unwrap();
