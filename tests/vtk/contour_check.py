@@ -3,7 +3,8 @@
 
 sphch writes its snapshots as VTK ImageData (.vti) so that ParaView's Contour, Slice and Clip
 filters work on them directly. This check runs two short scenes with the sphch binary given, a
-2D disc and a 3D ball of c ≈ 0.9 in c ≈ 0.1 (a tanh profile, read from an initial CSV), and
+2D disc and a 3D ball of c ≈ 0.9 in c ≈ 0.1 (a tanh profile, read from an initial CSV; the box
+is not square and the ball off its centre, so that a swapped or reversed axis shows), and
 reads their snapshots with VTK's own vtkXMLImageDataReader, not with the Rust reader:
 
 * the grid is the lattice: dimensions, origin (the first particle) and spacing;
@@ -86,11 +87,10 @@ def close(value, want, rel, what):
     print(f"  {what} = {value:.6g} (expected {want:.6g})")
 
 
-def run_scene(work, name, counts, spacing, radius, sphch):
-    """Write the initial CSV of a tanh ball of `radius` centred in the box, run the scene, and
-    return (run directory, the initial field by particle index, the box centre)."""
+def run_scene(work, name, counts, spacing, centre, radius, sphch):
+    """Write the initial CSV of a tanh ball of `radius` at `centre`, run the scene, and return
+    (run directory, the initial field by particle index)."""
     dim = len(counts)
-    centre = [n * spacing / 2 for n in counts]
     field = []
     rows = []
     total = math.prod(counts)
@@ -126,7 +126,7 @@ def run_scene(work, name, counts, spacing, radius, sphch):
         [sphch, "run", "--quiet", "--out", out, scene], capture_output=True, text=True
     )
     check(r.returncode == 0, f"sphch run {name}: exit {r.returncode}: {r.stderr}")
-    return out, field, centre
+    return out, field
 
 
 def collection(out, name):
@@ -201,10 +201,12 @@ def centroid(polydata):
     return points.mean(axis=0)
 
 
-def check_scene(sphch, work, name, counts, spacing, radius):
+def check_scene(sphch, work, name, counts, spacing, centre, radius):
+    """The checks on one scene. The box is not a cube and the ball not at its centre, so that a
+    snapshot with its axes swapped or reversed does not pass for the initial field."""
     dim = len(counts)
-    print(f"{name}: {' x '.join(map(str, counts))}, spacing {spacing}, R = {radius}")
-    out, field, centre = run_scene(work, name, counts, spacing, radius, sphch)
+    print(f"{name}: {' x '.join(map(str, counts))}, spacing {spacing}, R = {radius} at {centre}")
+    out, field = run_scene(work, name, counts, spacing, centre, radius, sphch)
     entries = collection(out, name)
 
     # The grid is the lattice.
@@ -293,8 +295,8 @@ def main():
     sphch = os.path.abspath(sys.argv[1])
     print(f"VTK {vtk.vtkVersion.GetVTKVersion()}, {sphch}")
     with tempfile.TemporaryDirectory() as work:
-        check_scene(sphch, work, "disc-2d", (40, 40), 1.0, 10.0)
-        check_scene(sphch, work, "ball-3d", (24, 24, 24), 0.5, 3.25)
+        check_scene(sphch, work, "disc-2d", (48, 40), 1.0, (18.0, 22.0), 10.0)
+        check_scene(sphch, work, "ball-3d", (28, 24, 20), 0.5, (6.5, 5.5, 5.0), 3.25)
     print("contour_check: ok")
 
 
