@@ -175,8 +175,22 @@ pub fn analyze(dir: &Path) -> Result<Analysis> {
         .iter()
         .map(|&n| n as f64 * run.spacing())
         .fold(f64::INFINITY, f64::min);
-    let fit = fit_coarsening(&measures, BOX_FRACTION * box_length, omega)
-        .map_err(|e| bad_input!("{}: {e}", run.pvd_path().display()))?;
+    // A film's connectivity needs no fit: it is written even where the coarsening law cannot be
+    // fitted (a layered film whose pattern is wider than a quarter of the box).
+    let mut files = Vec::new();
+    if let Some(films) = &films {
+        let path = dir.join("percolation.csv");
+        write_atomic(&path, percolation_csv(films, run.spacing()).as_bytes())?;
+        files.push(path);
+    }
+    let fit = fit_coarsening(&measures, BOX_FRACTION * box_length, omega).map_err(|e| {
+        let written = if films.is_some() {
+            " (percolation.csv is written)"
+        } else {
+            ""
+        };
+        bad_input!("{}: {e}{written}", run.pvd_path().display())
+    })?;
 
     // Everything is computed; now write.
     let csv_path = dir.join("coarsening.csv");
@@ -200,12 +214,7 @@ pub fn analyze(dir: &Path) -> Result<Analysis> {
     figure(&png_path, run.name(), &measures, &fit)?;
     let slope_path = dir.join("coarsening_slope.png");
     slope_figure(&slope_path, run.name(), &local, &local_contour, &fit)?;
-    let mut files = vec![csv_path, json_path, png_path, slope_path];
-    if let Some(films) = &films {
-        let path = dir.join("percolation.csv");
-        write_atomic(&path, percolation_csv(films, run.spacing()).as_bytes())?;
-        files.push(path);
-    }
+    files.extend([csv_path, json_path, png_path, slope_path]);
     Ok(Analysis {
         measures,
         fit,
