@@ -259,14 +259,23 @@ impl SceneConfig {
     /// Bytes the scene needs, with `neighbours` per particle ([`crate::operators::memory_estimate`]).
     pub(crate) fn memory_estimate(&self, neighbours: f64) -> f64 {
         let d = &self.domain;
-        crate::operators::memory_estimate(
-            d.particle_count(),
-            neighbours,
-            d.dim(),
-            d.lattice().has_layer_stencils(),
-            self.stores_matrix(),
-            self.factorises(),
-        )
+        let banded = !self.time.is_explicit()
+            && crate::linsolve::fourier_banded(&self.domain, &self.solver.kind);
+        let reach = self.kernel.support_in_spacings().ceil() as usize - 1;
+        let solver = if banded {
+            d.particle_count() * crate::linsolve::fourier_banded::bytes_per_particle(reach)
+        } else {
+            0.0
+        };
+        solver
+            + crate::operators::memory_estimate(
+                d.particle_count(),
+                neighbours,
+                d.dim(),
+                d.lattice().has_layer_stencils(),
+                self.stores_matrix(),
+                self.factorises(),
+            )
     }
 
     /// Every check that can be made without building the scene.

@@ -24,6 +24,14 @@ use std::sync::Arc;
 /// Factorisations kept (2.4 MB each for the membrane scene).
 const CACHED: usize = 4;
 
+/// Bytes per particle the solver holds with a kernel reaching `reach` spacings across the free
+/// axis: the cached factors, the factor of −L, the mode bands of L and L² (each about 2·reach + 1
+/// doubles a particle), and four complex work arrays.
+pub(crate) fn bytes_per_particle(reach: usize) -> f64 {
+    let band = (2 * reach + 1) as f64;
+    8.0 * band * (CACHED + 3) as f64 + 4.0 * 16.0
+}
+
 pub struct FourierBanded<'a> {
     /// Particles along the periodic axes ([np, 1] in a strip, [nx, ny] in a film), their
     /// product, and across the bounded axis.

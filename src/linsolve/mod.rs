@@ -130,25 +130,36 @@ pub(crate) fn for_scene<'a>(
     })
 }
 
+/// Whether `auto` picks the Fourier-banded solver for this domain: a 2D strip (one periodic
+/// axis) or a 3D film (periodic x and y, free z).
+fn banded_domain(domain: &crate::config::Domain) -> bool {
+    use crate::geometry::Boundary;
+    let periodic = |a: usize| domain.boundary[a] == Boundary::Periodic;
+    match domain.dim() {
+        2 => periodic(0) != periodic(1),
+        3 => periodic(0) && periodic(1) && !periodic(2),
+        _ => false,
+    }
+}
+
 /// Whether [`for_scene`] would factorise a sparse matrix for this domain and `kind` (for the
 /// memory estimate): the transform solvers and CG do not.
 pub(crate) fn factorises(domain: &crate::config::Domain, kind: &SolverKind) -> bool {
-    use crate::geometry::Boundary;
-    let periodic = domain
+    let fully_periodic = domain
         .boundary
         .iter()
-        .filter(|b| **b == Boundary::Periodic)
-        .count();
+        .all(|b| *b == crate::geometry::Boundary::Periodic);
     match kind {
         SolverKind::Direct => true,
         SolverKind::Fft | SolverKind::FourierBanded | SolverKind::Cg(_) => false,
-        SolverKind::Auto => {
-            let film = domain.dim() == 3
-                && domain.boundary[..2] == [Boundary::Periodic; 2]
-                && domain.boundary[2] == Boundary::FreeSurface;
-            periodic != domain.dim() && !(domain.dim() == 2 && periodic == 1) && !film
-        }
+        SolverKind::Auto => !fully_periodic && !banded_domain(domain),
     }
+}
+
+/// Whether [`for_scene`] would build the Fourier-banded solver (for the memory estimate: its
+/// cached mode factors are the largest thing it holds).
+pub(crate) fn fourier_banded(domain: &crate::config::Domain, kind: &SolverKind) -> bool {
+    matches!(kind, SolverKind::FourierBanded | SolverKind::Auto) && banded_domain(domain)
 }
 
 /// When an exact (transform-based) solver checks its residual through the operator: on the first
