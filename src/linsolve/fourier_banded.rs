@@ -24,6 +24,21 @@ use std::sync::Arc;
 /// Factorisations kept (2.4 MB each for the membrane scene).
 const CACHED: usize = 4;
 
+/// `fft` on every line of `data`, split into one share of whole layers (`layer` values each) per
+/// worker, each with its own scratch (allocated once, with the solver).
+fn process_layers(
+    fft: &dyn Fft<f64>,
+    data: &mut [Complex64],
+    layer: usize,
+    scratch: &mut [Vec<Complex64>],
+) {
+    let layers = data.len() / layer;
+    let share = layers.div_ceil(scratch.len().max(1)).max(1) * layer;
+    data.par_chunks_mut(share)
+        .zip(scratch.par_iter_mut())
+        .for_each(|(d, s)| fft.process_with_scratch(d, s));
+}
+
 /// Bytes per particle the solver holds with a kernel reaching `reach` spacings across the free
 /// axis: the cached factors, the factor of −L, the mode bands of L and L² (each about 2·reach + 1
 /// doubles a particle), and four complex work arrays.
@@ -71,7 +86,8 @@ pub struct FourierBanded<'a> {
     /// with row `nf/2` pinned (`PIN` added to its diagonal), for `pseudo_inverse`; `None` if a
     /// mode was not positive definite.
     pinv: Option<Vec<f64>>,
-    scratch: Vec<Complex64>,
+    /// FFT scratch, one per worker.
+    scratch: Vec<Vec<Complex64>>,
     laplacian: &'a Laplacian,
     audit: Audit,
     work: [Vec<f64>; 2],
@@ -248,7 +264,7 @@ impl<'a> FourierBanded<'a> {
             spec: vec![Complex64::default(); n],
             spec2: vec![Complex64::default(); n],
             pinv,
-            scratch: vec![Complex64::default(); scratch_len],
+            scratch: vec![vec![Complex64::default(); scratch_len]; rayon::current_num_threads()],
             laplacian,
             audit: Audit::default(),
             work: [vec![0.0; n], vec![0.0; n]],
@@ -328,13 +344,10 @@ impl<'a> FourierBanded<'a> {
         lm
     }
 
-    /// Particle at periodic position p (x fastest) on line or layer f.
-    fn index(&self, p: usize, f: usize) -> usize {
-        if self.periodic_axis == 0 {
-            p + self.np * f
-        } else {
-            f + self.nf * p
-        }
+    /// The particle at periodic position p (x fastest) on line or layer f.
+    fn indexer(&self) -> impl Fn(usize, usize) -> usize + Sync {
+        let (axis, np, nf) = (self.periodic_axis, self.np, self.nf);
+        move |p, f| if axis == 0 { p + np * f } else { f + nf * p }
     }
 
     /// The lower band of `L_m²` (half-bandwidth q = 2w) of one mode, from its band `lm`:
@@ -478,36 +491,44 @@ impl<'a> FourierBanded<'a> {
         Ok(())
     }
 
-    /// The transform of real `x` along the periodic axes into `spec`, mode-major.
+    /// The transform of real `x` along the periodic axes into `spec`, mode-major. Lines (a
+    /// strip) or layers (a film) are independent, so every pass runs over them in parallel; the
+    /// arithmetic of each is the serial one.
     fn forward(&mut self, x: &[f64]) {
         let (np, nf) = (self.np, self.nf);
-        for f in 0..nf {
-            for p in 0..np {
-                self.lines[f * np + p] = Complex64::new(x[self.index(p, f)], 0.0);
-            }
-        }
-        self.fwd
-            .process_with_scratch(&mut self.lines, &mut self.scratch);
+        let index = self.indexer();
+        self.lines
+            .par_chunks_mut(np)
+            .enumerate()
+            .for_each(|(f, line)| {
+                for (p, v) in line.iter_mut().enumerate() {
+                    *v = Complex64::new(x[index(p, f)], 0.0);
+                }
+            });
+        process_layers(&*self.fwd, &mut self.lines, np, &mut self.scratch);
         let modes = match &self.fwd_y {
             None => &self.lines,
             Some(fy) => {
                 let [nx, ny] = self.plane;
-                for f in 0..nf {
-                    for (x, column) in self.columns[f * np..][..np].chunks_mut(ny).enumerate() {
-                        for (y, v) in column.iter_mut().enumerate() {
-                            *v = self.lines[f * np + y * nx + x];
+                self.columns
+                    .par_chunks_mut(np)
+                    .zip(self.lines.par_chunks(np))
+                    .for_each(|(columns, plane)| {
+                        for (x, column) in columns.chunks_mut(ny).enumerate() {
+                            for (y, v) in column.iter_mut().enumerate() {
+                                *v = plane[y * nx + x];
+                            }
                         }
-                    }
-                }
-                fy.process_with_scratch(&mut self.columns, &mut self.scratch);
+                    });
+                process_layers(&**fy, &mut self.columns, np, &mut self.scratch);
                 &self.columns
             }
         };
-        for f in 0..nf {
-            for m in 0..np {
-                self.spec[m * nf + f] = modes[f * np + m];
+        self.spec.par_chunks_mut(nf).enumerate().for_each(|(m, s)| {
+            for (f, v) in s.iter_mut().enumerate() {
+                *v = modes[f * np + m];
             }
-        }
+        });
     }
 
     /// `y` from the modes m ≤ np/2 in `spec2` (the others their conjugates: y is real).
@@ -520,37 +541,56 @@ impl<'a> FourierBanded<'a> {
                 *v = u.conj();
             }
         }
-        match &self.inv_y {
-            None => {
-                for f in 0..nf {
-                    for m in 0..np {
-                        self.lines[f * np + m] = self.spec2[m * nf + f];
-                    }
-                }
+        let spec2 = &self.spec2;
+        let gather = |f: usize, layer: &mut [Complex64]| {
+            for (m, v) in layer.iter_mut().enumerate() {
+                *v = spec2[m * nf + f];
             }
+        };
+        match &self.inv_y {
+            None => self
+                .lines
+                .par_chunks_mut(np)
+                .enumerate()
+                .for_each(|(f, l)| gather(f, l)),
             Some(iy) => {
                 let [nx, ny] = self.plane;
-                for f in 0..nf {
-                    for m in 0..np {
-                        self.columns[f * np + m] = self.spec2[m * nf + f];
-                    }
-                }
-                iy.process_with_scratch(&mut self.columns, &mut self.scratch);
-                for f in 0..nf {
-                    for (x, column) in self.columns[f * np..][..np].chunks(ny).enumerate() {
-                        for (y, v) in column.iter().enumerate() {
-                            self.lines[f * np + y * nx + x] = *v;
+                self.columns
+                    .par_chunks_mut(np)
+                    .enumerate()
+                    .for_each(|(f, l)| gather(f, l));
+                process_layers(&**iy, &mut self.columns, np, &mut self.scratch);
+                self.lines
+                    .par_chunks_mut(np)
+                    .zip(self.columns.par_chunks(np))
+                    .for_each(|(plane, columns)| {
+                        for (x, column) in columns.chunks(ny).enumerate() {
+                            for (y, v) in column.iter().enumerate() {
+                                plane[y * nx + x] = *v;
+                            }
                         }
-                    }
-                }
+                    });
             }
         }
-        self.inv
-            .process_with_scratch(&mut self.lines, &mut self.scratch);
+        process_layers(&*self.inv, &mut self.lines, np, &mut self.scratch);
         let scale = 1.0 / np as f64;
-        for f in 0..nf {
-            for p in 0..np {
-                y[self.index(p, f)] = self.lines[f * np + p].re * scale;
+        let index = self.indexer();
+        match self.periodic_axis {
+            // x fastest in memory as in `lines`: write y line by line.
+            0 => y
+                .par_chunks_mut(np)
+                .zip(self.lines.par_chunks(np))
+                .for_each(|(y, line)| {
+                    for (v, l) in y.iter_mut().zip(line) {
+                        *v = l.re * scale;
+                    }
+                }),
+            _ => {
+                for (f, line) in self.lines.chunks(np).enumerate() {
+                    for (p, l) in line.iter().enumerate() {
+                        y[index(p, f)] = l.re * scale;
+                    }
+                }
             }
         }
     }
