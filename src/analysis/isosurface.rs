@@ -80,6 +80,174 @@ pub fn isosurface_area(
     slabs.iter().sum::<f64>() * spacing * spacing
 }
 
+/// The isosurface as a triangle mesh: `vertices` in the scene's coordinates (particle
+/// `(i, j, k)` at `((i + ½)·spacing, ..)`) and `triangles` as indices into them, each oriented
+/// so that its normal `(v1 − v0) × (v2 − v0)` points out of the region `c >= level`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct IsoMesh {
+    pub vertices: Vec<[f64; 3]>,
+    pub triangles: Vec<[usize; 3]>,
+}
+
+/// The surface [`isosurface_area`] measures, as a mesh for pictures (`sphch figures` writes it
+/// as VTK PolyData): the same cells, tetrahedra and crossings, each quadrilateral split into two
+/// triangles along a diagonal, so the triangles' areas sum to [`isosurface_area`] up to rounding.
+///
+/// A crossing is computed once per lattice edge (from its lower end, so every tetrahedron sharing
+/// the edge uses the same vertex) and shared: the mesh of a surface inside the box is closed,
+/// every edge in exactly two triangles.
+///
+/// **Periodic seams.** The cells across a periodic axis's seam (from the last particle layer to
+/// the first) are emitted *unwrapped*, between the last layer and its image one period on, so
+/// their triangles are drawn in place just past the box edge (up to half a spacing beyond it) and
+/// never stretched across the box. Their vertices on the image layer are not those of the first
+/// layer (they sit a period apart), so a surface crossing the seam is one closed surface of the
+/// periodic box but an open mesh, cut along the first layer and its image.
+///
+/// Built in two parallel passes over z-layers (the crossings owned by each layer, then the
+/// triangles of each slab of cells) and joined in layer order, so the mesh is the same for every
+/// thread count.
+pub fn isosurface_mesh(
+    c: &[f64],
+    n: [usize; 3],
+    spacing: f64,
+    periodic: [bool; 3],
+    level: f64,
+) -> IsoMesh {
+    assert_eq!(c.len(), n[0] * n[1] * n[2], "field length must be nx*ny*nz");
+    // The unwrapped lattice of cell corners: a periodic axis has its n particles and the
+    // first one's image, a free axis its n particles.
+    let m = [0, 1, 2].map(|a| {
+        if n[a] == 0 {
+            0
+        } else if periodic[a] {
+            n[a] + 1
+        } else {
+            n[a]
+        }
+    });
+    if m.iter().any(|&k| k < 2) {
+        return IsoMesh::default();
+    }
+    let value = |p: [usize; 3]| {
+        let w = [0, 1, 2].map(|a| if p[a] == n[a] { 0 } else { p[a] });
+        c[w[0] + n[0] * (w[1] + n[1] * w[2])]
+    };
+    let per_layer = m[0] * m[1] * 7;
+    assert!(
+        per_layer < NONE as usize,
+        "a z-layer of {m:?} has too many edges to index"
+    );
+    // Pass 1: per corner layer k, the crossings on the edges whose lower end lies in it, in the
+    // order (site, direction), and for every such edge its index in that list (NONE if the edge
+    // is not crossed). Direction d (1..=7) is the edge's step as corner bits (+x, +y, +z).
+    let layers: Vec<(Vec<[f64; 3]>, Vec<u32>)> = (0..m[2])
+        .into_par_iter()
+        .map(|k| {
+            let mut verts = Vec::new();
+            let mut index = vec![NONE; per_layer];
+            for j in 0..m[1] {
+                for i in 0..m[0] {
+                    let p = [i, j, k];
+                    let vp = value(p);
+                    for d in 1..8 {
+                        let q = [i + (d & 1), j + ((d >> 1) & 1), k + ((d >> 2) & 1)];
+                        if q[0] >= m[0] || q[1] >= m[1] || q[2] >= m[2] {
+                            continue;
+                        }
+                        let vq = value(q);
+                        if (vp >= level) == (vq >= level) {
+                            continue;
+                        }
+                        let s = (level - vp) / (vq - vp);
+                        let at =
+                            |a: usize| (p[a] as f64 + 0.5 + s * (q[a] - p[a]) as f64) * spacing;
+                        index[(i + m[0] * j) * 7 + d - 1] = verts.len() as u32;
+                        verts.push([at(0), at(1), at(2)]);
+                    }
+                }
+            }
+            (verts, index)
+        })
+        .collect();
+    let mut offset = Vec::with_capacity(layers.len());
+    let mut vertices = Vec::with_capacity(layers.iter().map(|l| l.0.len()).sum());
+    for (v, _) in &layers {
+        offset.push(vertices.len());
+        vertices.extend_from_slice(v);
+    }
+    // The vertex on the edge between corners a ⊂ b (as bits) of the cell at (i, j, k).
+    let vertex = |i: usize, j: usize, k: usize, a: usize, b: usize| -> usize {
+        let (x, y, z) = (i + (a & 1), j + ((a >> 1) & 1), k + ((a >> 2) & 1));
+        let local = layers[z].1[(x + m[0] * y) * 7 + (a ^ b) - 1];
+        debug_assert!(local != NONE, "a crossed edge without its vertex");
+        offset[z] + local as usize
+    };
+    // Pass 2: per slab of cells, the triangles of its tetrahedra.
+    let slabs: Vec<Vec<[usize; 3]>> = (0..m[2] - 1)
+        .into_par_iter()
+        .map(|k| {
+            let mut tris = Vec::new();
+            for j in 0..m[1] - 1 {
+                for i in 0..m[0] - 1 {
+                    let v = [0, 1, 2, 3, 4, 5, 6, 7]
+                        .map(|b| value([i + (b & 1), j + ((b >> 1) & 1), k + ((b >> 2) & 1)]));
+                    let first = v[0] >= level;
+                    if v.iter().all(|&x| (x >= level) == first) {
+                        continue;
+                    }
+                    for t in &TETRAHEDRA {
+                        // Corners of a tetrahedron are a chain of bit sets: t[p] ⊂ t[q] for p < q.
+                        let e = |p: usize, q: usize| {
+                            let (lo, hi) = if p < q { (p, q) } else { (q, p) };
+                            vertex(i, j, k, t[lo], t[hi])
+                        };
+                        let inside = t.map(|b| v[b] >= level);
+                        let (Some(a_in), Some(a_out)) = (
+                            inside.iter().position(|&x| x),
+                            inside.iter().position(|&x| !x),
+                        ) else {
+                            continue;
+                        };
+                        // The outward normal points from an inside corner to an outside one.
+                        let out = sub(corner(t[a_out]), corner(t[a_in]));
+                        let mut push = |tri: [usize; 3]| {
+                            let [a, b, c] = tri.map(|x| vertices[x]);
+                            if dot(cross_product(sub(b, a), sub(c, a)), out) < 0.0 {
+                                tris.push([tri[0], tri[2], tri[1]]);
+                            } else {
+                                tris.push(tri);
+                            }
+                        };
+                        match cut(inside) {
+                            Cut::Triangle { lone, others } => push(others.map(|q| e(lone, q))),
+                            Cut::Quad {
+                                inside: [a, b],
+                                outside: [c, d],
+                            } => {
+                                // Split along the diagonal ac–bd.
+                                let (ac, ad, bd, bc) = (e(a, c), e(a, d), e(b, d), e(b, c));
+                                push([ac, ad, bd]);
+                                push([ac, bd, bc]);
+                            }
+                            Cut::None => {}
+                        }
+                    }
+                }
+            }
+            tris
+        })
+        .collect();
+    let triangles = slabs.concat();
+    IsoMesh {
+        vertices,
+        triangles,
+    }
+}
+
+/// No crossing on this edge (pass 1 of [`isosurface_mesh`]).
+const NONE: u32 = u32::MAX;
+
 /// Isosurface area inside one unit cell with corner values `v` (corner `b` at
 /// `(b & 1, (b >> 1) & 1, (b >> 2) & 1)`).
 fn cell_area(v: &[f64; 8], level: f64) -> f64 {
@@ -95,10 +263,61 @@ fn corner(b: usize) -> [f64; 3] {
     [(b & 1) as f64, ((b >> 1) & 1) as f64, ((b >> 2) & 1) as f64]
 }
 
+/// How the isosurface cuts a tetrahedron, in its local corner numbers 0..4 (positions in `t`).
+enum Cut {
+    /// All four corners on one side.
+    None,
+    /// `lone` alone on its side: a triangle across the edges from it to `others`, in order.
+    Triangle { lone: usize, others: [usize; 3] },
+    /// Inside `[a, b]`, outside `[c, d]`: the crossings on ac, ad, bd, bc form a planar
+    /// quadrilateral in that cyclic order.
+    Quad {
+        inside: [usize; 2],
+        outside: [usize; 2],
+    },
+}
+
+/// The cut of a tetrahedron whose corners are `inside` (c >= level) or not. One case split for
+/// the area and the mesh, so that both see the same pieces.
+fn cut(inside: [bool; 4]) -> Cut {
+    let n_in = inside.iter().filter(|&&x| x).count();
+    match n_in {
+        1 | 3 => {
+            let lone = (0..4).find(|&k| inside[k] == (n_in == 1)).unwrap_or(0);
+            let mut others = [0usize; 3];
+            let mut m = 0;
+            for k in 0..4 {
+                if k != lone {
+                    others[m] = k;
+                    m += 1;
+                }
+            }
+            Cut::Triangle { lone, others }
+        }
+        2 => {
+            let mut ins = [0usize; 2];
+            let mut outs = [0usize; 2];
+            let (mut i, mut o) = (0, 0);
+            for (k, &is_in) in inside.iter().enumerate() {
+                if is_in {
+                    ins[i] = k;
+                    i += 1;
+                } else {
+                    outs[o] = k;
+                    o += 1;
+                }
+            }
+            Cut::Quad {
+                inside: ins,
+                outside: outs,
+            }
+        }
+        _ => Cut::None,
+    }
+}
+
 /// Area of the linear interpolant's isosurface in the tetrahedron `t` of the cell `v`.
 fn tet_area(v: &[f64; 8], t: &[usize; 4], level: f64) -> f64 {
-    let inside = t.map(|b| v[b] >= level);
-    let n_in = inside.iter().filter(|&&x| x).count();
     // The crossing on the edge from corner a to corner b (one inside, one not, so v differ).
     let cross = |a: usize, b: usize| -> [f64; 3] {
         let s = (level - v[a]) / (v[b] - v[a]);
@@ -109,42 +328,20 @@ fn tet_area(v: &[f64; 8], t: &[usize; 4], level: f64) -> f64 {
             p[2] + s * (q[2] - p[2]),
         ]
     };
-    match n_in {
-        1 | 3 => {
-            // One corner on its own side: a triangle across its three edges.
-            let lone = (0..4).find(|&k| inside[k] == (n_in == 1)).unwrap_or(0);
-            let mut q = [[0.0; 3]; 3];
-            let mut m = 0;
-            for k in 0..4 {
-                if k != lone {
-                    q[m] = cross(t[lone], t[k]);
-                    m += 1;
-                }
-            }
+    match cut(t.map(|b| v[b] >= level)) {
+        Cut::Triangle { lone, others } => {
+            let q = others.map(|k| cross(t[lone], t[k]));
             0.5 * norm(cross_product(sub(q[1], q[0]), sub(q[2], q[0])))
         }
-        2 => {
-            // Inside {a, b}, outside {c, d}: the crossings on ac, ad, bd, bc form a planar
-            // quadrilateral in that cyclic order; its area is half its diagonals' cross product.
-            let mut ins = [0usize; 2];
-            let mut outs = [0usize; 2];
-            let (mut i, mut o) = (0, 0);
-            for k in 0..4 {
-                if inside[k] {
-                    ins[i] = t[k];
-                    i += 1;
-                } else {
-                    outs[o] = t[k];
-                    o += 1;
-                }
-            }
-            let [a, b] = ins;
-            let [c, d] = outs;
+        Cut::Quad { inside, outside } => {
+            // The quadrilateral's area is half its diagonals' cross product.
+            let [a, b] = inside.map(|k| t[k]);
+            let [c, d] = outside.map(|k| t[k]);
             let d1 = sub(cross(a, c), cross(b, d));
             let d2 = sub(cross(a, d), cross(b, c));
             0.5 * norm(cross_product(d1, d2))
         }
-        _ => 0.0,
+        Cut::None => 0.0,
     }
 }
 
@@ -158,6 +355,10 @@ fn cross_product(p: [f64; 3], q: [f64; 3]) -> [f64; 3] {
         p[2] * q[0] - p[0] * q[2],
         p[0] * q[1] - p[1] * q[0],
     ]
+}
+
+fn dot(p: [f64; 3], q: [f64; 3]) -> f64 {
+    p[0] * q[0] + p[1] * q[1] + p[2] * q[2]
 }
 
 fn norm(p: [f64; 3]) -> f64 {
@@ -348,5 +549,202 @@ mod tests {
         let c: Vec<f64> = c.iter().map(|v| 1.0 - v).collect();
         let a = isosurface_area(&c, [2, 2, 2], 1.0, [false; 3], 0.5);
         assert!((a - 0.75).abs() < 1e-15, "area {a}");
+    }
+
+    /// The triangles' areas summed, each from its vertices (written here, not the module's).
+    fn mesh_area(m: &IsoMesh) -> f64 {
+        m.triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|k| m.vertices[k]);
+                let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+                let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+                let n = [
+                    u[1] * v[2] - u[2] * v[1],
+                    u[2] * v[0] - u[0] * v[2],
+                    u[0] * v[1] - u[1] * v[0],
+                ];
+                0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt()
+            })
+            .sum()
+    }
+
+    /// How often each directed edge (u, v) of the triangles occurs.
+    fn directed_edges(m: &IsoMesh) -> std::collections::HashMap<(usize, usize), usize> {
+        let mut e = std::collections::HashMap::new();
+        for t in &m.triangles {
+            for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+                *e.entry((a, b)).or_insert(0) += 1;
+            }
+        }
+        e
+    }
+
+    #[test]
+    fn the_meshs_triangles_add_up_to_the_area() {
+        let layer =
+            |_: f64, _: f64, z: f64| 0.5 * (((z - 5.3) / 1.5).tanh() - ((z - 14.1) / 1.5).tanh());
+        let n = [12, 9, 20];
+        let c = field(n, layer);
+        for (periodic, exact) in [(ALL, 2.0 * 12.0 * 9.0), ([false; 3], 2.0 * 11.0 * 8.0)] {
+            let m = isosurface_mesh(&c, n, 0.5, periodic, 0.5);
+            let a = mesh_area(&m);
+            assert!((a - 0.25 * exact).abs() < 1e-9, "layer {periodic:?}: {a}");
+        }
+        let c = field(n, |x, y, z| z + 0.3 * x + 0.2 * y);
+        let a = mesh_area(&isosurface_mesh(&c, n, 1.0, [false; 3], 10.4));
+        let exact = 11.0 * 8.0 * 1.13f64.sqrt();
+        assert!((a - exact).abs() < 1e-9, "tilted plane {a}, exact {exact}");
+        for (l, centre, r) in [
+            (16, [8.31, 7.83, 8.43], 4.0),
+            (32, [16.31, 15.83, 16.43], 8.0),
+            (24, [0.31, 23.83, 0.43], 6.0),
+        ] {
+            let c = ball(l, centre, r, 1.5);
+            let m = isosurface_mesh(&c, [l; 3], 1.0, ALL, 0.5);
+            let (a, want) = (mesh_area(&m), isosurface_area(&c, [l; 3], 1.0, ALL, 0.5));
+            let rel = (a - want).abs() / want;
+            println!(
+                "ball r = {r} at {centre:?}: mesh {a}, area {want}, rel diff {rel:e}, {} triangles",
+                m.triangles.len()
+            );
+            assert!(rel < 1e-9, "ball r = {r}: mesh {a} against {want}");
+            // Within 2 % of the sphere's 4πr² (the area's own tests bound the discretisation).
+            assert!(
+                (a / (4.0 * PI * r * r) - 1.0).abs() < 2e-2,
+                "ball r = {r}: {a}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_ball_inside_a_periodic_box_is_a_closed_outward_sphere() {
+        let (l, r) = (24, 6.0);
+        let c = ball(l, [12.31, 11.83, 12.43], r, 1.5);
+        let m = isosurface_mesh(&c, [l; 3], 1.0, ALL, 0.5);
+        let e = directed_edges(&m);
+        // Closed and consistently oriented: each directed edge once, and its reverse once, so
+        // every undirected edge is in exactly two triangles.
+        for (&(a, b), &k) in &e {
+            assert_eq!(k, 1, "edge ({a}, {b}) in {k} triangles the same way round");
+            assert_eq!(e.get(&(b, a)), Some(&1), "edge ({a}, {b}) has no twin");
+        }
+        // Every vertex is used, and the surface is a sphere: V − E + F = 2.
+        let mut used = vec![false; m.vertices.len()];
+        m.triangles.iter().flatten().for_each(|&k| used[k] = true);
+        assert!(used.iter().all(|&u| u), "unused vertices");
+        let (v, edges, f) = (m.vertices.len(), e.len() / 2, m.triangles.len());
+        assert_eq!(
+            v as i64 - edges as i64 + f as i64,
+            2,
+            "V {v}, E {edges}, F {f}"
+        );
+        // Outward: the divergence theorem's volume Σ a·(b × c)/6 is the ball's, positive.
+        let vol: f64 = m
+            .triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|k| m.vertices[k]);
+                (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+                    + a[2] * (b[0] * c[1] - b[1] * c[0]))
+                    / 6.0
+            })
+            .sum();
+        let exact = 4.0 / 3.0 * PI * r * r * r;
+        println!("ball: V {v}, E {edges}, F {f}, volume {vol} against {exact}");
+        assert!(
+            (vol / exact - 1.0).abs() < 2e-2,
+            "volume {vol} against {exact}"
+        );
+        // Every vertex within a spacing of the sphere (the particles sit at i + ½).
+        for p in &m.vertices {
+            let d =
+                ((p[0] - 12.31).powi(2) + (p[1] - 11.83).powi(2) + (p[2] - 12.43).powi(2)).sqrt();
+            assert!((d - r).abs() < 1.0, "vertex {p:?} at distance {d}");
+        }
+        // The same mesh for one worker and two.
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let two = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let m1 = one.install(|| isosurface_mesh(&c, [l; 3], 1.0, ALL, 0.5));
+        let m2 = two.install(|| isosurface_mesh(&c, [l; 3], 1.0, ALL, 0.5));
+        assert!(m1 == m && m2 == m, "the mesh depends on the thread count");
+    }
+
+    #[test]
+    fn across_a_seam_the_mesh_is_drawn_unwrapped_past_the_box_edge() {
+        // The ball at x = 0.31 reaches over the seam at x = 0: the cells between the last layer
+        // (x = 23.5) and the first one's image (x = 24.5) are drawn there, not across the box.
+        let (l, r) = (24, 6.0);
+        let c = ball(l, [0.31, 11.83, 12.43], r, 1.5);
+        let m = isosurface_mesh(&c, [l; 3], 1.0, ALL, 0.5);
+        let xs = m.vertices.iter().map(|p| p[0]);
+        let (lo, hi) = xs.fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
+        assert!(lo >= 0.5 && hi <= 24.5 && hi > 24.0, "x from {lo} to {hi}");
+        // No triangle spans more than a cell's diagonal.
+        for t in &m.triangles {
+            for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+                let (p, q) = (m.vertices[a], m.vertices[b]);
+                let d =
+                    ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+                assert!(d <= 3f64.sqrt() + 1e-12, "edge {p:?}–{q:?}");
+            }
+        }
+        // Open only along the cut: the edges in one triangle lie on the first layer x = 0.5 or
+        // its image x = 24.5, and the two rims are the same curve a period apart.
+        let e = directed_edges(&m);
+        let mut rims = [Vec::new(), Vec::new()];
+        for &(a, b) in e.keys() {
+            if !e.contains_key(&(b, a)) {
+                let (p, q) = (m.vertices[a], m.vertices[b]);
+                let side = if p[0] == 0.5 && q[0] == 0.5 {
+                    0
+                } else if p[0] == 24.5 && q[0] == 24.5 {
+                    1
+                } else {
+                    panic!("open edge {p:?}–{q:?} off the cut");
+                };
+                rims[side].push([p[1], p[2]]);
+            }
+        }
+        for rim in &mut rims {
+            rim.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        }
+        assert!(rims[0].len() > 20, "{} rim edges", rims[0].len());
+        assert_eq!(rims[0].len(), rims[1].len());
+        for (a, b) in rims[0].iter().zip(&rims[1]) {
+            assert!(
+                (a[0] - b[0]).abs() < 1e-12 && (a[1] - b[1]).abs() < 1e-12,
+                "{a:?} {b:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn no_surface_no_mesh() {
+        let c = vec![0.7; 6 * 5 * 4];
+        assert_eq!(
+            isosurface_mesh(&c, [6, 5, 4], 1.0, ALL, 0.5),
+            IsoMesh::default()
+        );
+        assert_eq!(
+            isosurface_mesh(&[], [0, 0, 0], 1.0, ALL, 0.5),
+            IsoMesh::default()
+        );
+        assert_eq!(
+            isosurface_mesh(&[1.0], [1, 1, 1], 1.0, [false; 3], 0.5),
+            IsoMesh::default()
+        );
+        // One high corner of a 2 × 2 × 2 block: six triangles around it, area ¾.
+        let mut c = vec![0.0; 8];
+        c[0] = 1.0;
+        let m = isosurface_mesh(&c, [2, 2, 2], 1.0, [false; 3], 0.5);
+        assert_eq!((m.vertices.len(), m.triangles.len()), (7, 6));
+        assert!((mesh_area(&m) - 0.75).abs() < 1e-15);
     }
 }
