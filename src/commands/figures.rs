@@ -3,13 +3,15 @@
 //! interface length against t on log–log axes (Fig. 2); a study directory gives error against
 //! wall time and, for the fixed-step methods, error against Δt. A ternary run gives a series per
 //! component and the film's composition path on the ternary diagram ([`ternary_run_figures`]).
-//! A 3D run gives its three mid-plane slices at every snapshot and the isosurface area against t
-//! ([`run_figures_3d`]).
+//! A 3D run gives its three mid-plane slices at every snapshot, the isosurface area against t
+//! and each snapshot's isosurface as a ParaView surface ([`run_figures_3d`]).
 
+use crate::analysis::isosurface::isosurface_mesh;
 use crate::bad_input;
+use crate::commands::analyze::CONTOUR_LEVEL;
 use crate::error::{Error, Result};
 use crate::io::rundir::read_study_csv;
-use crate::io::{write_atomic, RunDir, Snapshot};
+use crate::io::{write_atomic, write_vtp, PvdCollection, RunDir, Snapshot};
 use crate::plot::{field_series_png, lines_png, loglog_png, LogLogSeries, PowerLaw};
 use std::path::{Path, PathBuf};
 
@@ -76,10 +78,14 @@ fn run_figures(dir: &Path) -> Result<Vec<PathBuf>> {
 /// A 3D run: the mid-plane slices of c at every snapshot, one series per plane laid out as the
 /// 2D `series.png` (`slices_xy.png` at z = the middle layer, `slices_xz.png`, `slices_yz.png`;
 /// the second axis named points up), the isosurface area against t (`interface.png`) and, with
-/// a free last axis, the layer-averaged profile along z (`profile.png`, `layers.csv`).
+/// a free last axis, the layer-averaged profile along z (`profile.png`, `layers.csv`), and the
+/// isosurface of every snapshot with its collection ([`isosurfaces`]).
 fn run_figures_3d(dir: &Path, run: &RunDir) -> Result<Vec<PathBuf>> {
     let n = [run.counts()[0], run.counts()[1], run.counts()[2]];
-    let periodic = run.periodic();
+    let periodic = {
+        let p = run.periodic();
+        [p[0], p[1], p[2]]
+    };
     // Read everything before writing anything.
     let (snapshots, times, interface) = read_binary_run(run)?;
     let fields = labelled_fields(&snapshots)?;
@@ -145,6 +151,39 @@ fn run_figures_3d(dir: &Path, run: &RunDir) -> Result<Vec<PathBuf>> {
         "Interface area of the c = 0.5 isosurface",
         "interface area",
     )?);
+    out.extend(isosurfaces(dir, run, &fields, n, periodic)?);
+    Ok(out)
+}
+
+/// Each snapshot's c = 0.5 isosurface (the surface whose area is the `interface` column) as VTK
+/// PolyData, `<name>-isosurface_<k>.vtp` for the collection's k-th snapshot, and the collection
+/// `<name>-isosurface.pvd` listing them at the snapshots' times, so ParaView plays the interface
+/// as a surface animation next to the snapshots (a Contour filter needs snapshots with cells).
+/// Named by the snapshot's place in the collection, not its file name, so the snapshot format
+/// may change. Made on demand here rather than during `run`: a mesh per snapshot costs time and
+/// disk a run does not need. Each file is written atomically and the collection last, so it never
+/// lists a file that is not complete. Triangles across a periodic seam are drawn just past the
+/// box edge ([`isosurface_mesh`]).
+fn isosurfaces(
+    dir: &Path,
+    run: &RunDir,
+    fields: &[(f64, String, &[f64])],
+    n: [usize; 3],
+    periodic: [bool; 3],
+) -> Result<Vec<PathBuf>> {
+    let mut files = Vec::with_capacity(fields.len());
+    for (k, (t, _, c)) in fields.iter().enumerate() {
+        let mesh = isosurface_mesh(c, n, run.spacing(), periodic, CONTOUR_LEVEL);
+        let file = format!("{}-isosurface_{k:06}.vtp", run.name());
+        write_vtp(&dir.join(&file), &mesh.vertices, &mesh.triangles)?;
+        files.push((*t, file));
+    }
+    let mut pvd = PvdCollection::new(dir.join(format!("{}-isosurface.pvd", run.name())));
+    for (t, file) in &files {
+        pvd.add(*t, file)?;
+    }
+    let mut out: Vec<PathBuf> = files.iter().map(|f| dir.join(&f.1)).collect();
+    out.push(pvd.path().to_path_buf());
     Ok(out)
 }
 

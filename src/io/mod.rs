@@ -2,6 +2,7 @@
 //!
 //! * [`atomic`]: whole-file writes through a temporary sibling, fsync and rename;
 //! * [`vtu`]: VTK XML UnstructuredGrid snapshots (write, and read back with vtkio);
+//! * [`vtp`]: VTK XML PolyData triangle meshes (the isosurfaces of `sphch figures`);
 //! * [`pvd`]: the ParaView collection listing the snapshots (written by hand, parsed with quick-xml);
 //! * [`csv`]: the append-only time series writer, and a reader that names file and line;
 //! * [`rundir`]: the one reader of a run directory, used by `analyze`, `figures`, `compare` and
@@ -17,6 +18,7 @@ pub mod atomic;
 pub mod csv;
 pub mod pvd;
 pub mod rundir;
+pub mod vtp;
 pub mod vtu;
 
 pub(crate) use atomic::write_atomic;
@@ -24,6 +26,7 @@ pub(crate) use csv::truncate_csv_rows;
 pub use csv::{CsvTable, CsvWriter};
 pub use pvd::PvdCollection;
 pub use rundir::{Lattice2d, RunDir, Snapshot};
+pub use vtp::write_vtp;
 pub use vtu::{read_vtu, write_vtu};
 
 use std::path::{Path, PathBuf};
