@@ -1,5 +1,6 @@
 //! `sphch bench`: the hot kernels timed side by side in one process, as a Markdown report.
 
+use crate::analysis::isosurface::{isosurface_area, isosurface_mesh};
 use crate::config::{self, SceneConfig};
 use crate::error::Result;
 use crate::integrate::{explicit::Explicit, ternary::TernaryConvexSplitting, TimeStepper};
@@ -233,6 +234,17 @@ fn three_d(r: &mut String, budget: f64, quick: bool) -> Result<()> {
     timed("FFT solve", &mut || {
         solver.solve(&c0, &mut x).expect("FFT solve");
     })?;
+    // The noisy initial field has no c = 0.5 surface, so its area would time the early exit
+    // only: a bicontinuous gyroid at the spinodal scale (period 16 spacings) stands for a
+    // separating pattern.
+    let gyroid = gyroid_field(n, 16.0);
+    let (counts, periodic) = ([n; 3], [true; 3]);
+    timed("isosurface area (gyroid)", &mut || {
+        std::hint::black_box(isosurface_area(&gyroid, counts, 1.0, periodic, 0.5));
+    })?;
+    timed("isosurface mesh (gyroid)", &mut || {
+        std::hint::black_box(isosurface_mesh(&gyroid, counts, 1.0, periodic, 0.5));
+    })?;
     for (label, [one, two]) in kernels {
         let _ = writeln!(
             r,
@@ -243,6 +255,18 @@ fn three_d(r: &mut String, budget: f64, quick: bool) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// `0.5 + 0.3 (sin x cos y + sin y cos z + sin z cos x)` with period `period` spacings at the
+/// particles of an `n³` lattice (index `i + n·(j + n·k)`).
+fn gyroid_field(n: usize, period: f64) -> Vec<f64> {
+    let w = 2.0 * std::f64::consts::PI / period;
+    (0..n * n * n)
+        .map(|p| {
+            let [x, y, z] = [p % n, (p / n) % n, p / (n * n)].map(|i| (i as f64 + 0.5) * w);
+            0.5 + 0.3 * (x.sin() * y.cos() + y.sin() * z.cos() + z.sin() * x.cos())
+        })
+        .collect()
 }
 
 /// Seconds and steps of a run of `s` to its t_end with the stepper it asks for (no output).
