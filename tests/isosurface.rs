@@ -63,6 +63,19 @@ fn read_vtp(path: &Path) -> (Vec<[f64; 3]>, Vec<[usize; 3]>) {
     for (k, o) in offsets.iter().enumerate() {
         assert_eq!(*o as usize, 3 * (k + 1));
     }
+    // The normals ParaView shades with: one unit vector per point.
+    let Some(vtkio::model::Attribute::DataArray(g)) = p.data.point.first() else {
+        panic!("no point data")
+    };
+    assert_eq!(g.name, "Normals");
+    let g = g.data.clone().cast_into::<f64>().unwrap();
+    assert_eq!(g.len(), xyz.len());
+    for u in g.chunks_exact(3) {
+        assert!(
+            (u[0] * u[0] + u[1] * u[1] + u[2] * u[2] - 1.0).abs() < 1e-12,
+            "{u:?}"
+        );
+    }
     let tris = connectivity
         .chunks_exact(3)
         .map(|t| [t[0] as usize, t[1] as usize, t[2] as usize])

@@ -86,6 +86,11 @@ pub fn isosurface_area(
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct IsoMesh {
     pub vertices: Vec<[f64; 3]>,
+    /// Per vertex, the unit normal `−∇c / |∇c|` (∇c by central differences at the edge's two
+    /// particles, interpolated to the crossing; zero where ∇c vanishes). For shading: the
+    /// facets' own normals are noisy, as the tetrahedra leave thin triangles near particles whose
+    /// c is close to the level.
+    pub normals: Vec<[f64; 3]>,
     pub triangles: Vec<[usize; 3]>,
 }
 
@@ -141,10 +146,34 @@ pub fn isosurface_mesh(
     // Pass 1: per corner layer k, the crossings on the edges whose lower end lies in it, in the
     // order (site, direction), and for every such edge its index in that list (NONE if the edge
     // is not crossed). Direction d (1..=7) is the edge's step as corner bits (+x, +y, +z).
-    let layers: Vec<(Vec<[f64; 3]>, Vec<u32>)> = (0..m[2])
+    // The gradient of c at a corner (central differences, one-sided at a free axis's ends), in
+    // units of c per spacing: only its direction is used.
+    let gradient = |p: [usize; 3]| {
+        let w = [0, 1, 2].map(|a| if p[a] == n[a] { 0 } else { p[a] });
+        let at = |x: [usize; 3]| c[x[0] + n[0] * (x[1] + n[1] * x[2])];
+        let mut g = [0.0; 3];
+        for a in 0..3 {
+            let (lo, hi) = if periodic[a] {
+                ((w[a] + n[a] - 1) % n[a], (w[a] + 1) % n[a])
+            } else {
+                (w[a].saturating_sub(1), (w[a] + 1).min(n[a] - 1))
+            };
+            let (mut l, mut h) = (w, w);
+            l[a] = lo;
+            h[a] = hi;
+            let span = if periodic[a] { 2.0 } else { (hi - lo) as f64 };
+            if span > 0.0 {
+                g[a] = (at(h) - at(l)) / span;
+            }
+        }
+        g
+    };
+    type Layer = (Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<u32>);
+    let layers: Vec<Layer> = (0..m[2])
         .into_par_iter()
         .map(|k| {
             let mut verts = Vec::new();
+            let mut normals = Vec::new();
             let mut index = vec![NONE; per_layer];
             for j in 0..m[1] {
                 for i in 0..m[0] {
@@ -164,22 +193,30 @@ pub fn isosurface_mesh(
                             |a: usize| (p[a] as f64 + 0.5 + s * (q[a] - p[a]) as f64) * spacing;
                         index[(i + m[0] * j) * 7 + d - 1] = verts.len() as u32;
                         verts.push([at(0), at(1), at(2)]);
+                        // −∇c interpolated along the edge as c is: out of `c >= level`.
+                        let (gp, gq) = (gradient(p), gradient(q));
+                        let g = [0, 1, 2].map(|a| -(gp[a] + s * (gq[a] - gp[a])));
+                        let len = norm(g);
+                        normals.push(if len > 0.0 { g.map(|x| x / len) } else { g });
                     }
                 }
             }
-            (verts, index)
+            (verts, normals, index)
         })
         .collect();
     let mut offset = Vec::with_capacity(layers.len());
-    let mut vertices = Vec::with_capacity(layers.iter().map(|l| l.0.len()).sum());
-    for (v, _) in &layers {
+    let total = layers.iter().map(|l| l.0.len()).sum();
+    let mut vertices = Vec::with_capacity(total);
+    let mut normals = Vec::with_capacity(total);
+    for (v, g, _) in &layers {
         offset.push(vertices.len());
         vertices.extend_from_slice(v);
+        normals.extend_from_slice(g);
     }
     // The vertex on the edge between corners a ⊂ b (as bits) of the cell at (i, j, k).
     let vertex = |i: usize, j: usize, k: usize, a: usize, b: usize| -> usize {
         let (x, y, z) = (i + (a & 1), j + ((a >> 1) & 1), k + ((a >> 2) & 1));
-        let local = layers[z].1[(x + m[0] * y) * 7 + (a ^ b) - 1];
+        let local = layers[z].2[(x + m[0] * y) * 7 + (a ^ b) - 1];
         debug_assert!(local != NONE, "a crossed edge without its vertex");
         offset[z] + local as usize
     };
@@ -241,6 +278,7 @@ pub fn isosurface_mesh(
     let triangles = slabs.concat();
     IsoMesh {
         vertices,
+        normals,
         triangles,
     }
 }
@@ -592,9 +630,19 @@ mod tests {
             assert!((a - 0.25 * exact).abs() < 1e-9, "layer {periodic:?}: {a}");
         }
         let c = field(n, |x, y, z| z + 0.3 * x + 0.2 * y);
-        let a = mesh_area(&isosurface_mesh(&c, n, 1.0, [false; 3], 10.4));
+        let m = isosurface_mesh(&c, n, 1.0, [false; 3], 10.4);
         let exact = 11.0 * 8.0 * 1.13f64.sqrt();
+        let a = mesh_area(&m);
         assert!((a - exact).abs() < 1e-9, "tilted plane {a}, exact {exact}");
+        // Differences are exact on a linear field: every normal is −(0.3, 0.2, 1)/√1.13.
+        let want = [-0.3, -0.2, -1.0].map(|x| x / 1.13f64.sqrt());
+        assert_eq!(m.normals.len(), m.vertices.len());
+        for g in &m.normals {
+            assert!(
+                (0..3).all(|a| (g[a] - want[a]).abs() < 1e-12),
+                "normal {g:?}"
+            );
+        }
         for (l, centre, r) in [
             (16, [8.31, 7.83, 8.43], 4.0),
             (32, [16.31, 15.83, 16.43], 8.0),
@@ -656,12 +704,22 @@ mod tests {
             (vol / exact - 1.0).abs() < 2e-2,
             "volume {vol} against {exact}"
         );
-        // Every vertex within a spacing of the sphere (the particles sit at i + ½).
-        for p in &m.vertices {
-            let d =
-                ((p[0] - 12.31).powi(2) + (p[1] - 11.83).powi(2) + (p[2] - 12.43).powi(2)).sqrt();
+        // Every vertex within a spacing of the sphere (the particles sit at i + ½), its normal a
+        // unit vector close to the radial direction.
+        let mut worst = 1.0f64;
+        for (p, g) in m.vertices.iter().zip(&m.normals) {
+            let x = [p[0] - 12.31, p[1] - 11.83, p[2] - 12.43];
+            let d = (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
             assert!((d - r).abs() < 1.0, "vertex {p:?} at distance {d}");
+            assert!((norm(*g) - 1.0).abs() < 1e-12, "normal {g:?}");
+            worst = worst.min(dot(*g, x) / d);
         }
+        println!("ball: smallest cosine between a vertex normal and the radius {worst}");
+        assert!(
+            worst > 0.99,
+            "a normal {:.1}° off the radius",
+            worst.acos().to_degrees()
+        );
         // The same mesh for one worker and two.
         let one = rayon::ThreadPoolBuilder::new()
             .num_threads(1)

@@ -8,7 +8,6 @@
 
 use crate::analysis::isosurface::isosurface_mesh;
 use crate::bad_input;
-use crate::commands::analyze::CONTOUR_LEVEL;
 use crate::error::{Error, Result};
 use crate::io::rundir::read_study_csv;
 use crate::io::{write_atomic, write_vtp, PvdCollection, RunDir, Snapshot};
@@ -155,8 +154,8 @@ fn run_figures_3d(dir: &Path, run: &RunDir) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
-/// Each snapshot's c = 0.5 isosurface (the surface whose area is the `interface` column) as VTK
-/// PolyData, `<name>-isosurface_<k>.vtp` for the collection's k-th snapshot, and the collection
+/// Each snapshot's isosurface at `output.interface_level` (0.5 in the shipped scenes: the surface
+/// whose area is the `interface` column) as VTK PolyData, `<name>-isosurface_<k>.vtp` for the collection's k-th snapshot, and the collection
 /// `<name>-isosurface.pvd` listing them at the snapshots' times, so ParaView plays the interface
 /// as a surface animation next to the snapshots (a Contour filter needs snapshots with cells).
 /// Named by the snapshot's place in the collection, not its file name, so the snapshot format
@@ -171,11 +170,17 @@ fn isosurfaces(
     n: [usize; 3],
     periodic: [bool; 3],
 ) -> Result<Vec<PathBuf>> {
+    let level = run.config().output.interface_level;
     let mut files = Vec::with_capacity(fields.len());
     for (k, (t, _, c)) in fields.iter().enumerate() {
-        let mesh = isosurface_mesh(c, n, run.spacing(), periodic, CONTOUR_LEVEL);
+        let mesh = isosurface_mesh(c, n, run.spacing(), periodic, level);
         let file = format!("{}-isosurface_{k:06}.vtp", run.name());
-        write_vtp(&dir.join(&file), &mesh.vertices, &mesh.triangles)?;
+        write_vtp(
+            &dir.join(&file),
+            &mesh.vertices,
+            &mesh.normals,
+            &mesh.triangles,
+        )?;
         files.push((*t, file));
     }
     let mut pvd = PvdCollection::new(dir.join(format!("{}-isosurface.pvd", run.name())));

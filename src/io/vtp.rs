@@ -5,19 +5,28 @@
 use std::path::Path;
 
 use vtkio::model::{
-    Attributes, ByteOrder, DataSet, IOBuffer, PolyDataPiece, Version, VertexNumbers, Vtk,
+    Attribute, Attributes, ByteOrder, DataSet, IOBuffer, PolyDataPiece, Version, VertexNumbers, Vtk,
 };
 
 use super::{invalid, write_atomic, OutputError};
 
 /// Write `triangles` (indices into `vertices`) as one VTK XML PolyData file at `path`: base64
-/// inline, little endian, no point or cell data. Refused before anything is written: an index
-/// out of range or a coordinate that is not finite (ParaView would draw garbage).
+/// inline, little endian; `normals` (one per vertex, or none) as the point array `Normals`, marked
+/// as the normals ParaView shades with. Refused before anything is written: an index out of
+/// range, a count of normals other than the vertices', or a coordinate that is not finite
+/// (ParaView would draw garbage).
 pub fn write_vtp(
     path: &Path,
     vertices: &[[f64; 3]],
+    normals: &[[f64; 3]],
     triangles: &[[usize; 3]],
 ) -> Result<(), OutputError> {
+    if !normals.is_empty() && normals.len() != vertices.len() {
+        return Err(invalid(
+            path,
+            format!("{} normals for {} vertices", normals.len(), vertices.len()),
+        ));
+    }
     if let Some(t) = triangles
         .iter()
         .find(|t| t.iter().any(|&k| k >= vertices.len()))
@@ -30,8 +39,15 @@ pub fn write_vtp(
             ),
         ));
     }
-    if let Some(p) = vertices.iter().find(|p| !p.iter().all(|x| x.is_finite())) {
-        return Err(invalid(path, format!("vertex {p:?} is not finite")));
+    if let Some(p) = vertices
+        .iter()
+        .chain(normals)
+        .find(|p| !p.iter().all(|x| x.is_finite()))
+    {
+        return Err(invalid(
+            path,
+            format!("vertex or normal {p:?} is not finite"),
+        ));
     }
     let points: Vec<f64> = vertices.iter().flatten().copied().collect();
     let connectivity: Vec<u64> = triangles.iter().flatten().map(|&k| k as u64).collect();
@@ -50,7 +66,15 @@ pub fn write_vtp(
                 offsets,
             }),
             strips: None,
-            data: Attributes::new(),
+            data: Attributes {
+                point: if normals.is_empty() {
+                    Vec::new()
+                } else {
+                    vec![Attribute::normals("Normals")
+                        .with_data(normals.iter().flatten().copied().collect::<Vec<f64>>())]
+                },
+                cell: Vec::new(),
+            },
         }),
     };
     let mut bytes = Vec::with_capacity(128 + vertices.len() * 32 + triangles.len() * 40);
@@ -112,25 +136,42 @@ mod tests {
             [0.0, 0.0, 1.0 / 3.0],
         ];
         let t = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]];
-        write_vtp(&path, &v, &t).unwrap();
+        let g = [[0.0, 0.0, -1.0]; 4];
+        write_vtp(&path, &v, &g, &t).unwrap();
         assert!(!dir.path().join("s.vtp.tmp").exists());
         let (points, conn, offsets) = read(&path);
         assert_eq!(points, v.iter().flatten().copied().collect::<Vec<_>>());
         assert_eq!(conn, [0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3]);
         assert_eq!(offsets, [3, 6, 9, 12]);
 
-        for (v, t, what) in [
-            (&v[..], &[[0, 1, 4]][..], "indexes past"),
-            (&[[0.0, f64::NAN, 0.0]][..], &[][..], "not finite"),
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.contains("Normals=\"Normals\""), "{text}");
+        let vtk = Vtk::import(&path).unwrap();
+        let DataSet::PolyData { pieces, .. } = vtk.data else {
+            panic!()
+        };
+        let Piece::Inline(p) = &pieces[0] else {
+            panic!()
+        };
+        let vtkio::model::Attribute::DataArray(a) = &p.data.point[0] else {
+            panic!()
+        };
+        assert_eq!(a.name, "Normals");
+        assert_eq!(a.data.clone().cast_into::<f64>().unwrap(), g.concat());
+
+        for (v, g, t, what) in [
+            (&v[..], &[][..], &[[0, 1, 4]][..], "indexes past"),
+            (&[[0.0, f64::NAN, 0.0]][..], &[][..], &[][..], "not finite"),
+            (&v[..], &g[..2], &t[..], "2 normals for 4 vertices"),
         ] {
             let bad = dir.path().join("bad.vtp");
-            let e = write_vtp(&bad, v, t).unwrap_err().to_string();
+            let e = write_vtp(&bad, v, g, t).unwrap_err().to_string();
             assert!(e.contains(what) && e.contains("bad.vtp"), "{e}");
             assert!(!bad.exists());
         }
         // An empty surface is a readable file with zero points.
         let empty = dir.path().join("empty.vtp");
-        write_vtp(&empty, &[], &[]).unwrap();
+        write_vtp(&empty, &[], &[], &[]).unwrap();
         let text = std::fs::read_to_string(&empty).unwrap();
         assert!(text.contains("NumberOfPoints=\"0\""), "{text}");
         assert!(read(&empty).0.is_empty());
