@@ -6,6 +6,7 @@
 
 mod common;
 use common::sphch;
+use sphch::analysis::isosurface::IsoMesh;
 use sphch::io::PvdCollection;
 use std::f64::consts::PI;
 use std::path::Path;
@@ -83,22 +84,6 @@ fn read_vtp(path: &Path) -> (Vec<[f64; 3]>, Vec<[usize; 3]>) {
     (points, tris)
 }
 
-fn area(points: &[[f64; 3]], tris: &[[usize; 3]]) -> f64 {
-    tris.iter()
-        .map(|t| {
-            let [a, b, c] = t.map(|k| points[k]);
-            let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-            let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-            let n = [
-                u[1] * v[2] - u[2] * v[1],
-                u[2] * v[0] - u[0] * v[2],
-                u[0] * v[1] - u[1] * v[0],
-            ];
-            0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt()
-        })
-        .sum()
-}
-
 /// `timeseries.csv`'s `(t, interface)` rows.
 fn recorded(dir: &Path) -> Vec<(f64, f64)> {
     let text = std::fs::read_to_string(dir.join("timeseries.csv")).unwrap();
@@ -159,13 +144,18 @@ fn figures_writes_each_snapshots_isosurface_with_the_recorded_area() {
     for (k, (t, file)) in surfaces.entries().iter().enumerate() {
         assert_eq!(file, &format!("validation-isosurface_{k:06}.vtp"));
         let (points, tris) = read_vtp(&dir.join(file));
-        let a = area(&points, &tris);
+        let mesh = IsoMesh {
+            vertices: points,
+            normals: Vec::new(),
+            triangles: tris,
+        };
+        let a = mesh.area();
         let want = rows.iter().find(|r| r.0 == *t).expect("a row at t").1;
         let rel = (a - want).abs() / want;
         println!(
             "t = {t}: {} points, {} triangles, area {a}, recorded {want}, rel diff {rel:e}",
-            points.len(),
-            tris.len()
+            mesh.vertices.len(),
+            mesh.triangles.len()
         );
         assert!(rel < 1e-9, "t = {t}: mesh area {a}, recorded {want}");
         // The initial ball is the sphere of radius r0: 4π r0² within 2 % (the discretisation's
@@ -175,11 +165,16 @@ fn figures_writes_each_snapshots_isosurface_with_the_recorded_area() {
         }
         // Drawn in place: inside the particles' span, reaching past the box edge x = 16 only
         // through the seam's cells (at most to the first layer's image at 16.5).
-        let lo = points
+        let lo = mesh
+            .vertices
             .iter()
             .flatten()
             .fold(f64::INFINITY, |a, &x| a.min(x));
-        let hi = points.iter().flatten().fold(0.0f64, |a, &x| a.max(x));
+        let hi = mesh
+            .vertices
+            .iter()
+            .flatten()
+            .fold(0.0f64, |a, &x| a.max(x));
         assert!(
             lo >= 0.5 && hi <= 16.5 && hi > 16.0,
             "t = {t}: [{lo}, {hi}]"

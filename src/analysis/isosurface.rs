@@ -94,6 +94,21 @@ pub struct IsoMesh {
     pub triangles: Vec<[usize; 3]>,
 }
 
+impl IsoMesh {
+    /// The triangles' total area: [`isosurface_area`] of the same field up to rounding (the
+    /// quadrilaterals are measured there by their diagonals, here as two triangles). What a
+    /// reader of the written mesh can check against the `interface` column.
+    pub fn area(&self) -> f64 {
+        self.triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|k| self.vertices[k]);
+                0.5 * norm(cross_product(sub(b, a), sub(c, a)))
+            })
+            .sum()
+    }
+}
+
 /// The surface [`isosurface_area`] measures, as a mesh for pictures (`sphch figures` writes it
 /// as VTK PolyData): the same cells, tetrahedra and crossings, each quadrilateral split into two
 /// triangles along a diagonal, so the triangles' areas sum to [`isosurface_area`] up to rounding.
@@ -589,24 +604,6 @@ mod tests {
         assert!((a - 0.75).abs() < 1e-15, "area {a}");
     }
 
-    /// The triangles' areas summed, each from its vertices (written here, not the module's).
-    fn mesh_area(m: &IsoMesh) -> f64 {
-        m.triangles
-            .iter()
-            .map(|t| {
-                let [a, b, c] = t.map(|k| m.vertices[k]);
-                let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-                let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-                let n = [
-                    u[1] * v[2] - u[2] * v[1],
-                    u[2] * v[0] - u[0] * v[2],
-                    u[0] * v[1] - u[1] * v[0],
-                ];
-                0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt()
-            })
-            .sum()
-    }
-
     /// How often each directed edge (u, v) of the triangles occurs.
     fn directed_edges(m: &IsoMesh) -> std::collections::HashMap<(usize, usize), usize> {
         let mut e = std::collections::HashMap::new();
@@ -626,13 +623,13 @@ mod tests {
         let c = field(n, layer);
         for (periodic, exact) in [(ALL, 2.0 * 12.0 * 9.0), ([false; 3], 2.0 * 11.0 * 8.0)] {
             let m = isosurface_mesh(&c, n, 0.5, periodic, 0.5);
-            let a = mesh_area(&m);
+            let a = m.area();
             assert!((a - 0.25 * exact).abs() < 1e-9, "layer {periodic:?}: {a}");
         }
         let c = field(n, |x, y, z| z + 0.3 * x + 0.2 * y);
         let m = isosurface_mesh(&c, n, 1.0, [false; 3], 10.4);
         let exact = 11.0 * 8.0 * 1.13f64.sqrt();
-        let a = mesh_area(&m);
+        let a = m.area();
         assert!((a - exact).abs() < 1e-9, "tilted plane {a}, exact {exact}");
         // Differences are exact on a linear field: every normal is −(0.3, 0.2, 1)/√1.13.
         let want = [-0.3, -0.2, -1.0].map(|x| x / 1.13f64.sqrt());
@@ -650,7 +647,7 @@ mod tests {
         ] {
             let c = ball(l, centre, r, 1.5);
             let m = isosurface_mesh(&c, [l; 3], 1.0, ALL, 0.5);
-            let (a, want) = (mesh_area(&m), isosurface_area(&c, [l; 3], 1.0, ALL, 0.5));
+            let (a, want) = (m.area(), isosurface_area(&c, [l; 3], 1.0, ALL, 0.5));
             let rel = (a - want).abs() / want;
             println!(
                 "ball r = {r} at {centre:?}: mesh {a}, area {want}, rel diff {rel:e}, {} triangles",
@@ -803,6 +800,6 @@ mod tests {
         c[0] = 1.0;
         let m = isosurface_mesh(&c, [2, 2, 2], 1.0, [false; 3], 0.5);
         assert_eq!((m.vertices.len(), m.triangles.len()), (7, 6));
-        assert!((mesh_area(&m) - 0.75).abs() < 1e-15);
+        assert!((m.area() - 0.75).abs() < 1e-15);
     }
 }
