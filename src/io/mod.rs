@@ -6,6 +6,7 @@
 //! * [`vtu`]: VTK XML UnstructuredGrid snapshots, one vertex per particle, which runs wrote before
 //!   the `.vti` (still read; ParaView's Contour finds nothing on them);
 //! * [`vtk`]: what the two share; `xml`: the element walk of the XML files checked by hand;
+//! * [`vtp`]: VTK XML PolyData triangle meshes (the isosurfaces of `sphch figures`);
 //! * [`pvd`]: the ParaView collection listing the snapshots (written by hand, parsed with quick-xml);
 //! * [`csv`]: the append-only time series writer, and a reader that names file and line;
 //! * [`rundir`]: the one reader of a run directory, used by `analyze`, `figures`, `compare` and
@@ -23,6 +24,7 @@ pub mod pvd;
 pub mod rundir;
 pub mod vti;
 pub mod vtk;
+pub mod vtp;
 pub mod vtu;
 mod xml;
 
@@ -33,6 +35,7 @@ pub use pvd::PvdCollection;
 pub use rundir::{Lattice2d, RunDir, Snapshot};
 pub use vti::{read_snapshot, read_vti, write_vti, ImageGrid};
 pub use vtk::PointData;
+pub use vtp::write_vtp;
 pub use vtu::{read_vtu, write_vtu};
 
 use std::path::{Path, PathBuf};
