@@ -7,8 +7,9 @@
 //! columns), about half the work of the full complex transform. A 2D lattice is the 3D one with
 //! nz = 1 and no z pass, so its arithmetic is that of the 2D solver this one grew from.
 
-use super::{Audit, LinearSolver, Mat2, Multiplier, SolveStats};
+use super::{transform_lines, Audit, LinearSolver, Mat2, Multiplier, SolveStats};
 use crate::operators::{Laplacian, Stencil};
+use rayon::prelude::*;
 use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 use rustfft::num_complex::Complex64;
 use rustfft::{Fft, FftPlanner};
@@ -38,14 +39,16 @@ pub struct FftSolver<'a> {
     inv_y: Arc<dyn Fft<f64>>,
     /// The z pass (3D only).
     z: Option<[Arc<dyn Fft<f64>>; 2]>,
-    /// One row of real values (the real transforms use their input as scratch).
-    row: Vec<f64>,
+    /// One row of real values per worker (the real transforms use their input as scratch).
+    row: Vec<Vec<f64>>,
     /// Rows of half spectra (nz·ny × half), and scratch for the z pass.
     buf: Vec<Complex64>,
     /// The spectrum, transposed (half × ny × nz, z fastest), and a second one for `apply_pair`.
     tbuf: Vec<Complex64>,
     tbuf2: Vec<Complex64>,
-    scratch: Vec<Complex64>,
+    /// FFT scratch, one per worker: one in 2D, where the lattices are small and the transforms
+    /// serial; one per rayon thread in 3D, where every pass runs over lines in parallel.
+    scratch: Vec<Vec<Complex64>>,
     /// Residual checks through the operator, on a sample of the prepared systems.
     laplacian: &'a Laplacian,
     audit: Audit,
@@ -109,6 +112,11 @@ impl<'a> FftSolver<'a> {
             .unwrap_or(0);
         let n = nx * ny * nz;
         let spectrum = || vec![Complex64::default(); len];
+        let workers = if z.is_some() {
+            rayon::current_num_threads()
+        } else {
+            1
+        };
         FftSolver {
             nx,
             ny,
@@ -125,31 +133,52 @@ impl<'a> FftSolver<'a> {
             fwd_y,
             inv_y,
             z,
-            row: vec![0.0; nx],
+            row: vec![vec![0.0; nx]; workers],
             buf: spectrum(),
             tbuf: spectrum(),
             tbuf2: spectrum(),
-            scratch: vec![Complex64::default(); scratch_len],
+            scratch: vec![vec![Complex64::default(); scratch_len]; workers],
             laplacian,
             audit: Audit::default(),
             work: [vec![0.0; n], vec![0.0; n]],
         }
     }
+}
 
-    /// `dst` = `src` (row-major, `rows` × `cols`) transposed.
-    fn transpose(src: &[Complex64], dst: &mut [Complex64], rows: usize, cols: usize) {
-        for r in 0..rows {
-            for (k, v) in src[r * cols..(r + 1) * cols].iter().enumerate() {
-                dst[k * rows + r] = *v;
+/// `dst` = `src` (row-major, `rows` × `cols`) transposed; a copy, so the parallel order (by
+/// destination row) gives the serial result.
+fn transpose(src: &[Complex64], dst: &mut [Complex64], rows: usize, cols: usize, parallel: bool) {
+    if parallel {
+        dst.par_chunks_mut(rows).enumerate().for_each(|(k, d)| {
+            for (r, v) in d.iter_mut().enumerate() {
+                *v = src[r * cols + k];
             }
+        });
+        return;
+    }
+    for r in 0..rows {
+        for (k, v) in src[r * cols..(r + 1) * cols].iter().enumerate() {
+            dst[k * rows + r] = *v;
         }
     }
+}
 
-    /// Every consecutive `rows` × `cols` block of `src` transposed into the same place of `dst`.
-    fn transpose_blocks(src: &[Complex64], dst: &mut [Complex64], rows: usize, cols: usize) {
-        let size = rows * cols;
+/// Every consecutive `rows` × `cols` block of `src` transposed into the same place of `dst`.
+fn transpose_blocks(
+    src: &[Complex64],
+    dst: &mut [Complex64],
+    rows: usize,
+    cols: usize,
+    parallel: bool,
+) {
+    let size = rows * cols;
+    if parallel {
+        src.par_chunks_exact(size)
+            .zip(dst.par_chunks_exact_mut(size))
+            .for_each(|(s, d)| transpose(s, d, rows, cols, false));
+    } else {
         for (s, d) in src.chunks_exact(size).zip(dst.chunks_exact_mut(size)) {
-            Self::transpose(s, d, rows, cols);
+            transpose(s, d, rows, cols, false);
         }
     }
 }
@@ -274,20 +303,42 @@ impl FftSolver<'_> {
     /// The half spectrum of a real `rhs` into `tbuf` (transposed layout), unnormalised.
     fn forward(&mut self, rhs: &[f64]) {
         let (nx, ny, nz, half) = (self.nx, self.ny, self.nz, self.half);
-        for (r, out) in rhs.chunks_exact(nx).zip(self.buf.chunks_exact_mut(half)) {
-            self.row.copy_from_slice(r);
-            self.fwd_x
-                .process_with_scratch(&mut self.row, out, &mut self.scratch)
-                .expect("FFT buffers sized at construction");
+        let fwd_x = &*self.fwd_x;
+        let rows = |(r, out, row, scratch): (
+            &[f64],
+            &mut [Complex64],
+            &mut Vec<f64>,
+            &mut Vec<Complex64>,
+        )| {
+            for (r, o) in r.chunks_exact(nx).zip(out.chunks_exact_mut(half)) {
+                row.copy_from_slice(r);
+                fwd_x
+                    .process_with_scratch(row, o, scratch)
+                    .expect("FFT buffers sized at construction");
+            }
+        };
+        let share = (ny * nz).div_ceil(self.scratch.len());
+        if self.scratch.len() == 1 {
+            rows((
+                rhs,
+                &mut self.buf[..],
+                &mut self.row[0],
+                &mut self.scratch[0],
+            ));
+        } else {
+            rhs.par_chunks(share * nx)
+                .zip(self.buf.par_chunks_mut(share * half))
+                .zip(self.row.par_iter_mut().zip(self.scratch.par_iter_mut()))
+                .for_each(|((r, o), (row, s))| rows((r, o, row, s)));
         }
         // [iz][iy][ix] → [ix][iz][iy]: y contiguous.
-        Self::transpose(&self.buf, &mut self.tbuf, ny * nz, half);
-        self.fwd_y
-            .process_with_scratch(&mut self.tbuf, &mut self.scratch);
+        let parallel = self.scratch.len() > 1;
+        transpose(&self.buf, &mut self.tbuf, ny * nz, half, parallel);
+        transform_lines(&*self.fwd_y, &mut self.tbuf, ny, &mut self.scratch);
         if let Some([fwd_z, _]) = &self.z {
             // [ix][iz][iy] → [ix][iy][iz]: z contiguous.
-            Self::transpose_blocks(&self.tbuf, &mut self.buf, nz, ny);
-            fwd_z.process_with_scratch(&mut self.buf, &mut self.scratch);
+            transpose_blocks(&self.tbuf, &mut self.buf, nz, ny, parallel);
+            transform_lines(&**fwd_z, &mut self.buf, nz, &mut self.scratch);
             std::mem::swap(&mut self.buf, &mut self.tbuf);
         }
     }
@@ -295,28 +346,38 @@ impl FftSolver<'_> {
     /// The real field whose half spectrum is `tbuf` (destroyed) into `out`.
     fn inverse_into(&mut self, out: &mut [f64]) {
         let (nx, ny, nz, half) = (self.nx, self.ny, self.nz, self.half);
+        let parallel = self.scratch.len() > 1;
         if let Some([_, inv_z]) = &self.z {
-            inv_z.process_with_scratch(&mut self.tbuf, &mut self.scratch);
-            Self::transpose_blocks(&self.tbuf, &mut self.buf, ny, nz);
+            transform_lines(&**inv_z, &mut self.tbuf, nz, &mut self.scratch);
+            transpose_blocks(&self.tbuf, &mut self.buf, ny, nz, parallel);
             std::mem::swap(&mut self.buf, &mut self.tbuf);
         }
-        self.inv_y
-            .process_with_scratch(&mut self.tbuf, &mut self.scratch);
-        Self::transpose(&self.tbuf, &mut self.buf, half, ny * nz);
-        for (spectrum, o) in self
-            .buf
-            .chunks_exact_mut(half)
-            .zip(out.chunks_exact_mut(nx))
-        {
-            // kx = 0 (and nx/2) of a real row are real; drop the round-off the y (and z) passes
-            // left there.
-            spectrum[0].im = 0.0;
-            if nx % 2 == 0 {
-                spectrum[half - 1].im = 0.0;
-            }
-            self.inv_x
-                .process_with_scratch(spectrum, o, &mut self.scratch)
-                .expect("FFT buffers sized at construction");
+        transform_lines(&*self.inv_y, &mut self.tbuf, ny, &mut self.scratch);
+        transpose(&self.tbuf, &mut self.buf, half, ny * nz, parallel);
+        let inv_x = &*self.inv_x;
+        let rows =
+            |(spectra, out, scratch): (&mut [Complex64], &mut [f64], &mut Vec<Complex64>)| {
+                for (spectrum, o) in spectra.chunks_exact_mut(half).zip(out.chunks_exact_mut(nx)) {
+                    // kx = 0 (and nx/2) of a real row are real; drop the round-off the y (and z)
+                    // passes left there.
+                    spectrum[0].im = 0.0;
+                    if nx % 2 == 0 {
+                        spectrum[half - 1].im = 0.0;
+                    }
+                    inv_x
+                        .process_with_scratch(spectrum, o, scratch)
+                        .expect("FFT buffers sized at construction");
+                }
+            };
+        let share = (ny * nz).div_ceil(self.scratch.len());
+        if parallel {
+            self.buf
+                .par_chunks_mut(share * half)
+                .zip(out.par_chunks_mut(share * nx))
+                .zip(self.scratch.par_iter_mut())
+                .for_each(|((b, o), s)| rows((b, o, s)));
+        } else {
+            rows((&mut self.buf[..], out, &mut self.scratch[0]));
         }
     }
 

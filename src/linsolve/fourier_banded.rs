@@ -13,7 +13,7 @@
 //! film's operator is translation invariant by construction (its layer stencils); `film` checks
 //! the mode matrices' symmetry.
 
-use super::{Audit, LinearSolver, Multiplier, SolveStats};
+use super::{transform_lines, Audit, LinearSolver, Multiplier, SolveStats};
 use crate::operators::Laplacian;
 use rayon::prelude::*;
 use rustfft::num_complex::Complex64;
@@ -23,21 +23,6 @@ use std::sync::Arc;
 
 /// Factorisations kept (2.4 MB each for the membrane scene).
 const CACHED: usize = 4;
-
-/// `fft` on every line of `data`, split into one share of whole layers (`layer` values each) per
-/// worker, each with its own scratch (allocated once, with the solver).
-fn process_layers(
-    fft: &dyn Fft<f64>,
-    data: &mut [Complex64],
-    layer: usize,
-    scratch: &mut [Vec<Complex64>],
-) {
-    let layers = data.len() / layer;
-    let share = layers.div_ceil(scratch.len().max(1)).max(1) * layer;
-    data.par_chunks_mut(share)
-        .zip(scratch.par_iter_mut())
-        .for_each(|(d, s)| fft.process_with_scratch(d, s));
-}
 
 /// Bytes per particle the solver holds with a kernel reaching `reach` spacings across the free
 /// axis: the cached factors, the factor of −L, the mode bands of L and L² (each about 2·reach + 1
@@ -505,7 +490,7 @@ impl<'a> FourierBanded<'a> {
                     *v = Complex64::new(x[index(p, f)], 0.0);
                 }
             });
-        process_layers(&*self.fwd, &mut self.lines, np, &mut self.scratch);
+        transform_lines(&*self.fwd, &mut self.lines, np, &mut self.scratch);
         let modes = match &self.fwd_y {
             None => &self.lines,
             Some(fy) => {
@@ -520,7 +505,7 @@ impl<'a> FourierBanded<'a> {
                             }
                         }
                     });
-                process_layers(&**fy, &mut self.columns, np, &mut self.scratch);
+                transform_lines(&**fy, &mut self.columns, np, &mut self.scratch);
                 &self.columns
             }
         };
@@ -559,7 +544,7 @@ impl<'a> FourierBanded<'a> {
                     .par_chunks_mut(np)
                     .enumerate()
                     .for_each(|(f, l)| gather(f, l));
-                process_layers(&**iy, &mut self.columns, np, &mut self.scratch);
+                transform_lines(&**iy, &mut self.columns, np, &mut self.scratch);
                 self.lines
                     .par_chunks_mut(np)
                     .zip(self.columns.par_chunks(np))
@@ -572,7 +557,7 @@ impl<'a> FourierBanded<'a> {
                     });
             }
         }
-        process_layers(&*self.inv, &mut self.lines, np, &mut self.scratch);
+        transform_lines(&*self.inv, &mut self.lines, np, &mut self.scratch);
         let scale = 1.0 / np as f64;
         let index = self.indexer();
         match self.periodic_axis {

@@ -58,6 +58,27 @@ pub trait LinearSolver: Send {
     }
 }
 
+/// `fft` on every line of `data`, in one share of whole `unit`s (lines or layers, `unit` values
+/// each) per scratch: serially with one scratch, with one worker per share with more. Each
+/// line's arithmetic is the serial one, so the results do not depend on the split.
+pub(crate) fn transform_lines(
+    fft: &dyn rustfft::Fft<f64>,
+    data: &mut [rustfft::num_complex::Complex64],
+    unit: usize,
+    scratch: &mut [Vec<rustfft::num_complex::Complex64>],
+) {
+    use rayon::prelude::*;
+    if scratch.len() == 1 {
+        fft.process_with_scratch(data, &mut scratch[0]);
+        return;
+    }
+    let units = data.len() / unit;
+    let share = units.div_ceil(scratch.len().max(1)).max(1) * unit;
+    data.par_chunks_mut(share)
+        .zip(scratch.par_iter_mut())
+        .for_each(|(d, s)| fft.process_with_scratch(d, s));
+}
+
 /// Operators that are functions of L, for `LinearSolver::apply_pair` (J the prepared system).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Multiplier {
