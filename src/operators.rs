@@ -254,6 +254,40 @@ impl Laplacian {
         (counts.clone().min().unwrap_or(0), counts.max().unwrap_or(0))
     }
 
+    /// The diagonals of K = −L and of K² (this symmetric in its off-diagonal entries, so exact
+    /// on a uniform lattice and close with Shepard volumes): k_i = Σ_{j≠i} L_ij and
+    /// k_i² + Σ_{j≠i} L_ij², from the layer stencils where the operator has them (no matrix is
+    /// assembled).
+    pub fn unit_diagonals(&self, k: &mut [f64], kk: &mut [f64]) {
+        let row_sums = |entries: &mut dyn Iterator<Item = f64>| {
+            entries.fold((0.0, 0.0), |(k1, k2), w| (k1 + w, k2 + w * w))
+        };
+        let mut fill = |i: usize, (k1, k2): (f64, f64)| {
+            k[i] = k1;
+            kk[i] = k1 * k1 + k2;
+        };
+        if let Some(l) = &self.layers {
+            let per_layer = l.plane()[0] * l.plane()[1];
+            for layer in 0..l.layer_count() {
+                let mut off = l
+                    .stencil_of(layer)
+                    .filter(|&(dx, dy, to, _)| (dx, dy, to) != (0, 0, layer))
+                    .map(|e| e.3);
+                let sums = row_sums(&mut off);
+                (layer * per_layer..(layer + 1) * per_layer).for_each(|i| fill(i, sums));
+            }
+            return;
+        }
+        let m = self.matrix();
+        let (offsets, cols, vals) = (m.row_offsets(), m.col_indices(), m.values());
+        for i in 0..self.rows {
+            let mut off = (offsets[i]..offsets[i + 1])
+                .filter(|&p| cols[p] != i)
+                .map(|p| vals[p]);
+            fill(i, row_sums(&mut off));
+        }
+    }
+
     /// `y = L x`, by the fastest path available.
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
         match &self.layers {
@@ -362,31 +396,27 @@ impl<'a> MobilityLaplacian<'a> {
         &self.mobility
     }
 
-    /// The diagonals of `K_M = −L_M` and of `K_M K` (K = −L, the unit operator; V taken
-    /// symmetric in the second, so exact on a uniform lattice and close with Shepard volumes),
-    /// and of `K` and `K²` (the same approximation): what a preconditioner needs to compare a
+    /// The diagonals of `K_M = −L_M` and of `K_M K` (K = −L, the unit operator, whose diagonal
+    /// `k` is [`Laplacian::unit_diagonals`]; V taken symmetric in the second, so exact on a
+    /// uniform lattice and close with Shepard volumes): what a preconditioner needs to compare a
     /// row of the variable-coefficient Newton matrix with its constant-coefficient version.
-    pub fn diagonals(&self, km: &mut [f64], kmk: &mut [f64], k: &mut [f64], kk: &mut [f64]) {
+    pub fn diagonals(&self, k: &[f64], km: &mut [f64], kmk: &mut [f64]) {
         let (offsets, cols, base) = (
             self.base.row_offsets(),
             self.base.col_indices(),
             self.base.values(),
         );
         for i in 0..self.mobility.len() {
-            let (mut s1, mut s2, mut k1, mut k2) = (0.0, 0.0, 0.0, 0.0);
+            let (mut s1, mut s2) = (0.0, 0.0);
             for p in offsets[i]..offsets[i + 1] {
                 if cols[p] != i {
                     let (m, a) = (self.values[p], base[p]);
                     s1 += m;
                     s2 += m * a;
-                    k1 += a;
-                    k2 += a * a;
                 }
             }
             km[i] = s1;
-            kmk[i] = s1 * k1 + s2;
-            k[i] = k1;
-            kk[i] = k1 * k1 + k2;
+            kmk[i] = s1 * k[i] + s2;
         }
     }
 

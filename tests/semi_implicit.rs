@@ -264,3 +264,45 @@ fn default_adaptive_scheme_matches_explicit_at_the_end_of_spinodal_decomposition
     assert!(err < 0.01, "pattern error {err} after {} steps", st.steps());
     assert!(((mass(&s, &c) - m0) / m0).abs() < 1e-10);
 }
+
+/// A fixed order-2 step cut short to land on an output time grows back at most twofold a step
+/// (variable-step BDF2 is zero-stable only below a ratio of 1 + √2), with either scheme, and
+/// then runs at the fixed step again.
+#[test]
+fn fixed_order_two_steps_regrow_after_a_cut_at_an_output_time() {
+    for scheme in ["semi_implicit", "convex_splitting"] {
+        let s = scene(&[
+            "domain.particles=[24,24]",
+            &format!("time.scheme={scheme}"),
+            "time.adaptive=false",
+            "time.order=2",
+            "time.dt=1.0",
+        ]);
+        let mut c = s.initial_field().unwrap();
+        let mut st = stepper(&s, &c).unwrap();
+        let mut steps = Vec::new();
+        for t_stop in [5.001, 20.0] {
+            while st.time() < t_stop - 1e-12 {
+                steps.push(st.step(&mut c, t_stop).unwrap().dt);
+            }
+        }
+        assert!(
+            (st.time() - 20.0).abs() < 1e-12,
+            "{scheme}: ended at {}",
+            st.time()
+        );
+        let cut = steps.iter().position(|&d| d < 0.01).expect("a sliver step");
+        assert!((steps[cut] - 0.001).abs() < 1e-9, "{scheme}: {steps:?}");
+        for w in steps.windows(2) {
+            assert!(
+                w[1] <= 2.0 * w[0] * (1.0 + 1e-12),
+                "{scheme}: ratio {} in {steps:?}",
+                w[1] / w[0]
+            );
+        }
+        assert!(
+            steps[cut..].contains(&1.0),
+            "{scheme}: never back to dt: {steps:?}"
+        );
+    }
+}

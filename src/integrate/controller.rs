@@ -214,7 +214,7 @@ impl StepClock {
         let remaining = t_stop - self.t;
         let dt = match &mut self.controller {
             Some(ctl) => ctl.propose(remaining, self.last_dt),
-            None => self.fixed_dt.min(remaining),
+            None => fixed_step(self.fixed_dt, remaining, self.order, self.last_dt),
         };
         if let Some(ctl) = &self.controller {
             if dt < ctl.dt_min() {
@@ -314,6 +314,18 @@ impl StepClock {
             None => format!("dt = {}", self.fixed_dt),
         }
     }
+}
+
+/// A fixed step towards an output `remaining` away: `dt`, cut to land on the output, and at
+/// order 2 grown back from such a cut by at most `MAX_GROWTH` a step (relative to `last_dt`, the
+/// last step taken): variable-step BDF2 is zero-stable only for ratios below 1 + √2, and an output
+/// time that is not a multiple of `dt` leaves a sliver of a step before it.
+pub(crate) fn fixed_step(dt: f64, remaining: f64, order: u8, last_dt: Option<f64>) -> f64 {
+    let regrow = match (order, last_dt) {
+        (2, Some(last)) => MAX_GROWTH * last,
+        _ => f64::INFINITY,
+    };
+    dt.min(regrow).min(remaining)
 }
 
 /// A saved controller into the stepper's: both there or neither, else the checkpoint is of a run

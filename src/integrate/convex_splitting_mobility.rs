@@ -135,7 +135,8 @@ pub(crate) struct MobilityNewton<'a> {
     rt: Vec<f64>,
     t1: Vec<f64>,
     t2: Vec<f64>,
-    /// Diagonals of K_M, K_M K, K, K² (`MobilityLaplacian::diagonals`).
+    /// Diagonals of K_M and K_M K (`MobilityLaplacian::diagonals`, per step) and of K and K²
+    /// (`Laplacian::unit_diagonals`, constant).
     km: Vec<f64>,
     kmk: Vec<f64>,
     kd: Vec<f64>,
@@ -171,6 +172,8 @@ impl<'a> MobilityNewton<'a> {
         let op = scene.mobility_operator()?;
         let n = scene.len();
         let z = || vec![0.0; n];
+        let (mut kd, mut kkd) = (z(), z());
+        scene.laplacian.unit_diagonals(&mut kd, &mut kkd);
         Some(MobilityNewton {
             op,
             gmres: Gmres::new(n, RESTART),
@@ -190,8 +193,8 @@ impl<'a> MobilityNewton<'a> {
             t2: z(),
             km: z(),
             kmk: z(),
-            kd: z(),
-            kkd: z(),
+            kd,
+            kkd,
             jac: z(),
             sr: z(),
             s: z(),
@@ -265,8 +268,7 @@ impl<'a> MobilityNewton<'a> {
             self.cm[i] = (c[i] + wex * (c[i] - pc[i])).clamp(0.5 * c[i], 0.5 * (1.0 + c[i]));
         }
         self.op.refresh(&self.cm, |c| law.at(c));
-        self.op
-            .diagonals(&mut self.km, &mut self.kmk, &mut self.kd, &mut self.kkd);
+        self.op.diagonals(&self.kd, &mut self.km, &mut self.kmk);
         // g = f_cave'(extrapolated c) + A Δt M_ref L cⁿ (the Douglas–Dupont term's explicit half).
         lap.apply_serial(c, &mut self.lx);
         for i in 0..n {

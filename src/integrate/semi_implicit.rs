@@ -24,7 +24,7 @@
 //! own error — with S Δt |λ| ≫ 1 the scheme follows a smooth but slowed-down path that every
 //! same-step comparison finds accurate — whereas that error depends on Δt, so doubling sees it.
 
-use super::controller::{restore_controller, Controller};
+use super::controller::{fixed_step, restore_controller, Controller};
 use super::{check_field, SemiImplicitState, StepReport, StepperState, TimeStepper};
 use crate::config::SemiImplicitConfig;
 use crate::error::{Error, Result};
@@ -470,7 +470,7 @@ impl TimeStepper for SemiImplicit<'_> {
             let remaining = t_stop - self.t;
             let dt = match &mut self.controller {
                 Some(ctl) => ctl.propose(remaining, self.last_dt),
-                None => self.fixed_dt.min(remaining),
+                None => fixed_step(self.fixed_dt, remaining, self.order, self.last_dt),
             };
             if let Some(ctl) = &self.controller {
                 if dt < ctl.dt_min() {

@@ -2,8 +2,14 @@
 //! 2N vector (φ_P at every particle, then φ_N). Each step is solved by `ternary_newton`; orders
 //! 1 and 2, fixed or adaptive steps (step doubling, as the binary scheme, whose measurements chose
 //! it), the variable-step BDF2 ratio limit of the controller, steps landing on output times.
+//!
+//! An adaptive attempt solves the full step and the first half step side by side, each with its
+//! own Newton work space and preconditioners (the two start from the same level and do not depend
+//! on each other); the second half step follows. Each solve is serial, so the result does not
+//! depend on the number of threads.
 
 use super::controller::StepClock;
+use super::convex_splitting::SolveCost;
 use super::ternary_newton::{inside_simplex, StepParams, StepStart, TernaryNewton};
 use super::{StepReport, StepperState, TimeStepper};
 use crate::config::{StepControl, TernaryMobility};
@@ -12,11 +18,40 @@ use crate::linsolve::LinearSolver;
 use crate::model::symmetric_eigenvalues;
 use crate::scene::TernaryScene;
 
+/// A Newton solver with its preconditioners, one per field.
+struct Worker<'a> {
+    newton: TernaryNewton<'a>,
+    solvers: [Box<dyn LinearSolver + 'a>; 2],
+}
+
+impl<'a> Worker<'a> {
+    fn new(scene: &'a TernaryScene) -> Result<Self> {
+        let solver = || crate::linsolve::for_scene(scene, &scene.config.solver);
+        Ok(Worker {
+            newton: TernaryNewton::new(scene),
+            solvers: [solver()?, solver()?],
+        })
+    }
+
+    fn solve(
+        &mut self,
+        scene: &TernaryScene,
+        p: &StepParams,
+        start: StepStart,
+        dt: f64,
+        out: &mut [f64],
+    ) -> std::result::Result<SolveCost, String> {
+        self.newton
+            .solve_step(scene, &mut self.solvers, p, start, dt, out)
+    }
+}
+
 pub struct TernaryConvexSplitting<'a> {
     scene: &'a TernaryScene,
-    newton: TernaryNewton<'a>,
-    /// One preconditioner solver per field.
-    solvers: [Box<dyn LinearSolver + 'a>; 2],
+    /// The full step's (and the second half step's) solver, and the first half step's when
+    /// adaptive.
+    main: Worker<'a>,
+    side: Option<Worker<'a>>,
     params: StepParams,
     clock: StepClock,
     prev: Vec<f64>,
@@ -24,7 +59,6 @@ pub struct TernaryConvexSplitting<'a> {
     full: Vec<f64>,
     half: Vec<f64>,
     double: Vec<f64>,
-    guess: Vec<f64>,
 }
 
 impl<'a> TernaryConvexSplitting<'a> {
@@ -40,8 +74,6 @@ impl<'a> TernaryConvexSplitting<'a> {
     }
 
     pub fn new(scene: &'a TernaryScene, t: &StepControl) -> Result<Self> {
-        let solver = || crate::linsolve::for_scene(scene, &scene.config.solver);
-        let solvers = [solver()?, solver()?];
         let n = 2 * scene.len();
         let ell = symmetric_eigenvalues(scene.free_energy.cave_hessian())[0].abs();
         // The reference mobility of the Douglas–Dupont term: the largest eigenvalue of a
@@ -56,8 +88,12 @@ impl<'a> TernaryConvexSplitting<'a> {
         let z = || vec![0.0; n];
         Ok(TernaryConvexSplitting {
             scene,
-            newton: TernaryNewton::new(scene),
-            solvers,
+            main: Worker::new(scene)?,
+            side: if t.adaptive {
+                Some(Worker::new(scene)?)
+            } else {
+                None
+            },
             params: StepParams {
                 order: t.order,
                 newton_tol: scene.config.solver.newton_tol,
@@ -71,12 +107,11 @@ impl<'a> TernaryConvexSplitting<'a> {
             full: z(),
             half: z(),
             double: z(),
-            guess: z(),
         })
     }
 
     /// One attempt of `dt` from `phi`: into `full`, and when adaptive also the two half steps
-    /// into `half` and `double` (starting from what the full step found).
+    /// into `half` and `double` (the second starting from what the full step found).
     fn attempt(&mut self, phi: &[f64], dt: f64) -> std::result::Result<(u64, u64), String> {
         let (scene, p) = (self.scene, &self.params);
         let prev = self.clock.now_dt.map(|d| (&self.prev[..], d));
@@ -85,34 +120,28 @@ impl<'a> TernaryConvexSplitting<'a> {
             prev,
             guess: None,
         };
-        let solvers = &mut self.solvers;
-        let mut cost = self
-            .newton
-            .solve_step(scene, solvers, p, start, dt, &mut self.full)?;
-        if self.clock.adaptive() {
-            for ((g, &a), &b) in self.guess.iter_mut().zip(phi).zip(&self.full) {
-                *g = 0.5 * (a + b);
-            }
-            let first = StepStart {
-                phi,
-                prev,
-                guess: Some(&self.guess),
-            };
-            let c1 = self
-                .newton
-                .solve_step(scene, solvers, p, first, 0.5 * dt, &mut self.half)?;
-            let second = StepStart {
-                phi: &self.half,
-                prev: Some((phi, 0.5 * dt)),
-                guess: Some(&self.full),
-            };
-            let c2 =
-                self.newton
-                    .solve_step(scene, solvers, p, second, 0.5 * dt, &mut self.double)?;
-            cost.newton += c1.newton + c2.newton;
-            cost.krylov += c1.krylov + c2.krylov;
-        }
-        Ok((cost.newton, cost.krylov))
+        let (main, full, half) = (&mut self.main, &mut self.full, &mut self.half);
+        let Some(side) = self.side.as_mut() else {
+            let cost = main.solve(scene, p, start, dt, full)?;
+            return Ok((cost.newton, cost.krylov));
+        };
+        let (c0, c1) = rayon::join(
+            || main.solve(scene, p, start, dt, full),
+            || side.solve(scene, p, start, 0.5 * dt, half),
+        );
+        let (c0, c1) = (c0?, c1?);
+        let second = StepStart {
+            phi: &self.half,
+            prev: Some((phi, 0.5 * dt)),
+            guess: Some(&self.full),
+        };
+        let c2 = self
+            .main
+            .solve(scene, p, second, 0.5 * dt, &mut self.double)?;
+        Ok((
+            c0.newton + c1.newton + c2.newton,
+            c0.krylov + c1.krylov + c2.krylov,
+        ))
     }
 }
 
@@ -209,7 +238,7 @@ impl TimeStepper for TernaryConvexSplitting<'_> {
             self.params.order,
             self.clock.describe(),
             self.params.newton_tol,
-            self.solvers[0].name()
+            self.main.solvers[0].name()
         )
     }
 }

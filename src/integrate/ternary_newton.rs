@@ -121,6 +121,7 @@ pub(crate) struct StepParams {
 
 /// The state a step starts from: φ (2N), the level before it with the step from there (order 2),
 /// and a start for Newton better than the history's extrapolation.
+#[derive(Clone, Copy)]
 pub(crate) struct StepStart<'h> {
     pub phi: &'h [f64],
     pub prev: Option<(&'h [f64], f64)>,
@@ -176,7 +177,7 @@ impl<'a> TernaryNewton<'a> {
         let z = |k: usize| vec![0.0; k * n];
         let mut kd = z(1);
         let mut kkd = z(1);
-        unit_diagonals(&scene.laplacian, &mut kd, &mut kkd);
+        scene.laplacian.unit_diagonals(&mut kd, &mut kkd);
         TernaryNewton {
             flux,
             gmres: Gmres::new(2 * n, RESTART),
@@ -229,14 +230,13 @@ impl<'a> TernaryNewton<'a> {
                     self.m[n + i] = m[0][1];
                     self.m[2 * n + i] = m[1][1];
                 }
-                let (t1, t2) = (&mut self.t1[..n], &mut self.t2[..n]);
                 for (k, op) in ops.iter_mut().enumerate() {
                     op.refresh(&self.m[k * n..(k + 1) * n], |m| m);
                     let (km, kmk) = (
                         &mut self.km[k * n..(k + 1) * n],
                         &mut self.kmk[k * n..(k + 1) * n],
                     );
-                    op.diagonals(km, kmk, t1, t2);
+                    op.diagonals(&self.kd, km, kmk);
                 }
             }
         }
@@ -761,22 +761,6 @@ fn project_mass(v: &[f64], x: &[f64], delta: &mut [f64]) {
 
 /// The diagonals of K = −L and of K² (V taken symmetric), as `MobilityLaplacian::diagonals`
 /// computes them for M = 1.
-fn unit_diagonals(lap: &Laplacian, kd: &mut [f64], kkd: &mut [f64]) {
-    let m = lap.matrix();
-    let (offsets, cols, vals) = (m.row_offsets(), m.col_indices(), m.values());
-    for i in 0..kd.len() {
-        let (mut k1, mut k2) = (0.0, 0.0);
-        for p in offsets[i]..offsets[i + 1] {
-            if cols[p] != i {
-                k1 += vals[p];
-                k2 += vals[p] * vals[p];
-            }
-        }
-        kd[i] = k1;
-        kkd[i] = k1 * k1 + k2;
-    }
-}
-
 fn wnorm(v: &[f64], a: &[f64]) -> f64 {
     let mut s = 0.0;
     for i in 0..a.len() {

@@ -31,6 +31,10 @@ pub struct Composition {
     pub n: f64,
 }
 
+/// −ln of the smallest fraction `Composition::from_log_ratios` makes: e^−700 is still a normal
+/// number.
+const SMALLEST_LOG: f64 = 700.0;
+
 impl Composition {
     /// From the independent fields (φ_P, φ_N).
     pub fn from_pn(phi: [f64; 2]) -> Composition {
@@ -41,11 +45,13 @@ impl Composition {
         }
     }
 
-    /// From the log-ratios y = (ln φ_P/φ_S, ln φ_N/φ_S): every y ∈ R² is a composition strictly
-    /// inside the simplex, each fraction to full relative precision.
+    /// From the log-ratios y = (ln φ_P/φ_S, ln φ_N/φ_S): every finite y ∈ R² is a composition
+    /// strictly inside the simplex, each fraction to full relative precision down to about
+    /// e^−`SMALLEST_LOG` (1e-304), where it is held so that no fraction underflows to zero.
     pub fn from_log_ratios(y: [f64; 2]) -> Composition {
         let m = y[0].max(y[1]).max(0.0);
-        let (ep, en, es) = ((y[0] - m).exp(), (y[1] - m).exp(), (-m).exp());
+        let e = |x: f64| x.max(-SMALLEST_LOG).exp();
+        let (ep, en, es) = (e(y[0] - m), e(y[1] - m), e(-m));
         let sum = ep + en + es;
         Composition {
             p: ep / sum,
@@ -95,7 +101,9 @@ pub struct FloryHugginsTernary {
 pub fn symmetric_eigenvalues(m: [[f64; 2]; 2]) -> [f64; 2] {
     let mean = 0.5 * (m[0][0] + m[1][1]);
     let half = 0.5 * (m[0][0] - m[1][1]);
-    let r = half.hypot(m[0][1]);
+    // Not `hypot`: the stepping calls this for every particle, and these entries are far from
+    // overflow.
+    let r = (half * half + m[0][1] * m[0][1]).sqrt();
     // The smaller one from the product, where the sum cancels.
     let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
     if mean >= 0.0 {
@@ -436,6 +444,11 @@ mod tests {
                 (back[0] - y[0]).abs() < 1e-9 && (back[1] - y[1]).abs() < 1e-9,
                 "{y:?}: {back:?}"
             );
+        }
+        // Beyond e^−700 a fraction is held there, never zero.
+        for y in [[800.0, 0.0], [-900.0, -2000.0], [1e300, -1e300]] {
+            let c = Composition::from_log_ratios(y);
+            assert!(c.p > 0.0 && c.s > 0.0 && c.n > 0.0, "{y:?}: {c:?}");
         }
         let c = Composition::from_pn([0.2, 0.3]);
         let j = c.jacobian_of_log_ratios();

@@ -379,6 +379,27 @@ mod tests {
                 let mut s = vec![0.0; x.len()];
                 layers.apply_serial(&x, &mut s);
                 assert_eq!(a, s, "serial and parallel products differ");
+                // The diagonals of K and K² from the stencils, as from the matrix.
+                let n = x.len();
+                let diagonals = |l: &crate::operators::Laplacian| {
+                    let (mut k, mut kk) = (vec![0.0; n], vec![0.0; n]);
+                    l.unit_diagonals(&mut k, &mut kk);
+                    (k, kk)
+                };
+                let on_layers = crate::operators::Laplacian::from_layers(layers);
+                let (ks, kks) = diagonals(&on_layers);
+                assert!(
+                    !on_layers.holds_matrix(),
+                    "the diagonals assembled the matrix"
+                );
+                let (km, kkm) = diagonals(&crate::operators::Laplacian::new(m.clone(), None));
+                for i in 0..n {
+                    assert!(
+                        ks[i] > 0.0 && (ks[i] - km[i]).abs() < 1e-12 * km[i],
+                        "k row {i}"
+                    );
+                    assert!((kks[i] - kkm[i]).abs() < 1e-12 * kkm[i], "k² row {i}");
+                }
             }
         }
         // A 2D strip: the same stencils as read off its matrix.
