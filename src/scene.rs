@@ -164,17 +164,20 @@ impl Scene {
 
     /// The field at t = 0 (reads the initial file, whose errors name the line).
     pub fn initial_field(&self) -> Result<Vec<f64>> {
-        let noisy = |amp: f64, seed: u64, c0: &dyn Fn(usize) -> f64| {
+        let noisy = |amp: &dyn Fn(usize) -> f64, seed: u64, c0: &dyn Fn(usize) -> f64| {
             noisy_field(self.len(), 1, amp, seed, &|i, _| c0(i))
         };
         Ok(match &self.config.initial {
-            InitialConfig::UniformNoise(u) => noisy(u.amplitude, u.seed, &|_| u.c0),
+            InitialConfig::UniformNoise(u) => noisy(&|_| u.amplitude, u.seed, &|_| u.c0),
             InitialConfig::Layers(l) => {
                 // Bands run along the last axis: y in 2D, z in 3D.
                 let up = self.lattice.dim() - 1;
-                noisy(l.amplitude, l.seed, &|i| {
-                    l.band_at(self.positions[i][up]).c0
-                })
+                let band = |i: usize| l.band_at(self.positions[i][up]);
+                noisy(
+                    &|i| band(i).amplitude.unwrap_or(l.amplitude),
+                    l.seed,
+                    &|i| band(i).c0,
+                )
             }
             InitialConfig::File(f) => {
                 read_field_csv(&f.path, &self.lattice, self.free_energy.is_logarithmic())?
@@ -189,18 +192,19 @@ impl Scene {
 }
 
 /// `fields` fields of `n` particles one after the other, each value its nominal one plus uniform
-/// noise in [−amp, amp]: one draw per particle and field in index order (particle-major), so a
-/// layered and a uniform field share their noise.
+/// noise in [−amp, amp] (`amp` of the particle): one draw per particle and field in index order
+/// (particle-major), so a layered and a uniform field share their noise.
 fn noisy_field(
     n: usize,
     fields: usize,
-    amp: f64,
+    amp: &dyn Fn(usize) -> f64,
     seed: u64,
     nominal: &dyn Fn(usize, usize) -> f64,
 ) -> Vec<f64> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut out = vec![0.0; n * fields];
     for i in 0..n {
+        let amp = amp(i);
         for f in 0..fields {
             let noise = if amp > 0.0 {
                 rng.gen_range(-amp..=amp)
@@ -239,13 +243,14 @@ impl TernaryScene {
         let n = self.len();
         Ok(match &self.config.initial {
             InitialConfig::TernaryUniformNoise(u) => {
-                noisy_field(n, 2, u.amplitude, u.seed, &|_, f| u.phi[f])
+                noisy_field(n, 2, &|_| u.amplitude, u.seed, &|_, f| u.phi[f])
             }
             InitialConfig::TernaryLayers(l) => {
                 // Bands run along the last axis, as for the binary layers.
                 let up = self.lattice.dim() - 1;
-                noisy_field(n, 2, l.amplitude, l.seed, &|i, f| {
-                    l.layers[l.band_index(self.positions[i][up])].phi[f]
+                let band = |i: usize| l.band_index(self.positions[i][up]);
+                noisy_field(n, 2, &|i| l.amplitude_of(band(i)), l.seed, &|i, f| {
+                    l.layers[band(i)].phi[f]
                 })
             }
             InitialConfig::File(f) => read_ternary_csv(&f.path, &self.lattice)?.concat(),

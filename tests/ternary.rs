@@ -465,6 +465,19 @@ fn bad_ternary_input_is_refused_naming_the_key() {
         ],
         "initial.layers[1].phi",
     );
+    // A band's own amplitude: checked against its band, and never negative.
+    let film_noise = |amp: &str| {
+        format!("initial.layers=[{{ y_max = 50.0, phi = [0.2, 0.01], amplitude = {amp} }}, {{ phi = [0.006, 0.98] }}]")
+    };
+    let err = refused(
+        &["initial.kind=layers", &film_noise("0.02")],
+        "initial.layers[0].phi",
+    );
+    assert!(err.contains("0.02"), "{err}");
+    refused(
+        &["initial.kind=layers", &film_noise("-1e-3")],
+        "initial.layers[0].amplitude",
+    );
     let err = refused(&["model.n_p=0"], "model.n_p");
     assert!(err.contains("> 0"), "{err}");
     refused(&["model.n_n=-1"], "model.n_n");
@@ -613,5 +626,39 @@ fn run_writes_the_ternary_columns_and_refuses_the_stabilised_schemes() {
     for i in 0..points.len() {
         let sum = data[0].1[i] + data[1].1[i] + data[2].1[i];
         assert!((sum - 1.0).abs() < 1e-15, "fractions sum to {sum}");
+    }
+}
+
+/// A band's own `amplitude` replaces `initial.amplitude` there: the film takes 9e-3, the bath
+/// (φ_S = 0.014) keeps 1e-3, and the band without one the scene's.
+#[test]
+fn a_band_takes_its_own_noise_amplitude() {
+    let overrides: Vec<String> = [
+        "initial.kind=layers",
+        "initial.amplitude=1e-3",
+        "initial.layers=[{ y_max = 40.0, phi = [0.2, 0.01], amplitude = 9e-3 }, { phi = [0.006, 0.98] }]",
+        "domain.particles=[64, 100]",
+        "domain.boundary=[\"periodic\", \"free_surface\"]",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let text = std::fs::read_to_string(scene_file()).unwrap();
+    let cfg = sphch::config::parse(&text, "ternary-periodic", &overrides).unwrap();
+    let s = sphch::scene::TernaryScene::build(cfg).unwrap();
+    let phi = s.initial_field().unwrap();
+    let n = s.len();
+    // Largest deviation from the band's composition, per band and field.
+    let mut dev = [[0.0f64; 2]; 2];
+    for i in 0..n {
+        let band = usize::from(s.positions[i][1] >= 40.0);
+        let nominal = [[0.2, 0.01], [0.006, 0.98]][band];
+        for f in 0..2 {
+            dev[band][f] = dev[band][f].max((phi[f * n + i] - nominal[f]).abs());
+        }
+    }
+    for f in 0..2 {
+        assert!(dev[0][f] > 8.5e-3 && dev[0][f] <= 9e-3, "film {f}: {dev:?}");
+        assert!(dev[1][f] > 0.9e-3 && dev[1][f] <= 1e-3, "bath {f}: {dev:?}");
     }
 }

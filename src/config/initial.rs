@@ -57,6 +57,10 @@ pub struct TernaryLayer {
     pub z_max: Option<f64>,
     #[serde(deserialize_with = "pair")]
     pub phi: [f64; 2],
+    /// This band's noise amplitude instead of `initial.amplitude` (a film may take more noise
+    /// than a bath whose solvent fraction is small).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub amplitude: Option<f64>,
 }
 
 /// A composition [φ_P, φ_N]: two numbers, with a message that says so.
@@ -97,6 +101,9 @@ pub struct Layer {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub z_max: Option<f64>,
     pub c0: f64,
+    /// This band's noise amplitude instead of `initial.amplitude`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub amplitude: Option<f64>,
 }
 
 /// The key of a band's top in a scene of `dim` dimensions: bands run along the last axis.
@@ -225,10 +232,19 @@ impl InitialConfig {
                 }
                 let given: Vec<_> = l.layers.iter().map(|b| (b.y_max, b.z_max)).collect();
                 check_bands(&band_tops(&given, dim)?, top_key(dim), height, |k| {
+                    let amp = band_amplitude(l.layers[k].amplitude, amp, k)?;
                     inside_simplex(l.layers[k].phi, amp, &format!("initial.layers[{k}].phi"))
                 })
             }
         }
+    }
+}
+
+/// Band k's noise amplitude: its own, checked, or the scene's `initial.amplitude`.
+fn band_amplitude(own: Option<f64>, scene: f64, k: usize) -> Result<f64> {
+    match own {
+        Some(a) => non_negative(a, &format!("initial.layers[{k}].amplitude")),
+        None => Ok(scene),
     }
 }
 
@@ -309,9 +325,10 @@ impl Layers {
         check_bands(&band_tops(&given, dim)?, top_key(dim), height, |k| {
             let key = format!("initial.layers[{k}]");
             let c0 = finite(self.layers[k].c0, &format!("{key}.c0"))?;
+            let amp = band_amplitude(self.layers[k].amplitude, amp, k)?;
             if unit_interval && !(c0 - amp > 0.0 && c0 + amp < 1.0) {
                 return Err(bad_input!(
-                    "key `{key}.c0` = {c0}: c0 ± initial.amplitude = [{}, {}] must lie in (0, 1) for a logarithmic free energy",
+                    "key `{key}.c0` = {c0}: c0 ± its amplitude {amp} = [{}, {}] must lie in (0, 1) for a logarithmic free energy",
                     c0 - amp,
                     c0 + amp
                 ));
@@ -330,6 +347,11 @@ impl Layers {
 }
 
 impl TernaryLayers {
+    /// The noise amplitude of band k.
+    pub(crate) fn amplitude_of(&self, k: usize) -> f64 {
+        self.layers[k].amplitude.unwrap_or(self.amplitude)
+    }
+
     /// The index of the band at height `y` (along the last axis).
     pub(crate) fn band_index(&self, y: f64) -> usize {
         self.layers

@@ -550,6 +550,16 @@ mod tests {
         assert!(msg("[{ y_max = 50.0, c0 = 0.4 }, { c0 = 0.0001 }]").contains("layers[1].c0"));
         assert!(msg("[{ y_max = 50.0, c0 = nan }, { c0 = 0.01 }]").contains("layers[0].c0"));
         assert!(msg("[{ y_max = 50.0, c1 = 0.4 }, { c0 = 0.01 }]").contains("c1"));
+        // A band's own amplitude, checked against its own c0.
+        assert!(layered("[{ y_max = 50.0, c0 = 0.4, amplitude = 0.05 }, { c0 = 0.01 }]").is_ok());
+        assert!(
+            msg("[{ y_max = 50.0, c0 = 0.4 }, { c0 = 0.01, amplitude = 0.02 }]")
+                .contains("layers[1].c0")
+        );
+        assert!(
+            msg("[{ y_max = 50.0, c0 = 0.4, amplitude = -1.0 }, { c0 = 0.01 }]")
+                .contains("layers[0].amplitude")
+        );
     }
 
     #[test]
