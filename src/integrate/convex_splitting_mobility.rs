@@ -92,7 +92,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::convex_splitting::SolveCost;
-use crate::linsolve::gmres::Gmres;
+use crate::linsolve::gmres::{wnorm, Gmres};
 use crate::linsolve::LinearSolver;
 use crate::operators::MobilityLaplacian;
 use crate::scene::Scene;
@@ -583,14 +583,6 @@ impl<'a> MobilityNewton<'a> {
         }
         Ok(cost)
     }
-}
-
-fn wnorm(v: &[f64], a: &[f64]) -> f64 {
-    let mut s = 0.0;
-    for i in 0..a.len() {
-        s += v[i] * a[i] * a[i];
-    }
-    s.sqrt()
 }
 
 /// 1/(1 + e^(−z)), with z limited so that the result stays strictly inside (0, 1) in floating

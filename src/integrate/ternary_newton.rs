@@ -51,7 +51,7 @@
 
 use super::convex_splitting::SolveCost;
 use crate::config::TernaryMobility;
-use crate::linsolve::gmres::Gmres;
+use crate::linsolve::gmres::{wnorm, Gmres};
 use crate::linsolve::LinearSolver;
 use crate::model::Composition;
 use crate::operators::{Laplacian, MobilityLaplacian};
@@ -757,14 +757,4 @@ fn project_mass(v: &[f64], x: &[f64], delta: &mut [f64]) {
             delta[a * n + i] -= m / w * x[a * n + i] * s;
         }
     }
-}
-
-/// The diagonals of K = −L and of K² (V taken symmetric), as `MobilityLaplacian::diagonals`
-/// computes them for M = 1.
-fn wnorm(v: &[f64], a: &[f64]) -> f64 {
-    let mut s = 0.0;
-    for i in 0..a.len() {
-        s += v[i] * a[i] * a[i];
-    }
-    s.sqrt()
 }

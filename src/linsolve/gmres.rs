@@ -37,12 +37,35 @@ pub struct Gmres {
     y: Vec<f64>,
 }
 
-fn wdot(w: &[f64], a: &[f64], b: &[f64]) -> f64 {
-    let mut s = 0.0;
-    for i in 0..a.len() {
-        s += w[i] * a[i] * b[i];
+/// Σ_i w_i a_i b_i, in eight interleaved partial sums: one running sum would wait an addition's
+/// latency per element (the compiler may not reorder floating-point sums), and these dots and
+/// norms are a sixth of a ternary run.
+pub(crate) fn wdot(w: &[f64], a: &[f64], b: &[f64]) -> f64 {
+    const LANES: usize = 8;
+    let (w8, a8, b8) = (
+        w.chunks_exact(LANES),
+        a.chunks_exact(LANES),
+        b.chunks_exact(LANES),
+    );
+    let tail: f64 = (w8
+        .remainder()
+        .iter()
+        .zip(a8.remainder())
+        .zip(b8.remainder()))
+    .map(|((w, a), b)| w * a * b)
+    .sum();
+    let mut acc = [0.0; LANES];
+    for ((w, a), b) in w8.zip(a8).zip(b8) {
+        for k in 0..LANES {
+            acc[k] += w[k] * a[k] * b[k];
+        }
     }
-    s
+    acc.iter().sum::<f64>() + tail
+}
+
+/// The `w`-weighted norm of `a`.
+pub(crate) fn wnorm(w: &[f64], a: &[f64]) -> f64 {
+    wdot(w, a, a).sqrt()
 }
 
 impl Gmres {
