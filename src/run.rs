@@ -45,6 +45,9 @@ pub struct RunSummary {
     pub c_min: f64,
     pub c_max: f64,
     pub range_of: &'static str,
+    /// Nonlinear solves of this process that ended at round-off stagnation instead of at
+    /// `solver.newton_tol` (not kept across a resume).
+    pub stalled_solves: u64,
 }
 
 /// A directory holds a run if it has a config.toml or timeseries.csv.
@@ -440,6 +443,7 @@ fn resume_model(
             newton: ck.newton,
             last_dt: ck.last_dt,
             rows: ck.rows,
+            stalled: 0,
         },
         wall_offset: ck.wall_s,
         resumed: true,
@@ -492,6 +496,8 @@ struct Counters {
     last_dt: f64,
     /// Data rows written to timeseries.csv.
     rows: u64,
+    /// Stagnated solves in this process (reported at the end, not checkpointed).
+    stalled: u64,
 }
 
 /// Where `advance` starts: the outputs opened for writing and what a checkpoint carried over.
@@ -582,6 +588,7 @@ fn advance(
         c_min: 0.0,
         c_max: 0.0,
         range_of: "c",
+        stalled_solves: 0,
     };
     for (i, &(t_out, row, snapshot)) in schedule.iter().enumerate().skip(first) {
         let eps = eps(t_out);
@@ -601,6 +608,7 @@ fn advance(
             k.rejected += r.rejected;
             k.iterations += r.solver_iterations;
             k.newton += r.newton_iterations;
+            k.stalled += r.stalled_solves;
             k.last_dt = r.dt;
             monitor.step(stepper.time(), r.dt, stepper.steps(), k.rejected);
         }
@@ -627,6 +635,7 @@ fn advance(
             c_min: m.range.0,
             c_max: m.range.1,
             range_of: m.range_of,
+            stalled_solves: k.stalled,
         };
         if row {
             let mut values = vec![stepper.steps() as f64, t, k.last_dt, m.energy];

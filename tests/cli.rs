@@ -482,3 +482,38 @@ fn overrides_across_variants_run_with_notes_and_their_record_reruns_bitwise() {
         assert_eq!(without_wall(&a), without_wall(&b), "case {k}");
     }
 }
+
+/// Newton solves that stop at round-off stagnation rather than at `solver.newton_tol` are
+/// counted and named at the end of the run: a deep quench (kBT = 0.05, c within 1e-9 of 1)
+/// has some, a moderate one (kBT = 0.1) none.
+#[test]
+fn stagnated_newton_solves_are_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let stderr_of = |kbt: &str| {
+        let out = dir.path().join(format!("kbt-{kbt}"));
+        let o = sphch()
+            .args(["run", "--out"])
+            .arg(&out)
+            .args(["--set", "domain.particles=[32,32]"])
+            .args(["--set", &format!("model.kbt={kbt}")])
+            .args(["--set", "time.scheme=convex_splitting"])
+            .args(["--set", "time.t_end=200"])
+            .args(["--set", "output.vtk_times=[]"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "kbt {kbt}: {o:?}");
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let deep = stderr_of("0.05");
+    let line = deep
+        .lines()
+        .find(|l| l.contains("round-off stagnation"))
+        .unwrap_or_else(|| panic!("no stagnation note in {deep}"));
+    let count: u64 = line
+        .split_whitespace()
+        .find_map(|w| w.parse().ok())
+        .expect("a count");
+    assert!(count > 0, "{line}");
+    let moderate = stderr_of("0.1");
+    assert!(!moderate.contains("stagnation"), "{moderate}");
+}

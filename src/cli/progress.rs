@@ -37,6 +37,12 @@ impl Progress {
                 "sphch: done, t = {} in {} steps ({} rejected), {:.2} s; E = {:.6}, c in [{:.5}, {:.5}]; output in {}",
                 s.t, s.steps, s.rejected, s.wall_s, s.energy, s.c_min, s.c_max, s.dir.display()
             );
+            if s.stalled_solves > 0 {
+                eprintln!(
+                    "sphch: note: {} nonlinear solves stopped at round-off stagnation (their last update within the square root of solver.newton_tol) instead of meeting solver.newton_tol",
+                    s.stalled_solves
+                );
+            }
         }
     }
 }

@@ -140,11 +140,26 @@ impl Work {
     }
 }
 
-/// What one nonlinear solve cost.
+/// What one nonlinear solve cost (or several, added up).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct SolveCost {
     pub newton: u64,
     pub krylov: u64,
+    /// Solves that ended at round-off stagnation (the update or the residual no longer falling,
+    /// with the update within √newton_tol) instead of meeting `solver.newton_tol`.
+    pub stalled: u64,
+}
+
+impl std::ops::Add for SolveCost {
+    type Output = SolveCost;
+
+    fn add(self, other: SolveCost) -> SolveCost {
+        SolveCost {
+            newton: self.newton + other.newton,
+            krylov: self.krylov + other.krylov,
+            stalled: self.stalled + other.stalled,
+        }
+    }
 }
 
 pub struct ConvexSplitting<'a> {
@@ -454,6 +469,7 @@ impl<'a> ConvexSplitting<'a> {
             if change <= 16.0 * f64::EPSILON {
                 stalls += 1;
                 if stalls >= 2 {
+                    cost.stalled = 1;
                     break;
                 }
             }
@@ -651,8 +667,7 @@ impl<'a> ConvexSplitting<'a> {
                 0.5 * dt,
                 (&mut self.double.0, &mut self.double.1),
             )?;
-            cost.newton += c1.newton + c2.newton;
-            cost.krylov += c1.krylov + c2.krylov;
+            cost = cost + c1 + c2;
         }
         Ok(cost)
     }
@@ -705,8 +720,7 @@ impl<'a> ConvexSplitting<'a> {
                 0.5 * dt,
                 &mut self.double.0,
             )?;
-            cost.newton += c1.newton + c2.newton;
-            cost.krylov += c1.krylov + c2.krylov;
+            cost = cost + c1 + c2;
         }
         Ok(cost)
     }
@@ -793,6 +807,7 @@ impl TimeStepper for ConvexSplitting<'_> {
             };
             report.newton_iterations += cost.newton;
             report.solver_iterations += cost.krylov;
+            report.stalled_solves += cost.stalled;
             if !self.clock.accept((&self.full.0, &self.double.0), dt) {
                 report.rejected += 1;
                 continue;

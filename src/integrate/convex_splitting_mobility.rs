@@ -535,6 +535,7 @@ impl<'a> MobilityNewton<'a> {
                 // No step reduces the residual: at its round-off floor if the update asked for
                 // is within √newton_tol (stagnation), else a failure.
                 if err * err <= newton_tol {
+                    cost.stalled = 1;
                     break;
                 }
                 return Err(format!(
@@ -564,6 +565,7 @@ impl<'a> MobilityNewton<'a> {
             if (theta == 1.0 && applied <= 16.0 * f64::EPSILON) || flat {
                 stalls += 1;
                 if stalls >= 2 {
+                    cost.stalled = 1;
                     break;
                 }
             } else {

@@ -69,9 +69,7 @@ impl TimeStepper for Explicit<'_> {
         check_field(c, s.free_energy.is_logarithmic(), self.steps, self.time())?;
         Ok(StepReport {
             dt: self.dt,
-            rejected: 0,
-            solver_iterations: 0,
-            newton_iterations: 0,
+            ..StepReport::default()
         })
     }
 

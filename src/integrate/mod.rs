@@ -23,6 +23,8 @@ pub struct StepReport {
     pub solver_iterations: u64,
     /// Newton iterations (convex splitting; 0 for the linear schemes).
     pub newton_iterations: u64,
+    /// Nonlinear solves that ended at round-off stagnation rather than at `solver.newton_tol`.
+    pub stalled_solves: u64,
 }
 
 pub trait TimeStepper {

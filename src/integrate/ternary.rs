@@ -112,7 +112,7 @@ impl<'a> TernaryConvexSplitting<'a> {
 
     /// One attempt of `dt` from `phi`: into `full`, and when adaptive also the two half steps
     /// into `half` and `double` (the second starting from what the full step found).
-    fn attempt(&mut self, phi: &[f64], dt: f64) -> std::result::Result<(u64, u64), String> {
+    fn attempt(&mut self, phi: &[f64], dt: f64) -> std::result::Result<SolveCost, String> {
         let (scene, p) = (self.scene, &self.params);
         let prev = self.clock.now_dt.map(|d| (&self.prev[..], d));
         let start = StepStart {
@@ -122,8 +122,7 @@ impl<'a> TernaryConvexSplitting<'a> {
         };
         let (main, full, half) = (&mut self.main, &mut self.full, &mut self.half);
         let Some(side) = self.side.as_mut() else {
-            let cost = main.solve(scene, p, start, dt, full)?;
-            return Ok((cost.newton, cost.krylov));
+            return main.solve(scene, p, start, dt, full);
         };
         let (c0, c1) = rayon::join(
             || main.solve(scene, p, start, dt, full),
@@ -138,10 +137,7 @@ impl<'a> TernaryConvexSplitting<'a> {
         let c2 = self
             .main
             .solve(scene, p, second, 0.5 * dt, &mut self.double)?;
-        Ok((
-            c0.newton + c1.newton + c2.newton,
-            c0.krylov + c1.krylov + c2.krylov,
-        ))
+        Ok(c0 + c1 + c2)
     }
 }
 
@@ -186,12 +182,13 @@ impl TimeStepper for TernaryConvexSplitting<'_> {
                 }
                 Ok(cost)
             });
-            let Some((newton, krylov)) = self.clock.settle(outcome, dt)? else {
+            let Some(cost) = self.clock.settle(outcome, dt)? else {
                 report.rejected += 1;
                 continue;
             };
-            report.newton_iterations += newton;
-            report.solver_iterations += krylov;
+            report.newton_iterations += cost.newton;
+            report.solver_iterations += cost.krylov;
+            report.stalled_solves += cost.stalled;
             if !self.clock.accept((&self.full, &self.double), dt) {
                 report.rejected += 1;
                 continue;

@@ -500,6 +500,7 @@ impl<'a> TernaryNewton<'a> {
             let (theta, accepted) = self.damped_update(scene, params, rnorm, big);
             if !accepted {
                 if err * err <= p.newton_tol {
+                    cost.stalled = 1;
                     break;
                 }
                 return Err(format!(
@@ -523,6 +524,7 @@ impl<'a> TernaryNewton<'a> {
             if (theta == 1.0 && applied <= 16.0 * f64::EPSILON) || flat {
                 stalls += 1;
                 if stalls >= 2 {
+                    cost.stalled = 1;
                     break;
                 }
             } else {
