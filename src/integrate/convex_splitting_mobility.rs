@@ -97,24 +97,26 @@ use crate::linsolve::LinearSolver;
 use crate::operators::MobilityLaplacian;
 use crate::scene::Scene;
 
+// The Newton–GMRES constants, shared with the ternary solver (`ternary_newton`).
+
 /// Fraction of the distance to 0 and 1 a damped Newton step may go.
-const TO_BOUNDARY: f64 = 0.99;
-const MAX_NEWTON: u32 = 60;
+pub(super) const TO_BOUNDARY: f64 = 0.99;
+pub(super) const MAX_NEWTON: u32 = 60;
 /// Largest |δc_i| / (c_i(1−c_i)) for which the full Newton step is taken without a line search.
-const STRAIGHT: f64 = 0.25;
+pub(super) const STRAIGHT: f64 = 0.25;
 /// GMRES's relative residual at which it stops, tightened ÷10 every 6 Newton iterations.
-const GMRES_FORCING: f64 = 1e-2;
+pub(super) const GMRES_FORCING: f64 = 1e-2;
 /// Once the last update was so small that the next one should already meet `newton_tol`.
-const VERIFY_FORCING: f64 = 1e-3;
+pub(super) const VERIFY_FORCING: f64 = 1e-3;
 /// Rows whose Jacobian diagonal exceeds the preconditioner's by this factor are Jacobi rows.
-const JACOBI_FACTOR: f64 = 10.0;
+pub(super) const JACOBI_FACTOR: f64 = 10.0;
 /// The largest change of logit(c) = ln(c/(1−c)) per Newton iteration at one particle.
-const LOGIT_STEP: f64 = 8.0;
+pub(super) const LOGIT_STEP: f64 = 8.0;
 /// Krylov vectors before a restart.
-const RESTART: usize = 40;
+pub(super) const RESTART: usize = 40;
 /// Preconditioner constants are rounded to this ladder (2^(k/4)) so that a direct solver's
 /// factorisation cache is reused.
-const LADDER: f64 = 4.0;
+pub(super) const LADDER: f64 = 4.0;
 
 /// The Newton–GMRES solver of a variable-mobility step, with its work space (allocated once).
 pub(crate) struct MobilityNewton<'a> {

@@ -57,18 +57,12 @@ use crate::model::Composition;
 use crate::operators::{Laplacian, MobilityLaplacian};
 use crate::scene::TernaryScene;
 
-const MAX_NEWTON: u32 = 60;
-/// Largest relative change of a fraction for which the full Newton step is taken.
-const STRAIGHT: f64 = 0.25;
-const TO_BOUNDARY: f64 = 0.99;
-const GMRES_FORCING: f64 = 1e-2;
-const VERIFY_FORCING: f64 = 1e-3;
-const JACOBI_FACTOR: f64 = 10.0;
-/// The largest change of a log-ratio per Newton iteration at one particle.
-const LOG_RATIO_STEP: f64 = 8.0;
-const RESTART: usize = 40;
-/// Preconditioner constants on a ladder 2^(k/4), so that a direct solver's cache is reused.
-const LADDER: f64 = 4.0;
+// The Newton–GMRES constants of the binary variable-mobility solver; `LOGIT_STEP` caps the change
+// of each log-ratio per iteration.
+use super::convex_splitting_mobility::{
+    GMRES_FORCING, JACOBI_FACTOR, LADDER, LOGIT_STEP as LOG_RATIO_STEP, MAX_NEWTON, RESTART,
+    STRAIGHT, TO_BOUNDARY, VERIFY_FORCING,
+};
 
 /// The fluxes' operator (L_M μ)_a = Σ_b L_{M_ab} μ_b.
 enum Flux<'a> {
