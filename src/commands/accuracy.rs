@@ -35,10 +35,14 @@ pub(crate) fn cpu_seconds() -> f64 {
         return f64::NAN;
     };
     let mut ns = 0u64;
+    let mut read_any = false;
     for task in tasks.flatten() {
+        // A thread that exits between the listing and the read (a finished test, a worker of
+        // a pool torn down) has no CPU time left to count: skip it rather than give up.
         let Ok(text) = std::fs::read_to_string(task.path().join("schedstat")) else {
-            return f64::NAN;
+            continue;
         };
+        read_any = true;
         match text
             .split_whitespace()
             .next()
@@ -48,7 +52,11 @@ pub(crate) fn cpu_seconds() -> f64 {
             None => return f64::NAN,
         }
     }
-    ns as f64 * 1e-9
+    if read_any {
+        ns as f64 * 1e-9
+    } else {
+        f64::NAN
+    }
 }
 
 /// Run `cfg` in memory: F every `output.every`, c at `times` (each a multiple of output.every).
@@ -332,6 +340,31 @@ mod tests {
                 "0.05 s of CPU time not seen in 30 s"
             );
         }
-        assert!(cpu_seconds() - start < 0.05 + wall.elapsed().as_secs_f64() * 2.0 + 0.1);
+        let cores = std::thread::available_parallelism().map_or(2, |n| n.get()) as f64;
+        assert!(cpu_seconds() - start < 0.05 + wall.elapsed().as_secs_f64() * cores + 0.1);
+    }
+
+    /// Threads that exit while the task list is read must not turn the reading into NaN (the
+    /// cause of a failed CI run: other tests' threads come and go in the same process).
+    #[test]
+    fn exiting_threads_do_not_spoil_the_reading() {
+        if cpu_seconds().is_nan() {
+            return; // not Linux
+        }
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let churn = {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    std::thread::spawn(|| std::hint::black_box(1 + 1))
+                        .join()
+                        .unwrap();
+                }
+            })
+        };
+        let readings: Vec<f64> = (0..2000).map(|_| cpu_seconds()).collect();
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        churn.join().unwrap();
+        assert!(readings.iter().all(|v| v.is_finite()));
     }
 }
