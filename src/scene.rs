@@ -55,6 +55,8 @@ pub struct TernaryScene {
     /// κ_P, κ_N.
     pub kappa: [f64; 2],
     pub mobility: TernaryMobility,
+    /// ε and seed of the thermal noise (`model.noise`, `model.noise_seed`); ε = 0 for none.
+    pub noise: (f64, u64),
 }
 
 impl std::ops::Deref for TernaryScene {
@@ -225,16 +227,18 @@ impl TernaryScene {
                 "key `model.free_energy`: a binary scene where a ternary one (\"flory_huggins_ternary\") is needed"
             ));
         };
-        let (free_energy, kappa, mobility) = (
+        let (free_energy, kappa, mobility, noise) = (
             model.free_energy.clone(),
             [model.kappa_p, model.kappa_n],
             model.mobility,
+            (model.noise, model.noise_seed),
         );
         Ok(TernaryScene {
             particles: Particles::build(config),
             free_energy,
             kappa,
             mobility,
+            noise,
         })
     }
 

@@ -206,6 +206,27 @@ fn resumed_ternary_run_equals_the_uninterrupted_run() {
     );
 }
 
+/// With thermal noise: each step's draw depends on the step number alone, so the resumed run
+/// draws what the uninterrupted one drew.
+#[test]
+fn resumed_noisy_ternary_run_equals_the_uninterrupted_run() {
+    resume_matches_uninterrupted_in(
+        SceneFile(Some("configs/ternary-periodic.toml"), "ternary-periodic"),
+        &[
+            "domain.particles=[24,24]",
+            "model.noise=1e-4",
+            "time.adaptive=false",
+            "time.order=1",
+            "time.dt=0.5",
+            "output.every=4.0",
+            "output.vtk_times=[8.0]",
+            "output.checkpoint_every=8.0",
+        ],
+        24.0,
+        "ternary with thermal noise",
+    );
+}
+
 #[test]
 fn resumed_adaptive_convex_splitting_equals_the_uninterrupted_run() {
     resume_matches_uninterrupted(

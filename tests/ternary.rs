@@ -610,6 +610,21 @@ fn run_writes_the_ternary_columns_and_refuses_the_stabilised_schemes() {
         );
         assert!(!out.exists(), "{scheme:?} wrote a run directory");
     }
+    // Thermal noise: never negative, and only with fixed steps of order 1.
+    for (sets, want) in [
+        (&["model.noise=-1e-4"][..], "must be >= 0"),
+        (&["model.noise=1e-4"][..], "time.adaptive = false"),
+        (
+            &["model.noise=1e-4", "time.adaptive=false", "time.dt=1.0"][..],
+            "time.order = 1",
+        ),
+    ] {
+        let o = run(sets);
+        let (_, err) = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{sets:?}: {err}");
+        assert!(err.contains("model.noise") && err.contains(want), "{err}");
+        assert!(!out.exists(), "{sets:?} wrote a run directory");
+    }
     let o = run(&["output.vtk_times=[]"]);
     let (_, err) = text(&o);
     assert!(o.status.success(), "{err}");

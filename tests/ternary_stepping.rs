@@ -468,3 +468,123 @@ fn matrix_mobility_on_the_per_field_solvers() {
         );
     }
 }
+
+/// 2×2 helpers for the stationary covariance below.
+type M2 = [[f64; 2]; 2];
+fn mul(a: M2, b: M2) -> M2 {
+    [0, 1].map(|i| [0, 1].map(|j| a[i][0] * b[0][j] + a[i][1] * b[1][j]))
+}
+fn transpose(a: M2) -> M2 {
+    [[a[0][0], a[1][0]], [a[0][1], a[1][1]]]
+}
+fn inverse(a: M2) -> M2 {
+    let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
+    [
+        [a[1][1] / det, -a[0][1] / det],
+        [-a[1][0] / det, a[0][0] / det],
+    ]
+}
+
+/// Thermal noise (Cahn–Hilliard–Cook) at a stable composition: the stationary variances of φ_P
+/// and φ_N and their covariance match the linearised scheme's, within 5 %. The prediction is
+/// made here per Fourier mode from the stencil's symbol λ(k): order 1 convex splitting is
+/// x' = R (S x + ξ), R = (I − Δt λ (H_vex − λ K))⁻¹, S = I + Δt λ H_cave, ξ of covariance
+/// 2εΔt(−λ)/V (M = I), whose fixed point C = R (S C Sᵀ + Q) Rᵀ is iterated to convergence; at
+/// small Δt it tends to ε (H − λK)⁻¹/V, the Boltzmann weight exp(−F/ε). Wrong noise scaling
+/// (a factor √2) or a noise that does not reach the solution fails by far more.
+#[test]
+fn thermal_noise_has_the_stationary_variance_of_the_scheme() {
+    let (eps, dt, phi0) = (1e-4, 0.5, [0.1, 0.1]);
+    let mut sets = vec![
+        "domain.particles=[24,24]".to_string(),
+        "initial.amplitude=0.0".into(),
+        format!("initial.phi=[{}, {}]", phi0[0], phi0[1]),
+        format!("model.noise={eps:e}"),
+        "model.noise_seed=11".into(),
+    ];
+    sets.extend(fixed(1, dt));
+    let s = with_mobility(&sets, TernaryMobility::Scalar(1.0));
+    let n = s.len();
+    let c0 = Composition::from_pn(phi0);
+    let (hv, hc) = (
+        s.free_energy.vex_hessian_at(&c0),
+        s.free_energy.cave_hessian(),
+    );
+    let v = s.volume[0];
+    let mut predicted = [[0.0; 2]; 2];
+    for kx in 0..24 {
+        for ky in 0..24 {
+            if kx + ky == 0 {
+                continue;
+            }
+            let k = [kx, ky].map(|m| 2.0 * PI * m as f64 / 24.0);
+            let lam = s.stencil.symbol([k[0], k[1], 0.0]);
+            let g = [0, 1].map(|i| {
+                [0, 1].map(|j| {
+                    let kk = if i == j { s.kappa[i] } else { 0.0 };
+                    (i == j) as u8 as f64 - dt * lam * (hv[i][j] - lam * kk)
+                })
+            });
+            let r = inverse(g);
+            let sm = [0, 1].map(|i| [0, 1].map(|j| (i == j) as u8 as f64 + dt * lam * hc[i][j]));
+            let q = 2.0 * eps * dt * (-lam) / v;
+            let mut c = [[0.0; 2]; 2];
+            for _ in 0..100_000 {
+                let mut inner = mul(mul(sm, c), transpose(sm));
+                inner[0][0] += q;
+                inner[1][1] += q;
+                let next = mul(mul(r, inner), transpose(r));
+                let change = (0..4).map(|e| (next[e / 2][e % 2] - c[e / 2][e % 2]).abs());
+                let done = change.fold(0.0, f64::max) < 1e-14 * next[0][0].abs();
+                c = next;
+                if done {
+                    break;
+                }
+            }
+            for (p, q) in predicted.iter_mut().flatten().zip(c.iter().flatten()) {
+                *p += q / n as f64;
+            }
+        }
+    }
+
+    // Burn in for t = 200 (about four times the slowest mode's variance time), then average the
+    // spatial (co)variances over t = 2000.
+    let mut phi = s.initial_field().unwrap();
+    let m0 = masses(&s, &phi);
+    let mut st = TernaryConvexSplitting::for_scene(&s).expect("stepper");
+    let mut measured = [[0.0; 2]; 2];
+    let mut samples = 0;
+    while st.time() < 2200.0 - 1e-9 {
+        st.step(&mut phi, 2200.0).expect("step");
+        assert!(inside(&phi));
+        if st.time() <= 200.0 {
+            continue;
+        }
+        let mean = [0, 1].map(|f| phi[f * n..(f + 1) * n].iter().sum::<f64>() / n as f64);
+        for a in 0..2 {
+            for b in 0..2 {
+                let cov: f64 = (0..n)
+                    .map(|i| (phi[a * n + i] - mean[a]) * (phi[b * n + i] - mean[b]))
+                    .sum();
+                measured[a][b] += cov / n as f64;
+            }
+        }
+        samples += 1;
+    }
+    let m = masses(&s, &phi);
+    for a in 0..2 {
+        assert!(((m[a] - m0[a]) / m0[a]).abs() < 1e-12, "mass {a} drifted");
+    }
+    let measured = measured.map(|row| row.map(|x| x / samples as f64));
+    let scale = (predicted[0][0] * predicted[1][1]).sqrt();
+    for (a, b) in [(0, 0), (1, 1), (0, 1)] {
+        let (got, want) = (measured[a][b], predicted[a][b]);
+        eprintln!("C[{a}][{b}]: measured {got:e}, predicted {want:e}");
+        let err = if a == b {
+            (got / want - 1.0).abs()
+        } else {
+            (got - want).abs() / scale
+        };
+        assert!(err < 0.03, "C[{a}][{b}] = {got:e}, the scheme's {want:e}");
+    }
+}

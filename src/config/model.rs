@@ -4,7 +4,7 @@
 use super::sections::{de, fields_of, sort, Layout, Source, Variant};
 use crate::error::Result;
 use crate::model::{self, Composition, FloryHugginsTernary, FreeEnergy};
-use crate::validate::{finite, positive};
+use crate::validate::{finite, non_negative, positive};
 use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
 
@@ -157,6 +157,11 @@ pub struct TernaryModel {
     pub kappa_p: f64,
     pub kappa_n: f64,
     pub mobility: TernaryMobility,
+    /// ε of the thermal (Cahn–Hilliard–Cook) noise, `model.noise`: the site volume over the
+    /// particle volume; 0 (the default) for the mean-field model. See `integrate::thermal_noise`.
+    pub noise: f64,
+    /// The noise's random stream, `model.noise_seed`.
+    pub noise_seed: u64,
 }
 
 /// The Onsager matrix M of the independent fields (φ_P, φ_N): the fluxes are
@@ -243,6 +248,14 @@ struct TernaryKeys {
     mobility_p: Option<f64>,
     #[serde(default)]
     mobility_n: Option<f64>,
+    #[serde(default)]
+    noise: f64,
+    #[serde(default = "default_noise_seed")]
+    noise_seed: u64,
+}
+
+fn default_noise_seed() -> u64 {
+    1
 }
 
 /// How a ternary model is recorded: the free energy's tag and keys, then its own.
@@ -259,6 +272,10 @@ struct TernaryRecord<'a> {
     mobility_p: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     mobility_n: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    noise: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    noise_seed: Option<u64>,
 }
 
 #[derive(Serialize)]
@@ -283,6 +300,8 @@ impl Serialize for TernaryModel {
             mobility,
             mobility_p,
             mobility_n,
+            noise: (self.noise > 0.0).then_some(self.noise),
+            noise_seed: (self.noise > 0.0).then_some(self.noise_seed),
         }
         .serialize(s)
     }
@@ -358,6 +377,8 @@ impl TernaryModel {
             kappa_p: keys.kappa_p,
             kappa_n: keys.kappa_n,
             mobility,
+            noise: keys.noise,
+            noise_seed: keys.noise_seed,
         })
     }
 
@@ -365,6 +386,7 @@ impl TernaryModel {
         self.free_energy.validate()?;
         positive(self.kappa_p, "model.kappa_p")?;
         positive(self.kappa_n, "model.kappa_n")?;
+        non_negative(self.noise, "model.noise")?;
         self.mobility.validate()
     }
 }

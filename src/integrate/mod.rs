@@ -9,6 +9,7 @@ pub mod explicit;
 pub mod semi_implicit;
 pub mod ternary;
 mod ternary_newton;
+mod thermal_noise;
 
 use crate::error::{Error, Result};
 use crate::scene::Scene;

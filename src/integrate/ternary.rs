@@ -11,6 +11,7 @@
 use super::controller::StepClock;
 use super::convex_splitting::SolveCost;
 use super::ternary_newton::{inside_simplex, StepParams, StepStart, TernaryNewton};
+use super::thermal_noise::ThermalNoise;
 use super::{StepReport, StepperState, TimeStepper};
 use crate::config::{StepControl, TernaryMobility};
 use crate::error::Result;
@@ -59,6 +60,9 @@ pub struct TernaryConvexSplitting<'a> {
     full: Vec<f64>,
     half: Vec<f64>,
     double: Vec<f64>,
+    /// The thermal noise and the increment of the step being tried (empty without noise).
+    noise: Option<ThermalNoise>,
+    xi: Vec<f64>,
 }
 
 impl<'a> TernaryConvexSplitting<'a> {
@@ -75,6 +79,12 @@ impl<'a> TernaryConvexSplitting<'a> {
 
     pub fn new(scene: &'a TernaryScene, t: &StepControl) -> Result<Self> {
         let n = 2 * scene.len();
+        let (strength, seed) = scene.noise;
+        if strength > 0.0 && (t.adaptive || t.order != 1) {
+            return Err(crate::bad_input!(
+                "key `model.noise` = {strength:e}: thermal noise is drawn per step of fixed length, so it needs `time.adaptive = false` and `time.order = 1` (a step-doubling estimate would measure the noise, and BDF2's weights change its variance)"
+            ));
+        }
         let ell = symmetric_eigenvalues(scene.free_energy.cave_hessian())[0].abs();
         // The reference mobility of the Douglas–Dupont term: the largest eigenvalue of a
         // constant M; for M(φ), the largest value its diagonal takes, m_a/4.
@@ -107,6 +117,8 @@ impl<'a> TernaryConvexSplitting<'a> {
             full: z(),
             half: z(),
             double: z(),
+            noise: (strength > 0.0).then(|| ThermalNoise::new(scene, strength, seed)),
+            xi: if strength > 0.0 { z() } else { Vec::new() },
         })
     }
 
@@ -119,6 +131,7 @@ impl<'a> TernaryConvexSplitting<'a> {
             phi,
             prev,
             guess: None,
+            noise: self.noise.as_ref().map(|_| &self.xi[..]),
         };
         let (main, full, half) = (&mut self.main, &mut self.full, &mut self.half);
         let Some(side) = self.side.as_mut() else {
@@ -133,6 +146,7 @@ impl<'a> TernaryConvexSplitting<'a> {
             phi: &self.half,
             prev: Some((phi, 0.5 * dt)),
             guess: Some(&self.full),
+            noise: None,
         };
         let c2 = self
             .main
@@ -172,6 +186,9 @@ impl TimeStepper for TernaryConvexSplitting<'_> {
         let adaptive = self.clock.adaptive();
         loop {
             let dt = self.clock.propose(t_stop, report.rejected)?;
+            if let Some(noise) = self.noise.as_mut() {
+                noise.draw(self.scene, phi, self.clock.steps, dt, &mut self.xi);
+            }
             // Adaptive: the half step becomes the next step's previous level, so it is checked too.
             let outcome = self.attempt(phi, dt).and_then(|cost| {
                 if adaptive {
@@ -230,8 +247,12 @@ impl TimeStepper for TernaryConvexSplitting<'_> {
     }
 
     fn describe(&self) -> String {
+        let noise = match self.scene.noise {
+            (e, seed) if e > 0.0 => format!(", thermal noise ε = {e:e} (seed {seed})"),
+            _ => String::new(),
+        };
         format!(
-            "ternary convex splitting order {} ({}), Newton tol = {:e}, GMRES with the {} solver as preconditioner",
+            "ternary convex splitting order {} ({}), Newton tol = {:e}, GMRES with the {} solver as preconditioner{noise}",
             self.params.order,
             self.clock.describe(),
             self.params.newton_tol,

@@ -114,12 +114,14 @@ pub(crate) struct StepParams {
 }
 
 /// The state a step starts from: φ (2N), the level before it with the step from there (order 2),
-/// and a start for Newton better than the history's extrapolation.
+/// a start for Newton better than the history's extrapolation, and the thermal noise's increment
+/// (`thermal_noise`; order 1), added to the right-hand side.
 #[derive(Clone, Copy)]
 pub(crate) struct StepStart<'h> {
     pub phi: &'h [f64],
     pub prev: Option<(&'h [f64], f64)>,
     pub guess: Option<&'h [f64]>,
+    pub noise: Option<&'h [f64]>,
 }
 
 /// The Newton–GMRES solver of a ternary step, with its work space (allocated once).
@@ -275,7 +277,12 @@ impl<'a> TernaryNewton<'a> {
         dt: f64,
         out: &mut [f64],
     ) -> std::result::Result<SolveCost, String> {
-        let StepStart { phi, prev, guess } = from;
+        let StepStart {
+            phi,
+            prev,
+            guess,
+            noise,
+        } = from;
         let fe = &scene.free_energy;
         let n = scene.len();
         let v = &scene.volume[..];
@@ -324,6 +331,9 @@ impl<'a> TernaryNewton<'a> {
         for i in 0..2 * n {
             self.b[i] = phi[i] + k * (phi[i] - pp[i]);
             self.x[i] = phi[i] + r * (phi[i] - pp[i]);
+        }
+        if let Some(xi) = noise {
+            self.b.iter_mut().zip(xi).for_each(|(b, x)| *b += x);
         }
         for i in 0..n {
             let now = Composition::from_pn([phi[i], phi[n + i]]);

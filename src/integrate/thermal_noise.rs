@@ -1,0 +1,279 @@
+//! Thermal fluctuations of the ternary model (Cahn–Hilliard–Cook): the conserved noise
+//! ∂φ/∂t = ∇·(M∇μ) + ∇·(√(2ε M) ζ), ζ white in space and time, whose stationary distribution is
+//! ∝ exp(−F/ε). With F in units of kBT per site volume v, ε is v in the units of the particle
+//! volume (ε = 0 is the mean-field model the rest of the code solves).
+//!
+//! **On the particles.** The deterministic flux is `dφ/dt = L_M μ` with V L_M symmetric and
+//! negative semi-definite: `⟨u, L_M u⟩_V = −Σ_{i<j} a_ij ū·M̄_ij ū` over the pairs, a_ij = V_i L_ij
+//! and ū = u_i − u_j. The noise gives every pair its own random flux f_ij = √(2ε Δt a_ij) C_ij ζ_ij,
+//! C_ij C_ijᵀ = M̄_ij (the pair mean of M, as in Eq. 17), ζ_ij ~ N(0, I₂), taken from i and given to
+//! j: ξ_i += f_ij / V_i, ξ_j −= f_ij / V_j. Then Σ V ξ = 0 (each pair moves mass, none is made) and
+//! Var⟨u, ξ⟩_V = −2ε Δt ⟨u, L_M u⟩_V: the fluctuation–dissipation balance of the discrete operator,
+//! so the stationary covariance is ε (V(H − K L))⁻¹ whatever M.
+//!
+//! **In time.** The increment of a step of length Δt enters its right-hand side,
+//! (φ − φⁿ − ξ)/Δt = L_M μ(φ), with M at φⁿ (Itô): the entropy stays implicit, so every fraction
+//! stays inside the simplex however large ξ. Fixed steps of order 1 only: a step-doubling error
+//! estimate would measure the noise, not the error, and BDF2's weights change its variance.
+//!
+//! **Reproducible.** Step k draws from its own ChaCha8 stream (the seed, stream k), so a resumed
+//! run draws what the uninterrupted one would have, and a retried step (Newton failed) redraws
+//! the same ζ scaled to its new Δt.
+
+use crate::model::Composition;
+use crate::scene::TernaryScene;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// The pairs of the operator and the scratch of one draw (allocated once).
+pub(crate) struct ThermalNoise {
+    strength: f64,
+    seed: u64,
+    /// (i, j, V_i L_ij) for every pair i < j with a positive weight.
+    pairs: Vec<(u32, u32, f64)>,
+    inv_volume: Vec<f64>,
+    /// M_PP, M_PN, M_NN at each particle.
+    mobility: Vec<[f64; 3]>,
+}
+
+impl ThermalNoise {
+    pub(crate) fn new(scene: &TernaryScene, strength: f64, seed: u64) -> Self {
+        let m = scene.laplacian.matrix();
+        let (offsets, cols, vals) = (m.row_offsets(), m.col_indices(), m.values());
+        let v = &scene.volume;
+        let mut pairs = Vec::with_capacity(m.nnz() / 2);
+        for i in 0..m.nrows() {
+            for p in offsets[i]..offsets[i + 1] {
+                let (j, a) = (cols[p], v[i] * vals[p]);
+                if j > i && a > 0.0 {
+                    pairs.push((i as u32, j as u32, a));
+                }
+            }
+        }
+        ThermalNoise {
+            strength,
+            seed,
+            pairs,
+            inv_volume: v.iter().map(|v| 1.0 / v).collect(),
+            mobility: vec![[0.0; 3]; m.nrows()],
+        }
+    }
+
+    /// The increment ξ (2N: φ_P then φ_N) of step number `step`, of length `dt`, from φ (2N).
+    pub(crate) fn draw(
+        &mut self,
+        scene: &TernaryScene,
+        phi: &[f64],
+        step: u64,
+        dt: f64,
+        xi: &mut [f64],
+    ) {
+        let n = scene.len();
+        for (i, m) in self.mobility.iter_mut().enumerate() {
+            let mm = scene
+                .mobility
+                .at(&Composition::from_pn([phi[i], phi[n + i]]));
+            *m = [mm[0][0], mm[0][1], mm[1][1]];
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        rng.set_stream(step);
+        xi.iter_mut().for_each(|x| *x = 0.0);
+        let scale = 2.0 * self.strength * dt;
+        for &(i, j, a) in &self.pairs {
+            let (i, j) = (i as usize, j as usize);
+            let (mi, mj) = (self.mobility[i], self.mobility[j]);
+            let c = cholesky([
+                0.5 * (mi[0] + mj[0]),
+                0.5 * (mi[1] + mj[1]),
+                0.5 * (mi[2] + mj[2]),
+            ]);
+            let [z1, z2] = standard_normal_pair(&mut rng);
+            let s = (scale * a).sqrt();
+            let (fp, fn_) = (s * c[0] * z1, s * (c[1] * z1 + c[2] * z2));
+            let (wi, wj) = (self.inv_volume[i], self.inv_volume[j]);
+            xi[i] += fp * wi;
+            xi[j] -= fp * wj;
+            xi[n + i] += fn_ * wi;
+            xi[n + j] -= fn_ * wj;
+        }
+    }
+}
+
+/// The lower factor [c11, c21, c22] of a symmetric positive semi-definite [m11, m12, m22]; a
+/// singular or round-off-negative pivot gives a zero column.
+fn cholesky([m11, m12, m22]: [f64; 3]) -> [f64; 3] {
+    if m11 > 0.0 {
+        let c11 = m11.sqrt();
+        let c21 = m12 / c11;
+        [c11, c21, (m22 - c21 * c21).max(0.0).sqrt()]
+    } else {
+        [0.0, 0.0, m22.max(0.0).sqrt()]
+    }
+}
+
+/// Two independent N(0, 1) values (Box–Muller).
+fn standard_normal_pair(rng: &mut ChaCha8Rng) -> [f64; 2] {
+    // 1 − U lies in (0, 1], so the logarithm is finite.
+    let r = (-2.0 * (1.0 - rng.gen::<f64>()).ln()).sqrt();
+    let (s, c) = (std::f64::consts::TAU * rng.gen::<f64>()).sin_cos();
+    [r * c, r * s]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{cholesky, ThermalNoise};
+    use crate::model::Composition;
+    use crate::operators::MobilityLaplacian;
+    use crate::scene::TernaryScene;
+
+    /// configs/ternary-periodic.toml with `sets`, and the composition-dependent mobility of a
+    /// slow polymer (`--set` cannot remove the file's constant one).
+    fn scene(sets: &[&str]) -> TernaryScene {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/ternary-periodic.toml");
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let mut cfg = crate::config::load(Some(&path), &sets).unwrap().scene;
+        if let crate::config::ModelConfig::Ternary(model) = &mut cfg.model {
+            model.mobility = crate::config::TernaryMobility::Composition { m_p: 0.2, m_n: 1.0 };
+        }
+        TernaryScene::build(cfg).unwrap()
+    }
+
+    /// A composition field inside the simplex that varies from particle to particle.
+    fn field(n: usize) -> Vec<f64> {
+        let h = |i: usize, k: u64| {
+            let x = (i as u64 + 1).wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ k;
+            (x.wrapping_mul(0xbf58_476d_1ce4_e5b9) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut phi = vec![0.0; 2 * n];
+        for i in 0..n {
+            phi[i] = 0.05 + 0.5 * h(i, 1);
+            phi[n + i] = 0.02 + 0.4 * h(i, 2);
+        }
+        phi
+    }
+
+    /// `−⟨u, L_M u⟩_V` through the solver's own operators: one `MobilityLaplacian` per entry of
+    /// M(φ), not the noise's pair loop.
+    fn dissipation(s: &TernaryScene, phi: &[f64], u: &[f64]) -> f64 {
+        let n = s.len();
+        let mut ops = [0, 1, 2].map(|_| MobilityLaplacian::new(&s.laplacian));
+        for (k, op) in ops.iter_mut().enumerate() {
+            let m: Vec<f64> = (0..n)
+                .map(|i| {
+                    let m = s.mobility.at(&Composition::from_pn([phi[i], phi[n + i]]));
+                    [m[0][0], m[0][1], m[1][1]][k]
+                })
+                .collect();
+            op.refresh(&m, |m| m);
+        }
+        let (up, un) = u.split_at(n);
+        let mut t = vec![0.0; n];
+        let mut total = 0.0;
+        for (a, b, op) in [(up, up, 0), (up, un, 1), (un, up, 1), (un, un, 2)] {
+            ops[op].apply_serial(b, &mut t);
+            total += (0..n).map(|i| s.volume[i] * a[i] * t[i]).sum::<f64>();
+        }
+        -total
+    }
+
+    /// The increment balances the operator's dissipation: Var⟨u, ξ⟩_V = −2εΔt⟨u, L_M u⟩_V for
+    /// fields u that vary in φ_P, in φ_N and in both, on a periodic box and on a free-surface
+    /// film (Shepard volumes), with the composition-dependent M of a slow polymer; and each draw
+    /// moves no mass. 4000 draws: the sample variance is within 4.5 standard errors (10 %).
+    #[test]
+    fn increment_variance_is_the_operator_dissipation() {
+        let (eps, dt) = (1e-3, 0.5);
+        for geometry in [
+            [
+                "domain.particles=[12,10]",
+                "domain.boundary=[\"periodic\",\"periodic\"]",
+            ],
+            [
+                "domain.particles=[10,12]",
+                "domain.boundary=[\"periodic\",\"free_surface\"]",
+            ],
+        ] {
+            let s = scene(&geometry);
+            let n = s.len();
+            let phi = field(n);
+            let mut noise = ThermalNoise::new(&s, eps, 7);
+            let us: Vec<Vec<f64>> = (0..3)
+                .map(|k| {
+                    (0..2 * n)
+                        .map(|j| {
+                            let (i, f) = (j % n, j / n);
+                            let x = (i % 12) as f64;
+                            let wave = (0.7 * x + 0.3 * (i / 12) as f64 + k as f64).sin();
+                            match k {
+                                0 => wave * (f == 0) as u8 as f64,
+                                1 => wave * (f == 1) as u8 as f64,
+                                _ => wave * if f == 0 { 1.0 } else { -0.5 },
+                            }
+                        })
+                        .collect()
+                })
+                .collect();
+            let draws = 4000;
+            let mut sums = vec![(0.0, 0.0); us.len()];
+            let mut xi = vec![0.0; 2 * n];
+            let mass_scale: f64 = s.volume.iter().sum();
+            for step in 0..draws {
+                noise.draw(&s, &phi, step, dt, &mut xi);
+                for f in 0..2 {
+                    let m: f64 = (0..n).map(|i| s.volume[i] * xi[f * n + i]).sum();
+                    assert!(m.abs() < 1e-14 * mass_scale, "mass {m:e} made");
+                }
+                for (u, sum) in us.iter().zip(&mut sums) {
+                    let p: f64 = (0..2 * n).map(|j| s.volume[j % n] * u[j] * xi[j]).sum();
+                    sum.0 += p;
+                    sum.1 += p * p;
+                }
+            }
+            for (u, (s1, s2)) in us.iter().zip(sums) {
+                let mean = s1 / draws as f64;
+                let var = s2 / draws as f64 - mean * mean;
+                let want = 2.0 * eps * dt * dissipation(&s, &phi, u);
+                assert!(want > 0.0);
+                assert!(
+                    (var / want - 1.0).abs() < 0.1,
+                    "{geometry:?}: variance {var:e}, dissipation gives {want:e}"
+                );
+            }
+        }
+    }
+
+    /// A step's draw is a function of the seed and the step number alone.
+    #[test]
+    fn draws_repeat_by_step_and_differ_between_steps() {
+        let s = scene(&["domain.particles=[8,8]"]);
+        let n = s.len();
+        let phi = field(n);
+        let (mut a, mut b) = (
+            ThermalNoise::new(&s, 1e-3, 3),
+            ThermalNoise::new(&s, 1e-3, 3),
+        );
+        let (mut x, mut y, mut z) = (vec![0.0; 2 * n], vec![0.0; 2 * n], vec![0.0; 2 * n]);
+        a.draw(&s, &phi, 5, 0.1, &mut x);
+        a.draw(&s, &phi, 6, 0.1, &mut z);
+        b.draw(&s, &phi, 5, 0.1, &mut y);
+        assert_eq!(x, y);
+        assert!(x.iter().zip(&z).all(|(p, q)| p != q));
+    }
+
+    #[test]
+    fn cholesky_factors_semi_definite_matrices() {
+        for m in [
+            [2.0, 0.5, 1.0],
+            [1.0, 1.0, 1.0],
+            [0.0, 0.0, 3.0],
+            [4.0, -2.0, 5.0],
+        ] {
+            let c = cholesky(m);
+            let back = [c[0] * c[0], c[0] * c[1], c[1] * c[1] + c[2] * c[2]];
+            for k in 0..3 {
+                assert!((back[k] - m[k]).abs() < 1e-14, "{m:?}: {back:?}");
+            }
+        }
+    }
+}
