@@ -424,5 +424,17 @@ pub fn ternary_report(cfg: &SceneConfig) -> Result<String> {
             None => "refused: a ternary scene needs time.scheme = \"convex_splitting\" or \"auto\"".to_string(),
         }
     );
+    if model.noise > 0.0 {
+        let _ = writeln!(
+            s,
+            "thermal noise: ε = {:e} (seed {}), a random flux per neighbour pair, stationary state ∝ exp(−F/ε)",
+            model.noise, model.noise_seed
+        );
+    }
+    let _ = writeln!(
+        s,
+        "memory estimate: {:.1} MB",
+        cfg.memory_estimate(cfg.kernel.neighbours_estimate(d.dim())) / 1e6
+    );
     Ok(s)
 }

@@ -267,7 +267,19 @@ impl SceneConfig {
         } else {
             0.0
         };
+        let ternary = match (&self.model, self.time.scheme.convex_splitting_control()) {
+            (ModelConfig::Ternary(m), Some(t)) => crate::integrate::ternary::work_bytes(
+                d.particle_count(),
+                neighbours,
+                t.adaptive,
+                matches!(m.mobility, TernaryMobility::Composition { .. }),
+                m.noise > 0.0,
+                solver,
+            ),
+            _ => 0.0,
+        };
         solver
+            + ternary
             + crate::operators::memory_estimate(
                 d.particle_count(),
                 neighbours,

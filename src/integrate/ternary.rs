@@ -10,6 +10,7 @@
 
 use super::controller::StepClock;
 use super::convex_splitting::SolveCost;
+use super::convex_splitting_mobility::RESTART;
 use super::ternary_newton::{inside_simplex, StepParams, StepStart, TernaryNewton};
 use super::thermal_noise::ThermalNoise;
 use super::{StepReport, StepperState, TimeStepper};
@@ -153,6 +154,31 @@ impl<'a> TernaryConvexSplitting<'a> {
             .solve(scene, p, second, 0.5 * dt, &mut self.double)?;
         Ok(c0 + c1 + c2)
     }
+}
+
+/// Bytes of the ternary stepper's work space for `n` particles with `neighbours` each: per Newton
+/// worker (two when adaptive) 50 vectors of N, the GMRES basis of (RESTART + 1) vectors of 2N,
+/// the three pair operators of a composition-dependent M and one more preconditioner than the
+/// scene's estimate counts (`preconditioner` bytes each); the stepper's four levels of 2N; the
+/// thermal noise's pairs and scratch.
+pub(crate) fn work_bytes(
+    n: f64,
+    neighbours: f64,
+    adaptive: bool,
+    variable_mobility: bool,
+    noise: bool,
+    preconditioner: f64,
+) -> f64 {
+    let pairs = n * neighbours;
+    let operators = if variable_mobility {
+        3.0 * (12.0 * (pairs + n) + 8.0 * n)
+    } else {
+        0.0
+    };
+    let worker = 8.0 * n * (50.0 + 2.0 * (RESTART + 1) as f64) + operators + preconditioner;
+    let workers = if adaptive { 2.0 } else { 1.0 };
+    let noise = if noise { 8.0 * pairs + 40.0 * n } else { 0.0 };
+    workers * worker + preconditioner * (workers - 1.0) + 8.0 * 8.0 * n + noise
 }
 
 /// Every value finite and every fraction positive, or the first particle where not.
