@@ -98,7 +98,7 @@ fn analyze_and_figures_on_a_small_nips_run() {
     let (header, rows) = table(&dir.join("membrane.csv"));
     assert_eq!(
         header.join(","),
-        "t,top_y,film_thickness,skin_thickness,sublayer_porosity,pore_count,pore_mean_area,pore_diameter,percolates,phi_p_rich"
+        "t,top_y,film_thickness,skin_thickness,sublayer_porosity,pore_count,pore_mean_area,pore_diameter,percolates,sublayer_percolates,phi_p_rich"
     );
     let col = |name: &str| header.iter().position(|h| h == name).unwrap();
     let ts: Vec<f64> = rows.iter().map(|r| f(&r[0])).collect();

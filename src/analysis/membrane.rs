@@ -23,7 +23,9 @@
 //!   never joined across the skin): their count, mean area (sites · spacing²) and the
 //!   equivalent diameter 2√(A/π) of that mean area.
 //! * The pore phase **percolates** when a 4-connected path of polymer-lean sites inside the film
-//!   joins the top-surface row to the bottom row (periodic in x when x is).
+//!   joins the top-surface row to the bottom row (periodic in x when x is). A dense skin blocks
+//!   that by definition, so the **sublayer percolates** when such a path inside the sublayer joins
+//!   its top row (the one under the skin) to the bottom row: an open support under the skin.
 
 /// Least polymer-rich fraction of a skin row.
 pub const SKIN_FRACTION: f64 = 0.9;
@@ -75,6 +77,7 @@ pub struct Membrane {
     pub sublayer_porosity: f64,
     pub pores: Pores,
     pub percolates: bool,
+    pub sublayer_percolates: bool,
 }
 
 impl Membrane {
@@ -108,6 +111,7 @@ pub fn measure(phi_p: &[f64], grid: &Grid, levels: &Levels) -> Membrane {
             sublayer_porosity: f64::NAN,
             pores: no_pores(),
             percolates: false,
+            sublayer_percolates: false,
         };
     };
     let top = lean[..(extent + 1) * nx]
@@ -143,6 +147,7 @@ pub fn measure(phi_p: &[f64], grid: &Grid, levels: &Levels) -> Membrane {
         }
     };
     let percolates = percolates(&lean[..(top + 1) * nx], nx, grid.periodic_x);
+    let sublayer_percolates = sub_rows > 0 && self::percolates(sublayer, nx, grid.periodic_x);
     Membrane {
         top_row: Some(top),
         skin_rows,
@@ -151,6 +156,7 @@ pub fn measure(phi_p: &[f64], grid: &Grid, levels: &Levels) -> Membrane {
         sublayer_porosity,
         pores,
         percolates,
+        sublayer_percolates,
     }
 }
 
@@ -470,6 +476,33 @@ mod tests {
         assert!(!measure(&phi, &g, &LEVELS).percolates);
         set(&mut phi, nx, 6, 2, LEAN);
         assert!(measure(&phi, &g, &LEVELS).percolates);
+    }
+
+    /// Under a dense skin the film never percolates, but its sublayer does when a lean channel
+    /// joins the row under the skin to the wall; a rich site across the channel closes it.
+    #[test]
+    fn an_open_sublayer_under_a_skin_percolates() {
+        let (nx, ny) = (8, 30);
+        let mut phi = film(nx, ny, 16);
+        for y in 0..13 {
+            set(&mut phi, nx, 3, y, LEAN);
+        }
+        let g = grid(nx, ny);
+        let m = measure(&phi, &g, &LEVELS);
+        assert_eq!((m.skin_rows, m.skin_top_row), (3, Some(15)));
+        assert!(!m.percolates && m.sublayer_percolates);
+        // A rich site at row 6 closes the channel.
+        set(&mut phi, nx, 3, 6, RICH);
+        let m = measure(&phi, &g, &LEVELS);
+        assert!(!m.percolates && !m.sublayer_percolates);
+        // Without a skin the two are the same test.
+        let mut open = film(nx, ny, 16);
+        for y in 0..16 {
+            set(&mut open, nx, 3, y, LEAN);
+        }
+        let m = measure(&open, &g, &LEVELS);
+        assert_eq!(m.skin_rows, 0);
+        assert!(m.percolates && m.sublayer_percolates);
     }
 
     #[test]

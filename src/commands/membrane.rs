@@ -6,7 +6,7 @@
 //! measured:
 //!
 //! * `membrane.csv`: `t,top_y,film_thickness,skin_thickness,sublayer_porosity,pore_count,
-//!   pore_mean_area,pore_diameter,percolates,phi_p_rich`, one row per snapshot in t order;
+//!   pore_mean_area,pore_diameter,percolates,sublayer_percolates,phi_p_rich`, one row per snapshot in t order;
 //! * `porosity.csv`: `t,depth,porosity`, the polymer-lean fraction of each film row against its
 //!   depth below the top surface, long format (the film's thickness changes with t).
 //!
@@ -29,7 +29,7 @@ use std::path::{Path, PathBuf};
 pub const FILES: [&str; 2] = ["membrane.csv", "porosity.csv"];
 
 /// The header of `membrane.csv`.
-pub const MEMBRANE_COLUMNS: &str = "t,top_y,film_thickness,skin_thickness,sublayer_porosity,pore_count,pore_mean_area,pore_diameter,percolates,phi_p_rich";
+pub const MEMBRANE_COLUMNS: &str = "t,top_y,film_thickness,skin_thickness,sublayer_porosity,pore_count,pore_mean_area,pore_diameter,percolates,sublayer_percolates,phi_p_rich";
 
 /// What the membrane analysis found.
 #[derive(Clone, Debug)]
@@ -126,7 +126,7 @@ pub fn membrane_csv(rows: &[(f64, Membrane)], grid: &Grid, rich: f64) -> String 
         let film = m.top_row.is_some();
         let _ = writeln!(
             s,
-            "{t:?},{},{:?},{:?},{},{},{},{},{},{rich:?}",
+            "{t:?},{},{:?},{:?},{},{},{},{},{},{},{rich:?}",
             num(m.top_y(grid)),
             m.film_thickness(grid),
             m.skin_thickness(grid),
@@ -139,6 +139,7 @@ pub fn membrane_csv(rows: &[(f64, Membrane)], grid: &Grid, rich: f64) -> String 
             num(m.pores.mean_area),
             num(m.pores.diameter),
             u8::from(m.percolates),
+            u8::from(m.sublayer_percolates),
         );
     }
     s
@@ -210,14 +211,15 @@ pub fn summary(a: &MembraneAnalysis) -> String {
         let g = &a.grid;
         let _ = writeln!(
             s,
-            "t = {t}: film {} thick, skin {}, sublayer porosity {:.3}, {} pores of mean area {:.3} (diameter {:.3}), {}",
+            "t = {t}: film {} thick, skin {}, sublayer porosity {:.3}, {} pores of mean area {:.3} (diameter {:.3}), {}, {}",
             m.film_thickness(g),
             m.skin_thickness(g),
             m.sublayer_porosity,
             m.pores.count,
             m.pores.mean_area,
             m.pores.diameter,
-            if m.percolates { "pores percolate top to bottom" } else { "pores do not percolate" }
+            if m.percolates { "pores percolate top to bottom" } else { "pores do not percolate" },
+            if m.sublayer_percolates { "the sublayer is open from under the skin to the wall" } else { "the sublayer is closed" }
         );
     }
     s
@@ -248,6 +250,7 @@ mod tests {
                 diameter: f64::NAN,
             },
             percolates: false,
+            sublayer_percolates: false,
         };
         let film = Membrane {
             top_row: Some(2),
@@ -261,13 +264,14 @@ mod tests {
                 diameter: 1.0,
             },
             percolates: true,
+            sublayer_percolates: true,
         };
         let rows = [(0.0, film), (5.0, none)];
         let csv = membrane_csv(&rows, &grid, 0.3);
         let lines: Vec<&str> = csv.lines().collect();
         assert_eq!(lines[0], MEMBRANE_COLUMNS);
-        assert_eq!(lines[1], "0.0,1.25,1.5,0.5,0.375,1,0.75,1.0,1,0.3");
-        assert_eq!(lines[2], "5.0,,0.0,0.0,,,,,0,0.3");
+        assert_eq!(lines[1], "0.0,1.25,1.5,0.5,0.375,1,0.75,1.0,1,1,0.3");
+        assert_eq!(lines[2], "5.0,,0.0,0.0,,,,,0,0,0.3");
         assert_eq!(
             porosity_csv(&rows, &grid),
             "t,depth,porosity\n0.0,0.0,0.0\n0.0,0.5,0.25\n0.0,1.0,0.5\n"
