@@ -315,7 +315,30 @@ fn check_prints_the_spinodal_test_and_the_tie_line() {
     assert!(
         out.contains("critical point")
             && out.contains("time stepping: convex splitting of the two fields")
-            && out.contains("adaptive (tol = 0.000005)"),
+            && out.contains("adaptive (tol = 0.000005)")
+            && out.contains("memory estimate")
+            && !out.contains("thermal noise"),
+        "{out}"
+    );
+    let o = run_cli(
+        &[
+            "check",
+            scene.to_str().unwrap(),
+            "--set",
+            "model.noise=2e-4",
+            "--set",
+            "time.adaptive=false",
+            "--set",
+            "time.order=1",
+            "--set",
+            "time.dt=1.0",
+        ],
+        dir.path(),
+    );
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        out.contains("thermal noise: ε = 2e-4 (seed 1)") && out.contains("fixed dt = 1"),
         "{out}"
     );
     // A layered start: each band and the mean, which lies in the two-phase region.

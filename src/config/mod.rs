@@ -339,6 +339,19 @@ impl SceneConfig {
                 "key `time.scheme` = \"convex_splitting\" needs a logarithmic free energy (\"regular_solution\" or \"flory_huggins\"): the double well has no convex singular part to treat implicitly; use \"semi_implicit\""
             ));
         }
+        if let ModelConfig::Ternary(m) = &self.model {
+            let fixed_first_order = self
+                .time
+                .scheme
+                .convex_splitting_control()
+                .is_some_and(|t| !t.adaptive && t.order == 1);
+            if m.noise > 0.0 && !fixed_first_order {
+                return Err(bad_input!(
+                    "key `model.noise` = {:e}: thermal noise is drawn per step of fixed length, so it needs `time.adaptive = false` and `time.order = 1` (a step-doubling estimate would measure the noise, and BDF2's weights change its variance)",
+                    m.noise
+                ));
+            }
+        }
         let explicit_dt = match &self.time.scheme {
             Scheme::Explicit(e) => Some(e.dt),
             _ => None,

@@ -80,12 +80,8 @@ impl<'a> TernaryConvexSplitting<'a> {
 
     pub fn new(scene: &'a TernaryScene, t: &StepControl) -> Result<Self> {
         let n = 2 * scene.len();
+        // The scene's checks allow noise only with fixed steps of order 1.
         let (strength, seed) = scene.noise;
-        if strength > 0.0 && (t.adaptive || t.order != 1) {
-            return Err(crate::bad_input!(
-                "key `model.noise` = {strength:e}: thermal noise is drawn per step of fixed length, so it needs `time.adaptive = false` and `time.order = 1` (a step-doubling estimate would measure the noise, and BDF2's weights change its variance)"
-            ));
-        }
         let ell = symmetric_eigenvalues(scene.free_energy.cave_hessian())[0].abs();
         // The reference mobility of the Douglas–Dupont term: the largest eigenvalue of a
         // constant M; for M(φ), the largest value its diagonal takes, m_a/4.
