@@ -456,6 +456,32 @@ impl<'a> MobilityLaplacian<'a> {
         }
     }
 
+    /// The fluxes' operator of two fields with a 2×2 mobility, `[yp, yn] = [[pp, pn], [pn, nn]]
+    /// [xp, xn]` (each entry an operator of one entry of M on the same unit Laplacian), in one
+    /// pass over the pattern: the column indices are read once instead of four times, which
+    /// the four separate products spend most of their time on.
+    pub fn apply_pair_serial(
+        [pp, pn, nn]: [&Self; 3],
+        [xp, xn]: [&[f64]; 2],
+        [yp, yn]: [&mut [f64]; 2],
+    ) {
+        let (offsets, cols) = (pp.base.row_offsets(), pp.base.col_indices());
+        debug_assert!(std::ptr::eq(pp.base, pn.base) && std::ptr::eq(pp.base, nn.base));
+        let (a, b, c) = (&pp.values[..], &pn.values[..], &nn.values[..]);
+        for i in 0..yp.len() {
+            let (pi, ni) = (xp[i], xn[i]);
+            let (mut sp, mut sn) = (0.0, 0.0);
+            for q in offsets[i]..offsets[i + 1] {
+                let j = cols[q];
+                let (dp, dn) = (xp[j] - pi, xn[j] - ni);
+                sp += a[q] * dp + b[q] * dn;
+                sn += b[q] * dp + c[q] * dn;
+            }
+            yp[i] = sp;
+            yn[i] = sn;
+        }
+    }
+
     /// `y = L_M x`, summed over differences `x_j − x_i` (exactly zero on a constant x).
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
         let (offsets, cols, vals) = (
@@ -552,6 +578,42 @@ mod tests {
         let total: f64 = a.iter().zip(&vol).map(|(a, v)| a * v).sum();
         let size: f64 = a.iter().zip(&vol).map(|(a, v)| (a * v).abs()).sum();
         assert!(total.abs() < 1e-14 * size, "Σ V L_M x = {total} of {size}");
+    }
+
+    /// The one-pass product of two fields equals the four products it replaces.
+    #[test]
+    fn pair_product_equals_the_four_products() {
+        let lat = Lattice::new(vec![12, 10], 1.0, vec![Boundary::FreeSurface; 2]);
+        let k = QuinticSpline::with_support(3.1, 2);
+        let nl = search(&lat, &lat.positions(), k.support_radius());
+        let n = lat.len();
+        let vol: Vec<f64> = (0..n).map(|i| 0.9 + 0.02 * (i % 11) as f64).collect();
+        let lap = Laplacian::new(assemble_laplacian(&nl, &k, &vol, None), None);
+        let f = |i: usize, a: usize| ((i * (31 + a) + 7 * a) % 97) as f64 / 97.0;
+        let mut ops = [0, 1, 2].map(|_| MobilityLaplacian::new(&lap));
+        for (a, op) in ops.iter_mut().enumerate() {
+            let m: Vec<f64> = (0..n)
+                .map(|i| f(i, a) - if a == 1 { 0.5 } else { 0.0 })
+                .collect();
+            op.refresh(&m, |m| m);
+        }
+        let (xp, xn): (Vec<f64>, Vec<f64>) = (0..n).map(|i| (f(i, 3), f(i, 4))).unzip();
+        let (mut yp, mut yn) = (vec![0.0; n], vec![0.0; n]);
+        MobilityLaplacian::apply_pair_serial(
+            [&ops[0], &ops[1], &ops[2]],
+            [&xp, &xn],
+            [&mut yp, &mut yn],
+        );
+        let mut t = [vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]];
+        ops[0].apply_serial(&xp, &mut t[0]);
+        ops[1].apply_serial(&xn, &mut t[1]);
+        ops[1].apply_serial(&xp, &mut t[2]);
+        ops[2].apply_serial(&xn, &mut t[3]);
+        let scale = t.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+        for i in 0..n {
+            assert!((yp[i] - t[0][i] - t[1][i]).abs() < 1e-14 * scale, "row {i}");
+            assert!((yn[i] - t[2][i] - t[3][i]).abs() < 1e-14 * scale, "row {i}");
+        }
     }
 
     #[test]

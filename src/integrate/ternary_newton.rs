@@ -89,14 +89,8 @@ impl Flux<'_> {
                 }
             }
             Flux::Variable(ops) => {
-                ops[0].apply_serial(mp, op);
-                ops[1].apply_serial(mn, tp);
-                ops[1].apply_serial(mp, on);
-                ops[2].apply_serial(mn, tn);
-                for i in 0..n {
-                    op[i] += tp[i];
-                    on[i] += tn[i];
-                }
+                let [pp, pn, nn] = &**ops;
+                MobilityLaplacian::apply_pair_serial([pp, pn, nn], [mp, mn], [op, on]);
             }
         }
     }
