@@ -305,6 +305,15 @@ impl Laplacian {
         }
     }
 
+    /// `apply` when `parallel`, else `apply_serial`: bitwise the same either way.
+    pub(crate) fn apply_rows(&self, x: &[f64], y: &mut [f64], parallel: bool) {
+        if parallel {
+            self.apply(x, y)
+        } else {
+            self.apply_serial(x, y)
+        }
+    }
+
     /// `y = L x` through the CSR matrix, rows in parallel.
     pub fn apply_csr(&self, x: &[f64], y: &mut [f64]) {
         let m = self.matrix();
@@ -348,6 +357,8 @@ impl Laplacian {
 /// new M, without touching the neighbour lists.
 pub struct MobilityLaplacian<'a> {
     base: &'a CsrMatrix<f64>,
+    /// The unit Laplacian's layer stencils, where it has them: the pair product's fast path.
+    stencils: Option<&'a LayerStencils>,
     /// The row of each stored entry, so the refresh runs over entries in parallel.
     row: Vec<u32>,
     /// M at each particle, as last refreshed.
@@ -367,6 +378,7 @@ impl<'a> MobilityLaplacian<'a> {
         }
         MobilityLaplacian {
             base: m,
+            stencils: base.layers(),
             row,
             mobility: vec![0.0; m.nrows()],
             values: vec![0.0; m.nnz()],
@@ -459,26 +471,45 @@ impl<'a> MobilityLaplacian<'a> {
     /// The fluxes' operator of two fields with a 2×2 mobility, `[yp, yn] = [[pp, pn], [pn, nn]]
     /// [xp, xn]` (each entry an operator of one entry of M on the same unit Laplacian), in one
     /// pass over the pattern: the column indices are read once instead of four times, which
-    /// the four separate products spend most of their time on.
-    pub fn apply_pair_serial(
+    /// the four separate products spend most of their time on. Rows in parallel when
+    /// `parallel` (a solve that has the machine to itself); each row is summed in the same order
+    /// either way, so the two are bitwise equal.
+    pub fn apply_pair(
         [pp, pn, nn]: [&Self; 3],
         [xp, xn]: [&[f64]; 2],
         [yp, yn]: [&mut [f64]; 2],
+        parallel: bool,
     ) {
-        let (offsets, cols) = (pp.base.row_offsets(), pp.base.col_indices());
         debug_assert!(std::ptr::eq(pp.base, pn.base) && std::ptr::eq(pp.base, nn.base));
+        if let Some(st) = pp.stencils {
+            let m = [&pp.mobility[..], &pn.mobility[..], &nn.mobility[..]];
+            return st.apply_pair(m, [xp, xn], [yp, yn], parallel);
+        }
+        let (offsets, cols) = (pp.base.row_offsets(), pp.base.col_indices());
         let (a, b, c) = (&pp.values[..], &pn.values[..], &nn.values[..]);
-        for i in 0..yp.len() {
-            let (pi, ni) = (xp[i], xn[i]);
-            let (mut sp, mut sn) = (0.0, 0.0);
-            for q in offsets[i]..offsets[i + 1] {
-                let j = cols[q];
-                let (dp, dn) = (xp[j] - pi, xn[j] - ni);
-                sp += a[q] * dp + b[q] * dn;
-                sn += b[q] * dp + c[q] * dn;
+        const ROWS: usize = 512;
+        let rows = |block: usize, (yp, yn): (&mut [f64], &mut [f64])| {
+            for k in 0..yp.len() {
+                let i = block * ROWS + k;
+                let (pi, ni) = (xp[i], xn[i]);
+                let (mut sp, mut sn) = (0.0, 0.0);
+                for q in offsets[i]..offsets[i + 1] {
+                    let j = cols[q];
+                    let (dp, dn) = (xp[j] - pi, xn[j] - ni);
+                    sp += a[q] * dp + b[q] * dn;
+                    sn += b[q] * dp + c[q] * dn;
+                }
+                yp[k] = sp;
+                yn[k] = sn;
             }
-            yp[i] = sp;
-            yn[i] = sn;
+        };
+        if parallel {
+            yp.par_chunks_mut(ROWS)
+                .zip(yn.par_chunks_mut(ROWS))
+                .enumerate()
+                .for_each(|(block, y)| rows(block, y));
+        } else {
+            rows(0, (yp, yn));
         }
     }
 
@@ -580,39 +611,51 @@ mod tests {
         assert!(total.abs() < 1e-14 * size, "Σ V L_M x = {total} of {size}");
     }
 
-    /// The one-pass product of two fields equals the four products it replaces.
+    /// The one-pass product of two fields equals the four products it replaces, through the CSR
+    /// pattern (free surfaces all round) and through the layer stencils (periodic along x, with
+    /// Shepard-like volumes varying by layer); its parallel rows (several blocks here) are bitwise
+    /// its serial ones.
     #[test]
     fn pair_product_equals_the_four_products() {
-        let lat = Lattice::new(vec![12, 10], 1.0, vec![Boundary::FreeSurface; 2]);
-        let k = QuinticSpline::with_support(3.1, 2);
-        let nl = search(&lat, &lat.positions(), k.support_radius());
-        let n = lat.len();
-        let vol: Vec<f64> = (0..n).map(|i| 0.9 + 0.02 * (i % 11) as f64).collect();
-        let lap = Laplacian::new(assemble_laplacian(&nl, &k, &vol, None), None);
-        let f = |i: usize, a: usize| ((i * (31 + a) + 7 * a) % 97) as f64 / 97.0;
-        let mut ops = [0, 1, 2].map(|_| MobilityLaplacian::new(&lap));
-        for (a, op) in ops.iter_mut().enumerate() {
-            let m: Vec<f64> = (0..n)
-                .map(|i| f(i, a) - if a == 1 { 0.5 } else { 0.0 })
-                .collect();
-            op.refresh(&m, |m| m);
-        }
-        let (xp, xn): (Vec<f64>, Vec<f64>) = (0..n).map(|i| (f(i, 3), f(i, 4))).unzip();
-        let (mut yp, mut yn) = (vec![0.0; n], vec![0.0; n]);
-        MobilityLaplacian::apply_pair_serial(
-            [&ops[0], &ops[1], &ops[2]],
-            [&xp, &xn],
-            [&mut yp, &mut yn],
-        );
-        let mut t = [vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]];
-        ops[0].apply_serial(&xp, &mut t[0]);
-        ops[1].apply_serial(&xn, &mut t[1]);
-        ops[1].apply_serial(&xp, &mut t[2]);
-        ops[2].apply_serial(&xn, &mut t[3]);
-        let scale = t.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
-        for i in 0..n {
-            assert!((yp[i] - t[0][i] - t[1][i]).abs() < 1e-14 * scale, "row {i}");
-            assert!((yn[i] - t[2][i] - t[3][i]).abs() < 1e-14 * scale, "row {i}");
+        for (boundary, layered) in [
+            ([Boundary::FreeSurface; 2], false),
+            ([Boundary::Periodic, Boundary::FreeSurface], true),
+        ] {
+            let (nx, ny) = (40, 30);
+            let lat = Lattice::new(vec![nx, ny], 1.0, boundary.to_vec());
+            let k = QuinticSpline::with_support(3.1, 2);
+            let nl = search(&lat, &lat.positions(), k.support_radius());
+            let n = lat.len();
+            let vol: Vec<f64> = (0..n).map(|i| 0.9 + 0.02 * (i / nx % 11) as f64).collect();
+            let m = assemble_laplacian(&nl, &k, &vol, None);
+            let lap = Laplacian::new(m, layered.then_some([nx, ny]));
+            assert_eq!(lap.has_fast_path(), layered);
+            let f = |i: usize, a: usize| ((i * (31 + a) + 7 * a) % 97) as f64 / 97.0;
+            let mut ops = [0, 1, 2].map(|_| MobilityLaplacian::new(&lap));
+            for (a, op) in ops.iter_mut().enumerate() {
+                let m: Vec<f64> = (0..n)
+                    .map(|i| f(i, a) - if a == 1 { 0.5 } else { 0.0 })
+                    .collect();
+                op.refresh(&m, |m| m);
+            }
+            let (xp, xn): (Vec<f64>, Vec<f64>) = (0..n).map(|i| (f(i, 3), f(i, 4))).unzip();
+            let (mut yp, mut yn) = (vec![0.0; n], vec![0.0; n]);
+            let pair = [&ops[0], &ops[1], &ops[2]];
+            MobilityLaplacian::apply_pair(pair, [&xp, &xn], [&mut yp, &mut yn], false);
+            let (mut zp, mut zn) = (vec![0.0; n], vec![0.0; n]);
+            MobilityLaplacian::apply_pair(pair, [&xp, &xn], [&mut zp, &mut zn], true);
+            assert!(zp.iter().zip(&yp).all(|(z, y)| z.to_bits() == y.to_bits()));
+            assert!(zn.iter().zip(&yn).all(|(z, y)| z.to_bits() == y.to_bits()));
+            let mut t = [vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]];
+            ops[0].apply_serial(&xp, &mut t[0]);
+            ops[1].apply_serial(&xn, &mut t[1]);
+            ops[1].apply_serial(&xp, &mut t[2]);
+            ops[2].apply_serial(&xn, &mut t[3]);
+            let scale = t.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+            for i in 0..n {
+                assert!((yp[i] - t[0][i] - t[1][i]).abs() < 1e-14 * scale, "row {i}");
+                assert!((yn[i] - t[2][i] - t[3][i]).abs() < 1e-14 * scale, "row {i}");
+            }
         }
     }
 

@@ -5,7 +5,8 @@
 //!
 //! An adaptive attempt solves the full step and the first half step side by side, each with its
 //! own Newton work space and preconditioners (the two start from the same level and do not depend
-//! on each other); the second half step follows. Each solve is serial, so the result does not
+//! on each other); the second half step follows, with the operators' rows in parallel. Each
+//! row and each inner product is summed in the same order either way, so the result does not
 //! depend on the number of threads.
 
 use super::controller::StepClock;
@@ -132,8 +133,10 @@ impl<'a> TernaryConvexSplitting<'a> {
         };
         let (main, full, half) = (&mut self.main, &mut self.full, &mut self.half);
         let Some(side) = self.side.as_mut() else {
+            main.newton.parallel = true;
             return main.solve(scene, p, start, dt, full);
         };
+        main.newton.parallel = false;
         let (c0, c1) = rayon::join(
             || main.solve(scene, p, start, dt, full),
             || side.solve(scene, p, start, 0.5 * dt, half),
@@ -145,6 +148,7 @@ impl<'a> TernaryConvexSplitting<'a> {
             guess: Some(&self.full),
             noise: None,
         };
+        self.main.newton.parallel = true;
         let c2 = self
             .main
             .solve(scene, p, second, 0.5 * dt, &mut self.double)?;

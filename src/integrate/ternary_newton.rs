@@ -73,16 +73,16 @@ enum Flux<'a> {
 }
 
 impl Flux<'_> {
-    /// `out = L_M mu` (both 2N); `t` scratch of 2N.
-    fn apply(&self, lap: &Laplacian, mu: &[f64], out: &mut [f64], t: &mut [f64]) {
+    /// `out = L_M mu` (both 2N); `t` scratch of 2N; rows in parallel when `par`.
+    fn apply(&self, lap: &Laplacian, mu: &[f64], out: &mut [f64], t: &mut [f64], par: bool) {
         let n = mu.len() / 2;
         let (mp, mn) = mu.split_at(n);
         let (op, on) = out.split_at_mut(n);
         let (tp, tn) = t.split_at_mut(n);
         match self {
             Flux::Constant(m) => {
-                lap.apply_serial(mp, tp);
-                lap.apply_serial(mn, tn);
+                lap.apply_rows(mp, tp, par);
+                lap.apply_rows(mn, tn, par);
                 for i in 0..n {
                     op[i] = m[0][0] * tp[i] + m[0][1] * tn[i];
                     on[i] = m[1][0] * tp[i] + m[1][1] * tn[i];
@@ -90,7 +90,7 @@ impl Flux<'_> {
             }
             Flux::Variable(ops) => {
                 let [pp, pn, nn] = &**ops;
-                MobilityLaplacian::apply_pair_serial([pp, pn, nn], [mp, mn], [op, on]);
+                MobilityLaplacian::apply_pair([pp, pn, nn], [mp, mn], [op, on], par);
             }
         }
     }
@@ -152,6 +152,9 @@ pub(crate) struct TernaryNewton<'a> {
     sr: Vec<f64>,
     y: Vec<f64>,
     dy: Vec<f64>,
+    /// Whether the operators run their rows in parallel: for a solve that has the machine to
+    /// itself (fixed steps, an adaptive attempt's second half step). Bitwise the same either way.
+    pub(crate) parallel: bool,
 }
 
 impl<'a> TernaryNewton<'a> {
@@ -195,6 +198,7 @@ impl<'a> TernaryNewton<'a> {
             sr: z(2),
             y: z(2),
             dy: z(2),
+            parallel: false,
         }
     }
 
@@ -236,7 +240,7 @@ impl<'a> TernaryNewton<'a> {
     #[allow(clippy::too_many_arguments)]
     fn residual(
         scene: &TernaryScene,
-        flux: &Flux,
+        (flux, par): (&Flux, bool),
         (tau, kappa): (f64, [f64; 2]),
         x: &[f64],
         b: &[f64],
@@ -248,14 +252,14 @@ impl<'a> TernaryNewton<'a> {
         let n = scene.len();
         let fe = &scene.free_energy;
         let (lx, t) = t;
-        scene.laplacian.apply_serial(&x[..n], &mut lx[..n]);
-        scene.laplacian.apply_serial(&x[n..], &mut lx[n..]);
+        scene.laplacian.apply_rows(&x[..n], &mut lx[..n], par);
+        scene.laplacian.apply_rows(&x[n..], &mut lx[n..], par);
         for i in 0..n {
             let v = fe.vex_mu_at(&Composition::from_pn([x[i], x[n + i]]));
             mu[i] = v[0] + g[i] - kappa[0] * lx[i];
             mu[n + i] = v[1] + g[n + i] - kappa[1] * lx[n + i];
         }
-        flux.apply(&scene.laplacian, mu, r, t);
+        flux.apply(&scene.laplacian, mu, r, t, par);
         for i in 0..2 * n {
             r[i] = (x[i] - b[i]) / tau - r[i];
         }
@@ -378,7 +382,7 @@ impl<'a> TernaryNewton<'a> {
         let params = (tau, kappa);
         Self::residual(
             scene,
-            &self.flux,
+            (&self.flux, self.parallel),
             params,
             &self.x,
             &self.b,
@@ -408,22 +412,23 @@ impl<'a> TernaryNewton<'a> {
             }
             let rnorm = wnorm(&self.v2, &self.r);
             let any_jacobi = self.jacobi.iter().any(|&j| j);
-            let (flux, h, t1, t2, t3) = (
+            let (flux, h, t1, t2, t3, par) = (
                 &self.flux,
                 &self.h,
                 &mut self.t1,
                 &mut self.t2,
                 &mut self.t3,
+                self.parallel,
             );
             let apply = |z: &[f64], out: &mut [f64]| {
-                lap.apply_serial(&z[..n], &mut t1[..n]);
-                lap.apply_serial(&z[n..], &mut t1[n..]);
+                lap.apply_rows(&z[..n], &mut t1[..n], par);
+                lap.apply_rows(&z[n..], &mut t1[n..], par);
                 for i in 0..n {
                     let (zp, zn) = (z[i], z[n + i]);
                     t2[i] = h[i] * zp + h[n + i] * zn - kappa[0] * t1[i];
                     t2[n + i] = h[n + i] * zp + h[2 * n + i] * zn - kappa[1] * t1[n + i];
                 }
-                flux.apply(lap, t2, out, t3);
+                flux.apply(lap, t2, out, t3, par);
                 for i in 0..2 * n {
                     out[i] = z[i] / tau - out[i];
                 }
@@ -609,7 +614,7 @@ impl<'a> TernaryNewton<'a> {
         let residual_at_xt = |s: &mut Self| {
             Self::residual(
                 scene,
-                &s.flux,
+                (&s.flux, s.parallel),
                 params,
                 &s.xt,
                 &s.b,

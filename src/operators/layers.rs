@@ -250,6 +250,58 @@ impl LayerStencils {
         }
     }
 
+    /// The two-field mobility product `[yp, yn] = [[L_{M_PP}, L_{M_PN}], [L_{M_PN}, L_{M_NN}]]
+    /// [xp, xn]` with the pair means ½(M_i + M_j) taken on the fly from the particles' `m` =
+    /// [M_PP, M_PN, M_NN]: what `MobilityLaplacian::apply_pair` computes from its stored
+    /// pair weights, without reading three arrays of the pattern's size (the product is bound by
+    /// memory traffic, not arithmetic). Rows in parallel when `parallel`; bitwise the same.
+    pub(crate) fn apply_pair(
+        &self,
+        m: [&[f64]; 3],
+        x: [&[f64]; 2],
+        [yp, yn]: [&mut [f64]; 2],
+        parallel: bool,
+    ) {
+        let nx = self.plane[0];
+        if parallel {
+            yp.par_chunks_mut(nx)
+                .zip(yn.par_chunks_mut(nx))
+                .enumerate()
+                .for_each(|(r, (a, b))| self.pair_row(m, x, r, [a, b]));
+        } else {
+            for (r, (a, b)) in yp.chunks_mut(nx).zip(yn.chunks_mut(nx)).enumerate() {
+                self.pair_row(m, x, r, [a, b]);
+            }
+        }
+    }
+
+    /// Row `r` of `apply_pair`.
+    fn pair_row(&self, m: [&[f64]; 3], x: [&[f64]; 2], r: usize, [yp, yn]: [&mut [f64]; 2]) {
+        let [nx, ny] = self.plane;
+        let (layer, iy) = (r / ny, r % ny);
+        // This row's M_PP, M_PN, M_NN, x_P, x_N, and a neighbour row's from `at` on.
+        let fields = [m[0], m[1], m[2], x[0], x[1]];
+        let own = fields.map(|f| &f[r * nx..][..nx]);
+        yp.iter_mut().for_each(|v| *v = 0.0);
+        yn.iter_mut().for_each(|v| *v = 0.0);
+        for e in &self.layers[layer] {
+            if (e.dx, e.dy, e.layer) == (0, 0, layer) {
+                continue;
+            }
+            let src = (e.layer * ny + (iy + e.dy) % ny) * nx;
+            // Neighbour of column ix is column (ix + dx) mod nx: two contiguous pieces.
+            let split = nx - e.dx;
+            let (yp_head, yp_tail) = yp.split_at_mut(split);
+            let (yn_head, yn_tail) = yn.split_at_mut(split);
+            let head = fields.map(|f| &f[src + e.dx..][..split]);
+            let tail = fields.map(|f| &f[src..][..e.dx]);
+            let own_head = own.map(|f| &f[..split]);
+            let own_tail = own.map(|f| &f[split..]);
+            pair_terms(e.weight, own_head, head, [yp_head, yn_head]);
+            pair_terms(e.weight, own_tail, tail, [yp_tail, yn_tail]);
+        }
+    }
+
     /// Row `r` (y index iy of layer l, r = l·ny + iy) of `L x`.
     fn apply_row(&self, x: &[f64], r: usize, row: &mut [f64]) {
         let [nx, ny] = self.plane;
@@ -303,6 +355,26 @@ impl LayerStencils {
         }
         CsrMatrix::try_from_csr_data(self.len(), self.len(), offsets, cols, vals)
             .expect("rows are sorted and in range")
+    }
+}
+
+/// One stencil entry's terms of `pair_row` on equally long pieces: the particles' own
+/// [M_PP, M_PN, M_NN, x_P, x_N] and their neighbours', with the CSR path's arithmetic per term.
+fn pair_terms(w: f64, own: [&[f64]; 5], nb: [&[f64]; 5], [yp, yn]: [&mut [f64]; 2]) {
+    // Every piece cut to one length up front, so the loop has no bounds checks and vectorises.
+    let len = yp.len();
+    let [app, apn, ann, xp, xn] = own.map(|f| &f[..len]);
+    let [bpp, bpn, bnn, zp, zn] = nb.map(|f| &f[..len]);
+    let yn = &mut yn[..len];
+    for k in 0..len {
+        let (a, b, c) = (
+            0.5 * (app[k] + bpp[k]) * w,
+            0.5 * (apn[k] + bpn[k]) * w,
+            0.5 * (ann[k] + bnn[k]) * w,
+        );
+        let (dp, dn) = (zp[k] - xp[k], zn[k] - xn[k]);
+        yp[k] += a * dp + b * dn;
+        yn[k] += b * dp + c * dn;
     }
 }
 
