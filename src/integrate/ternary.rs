@@ -5,9 +5,9 @@
 //!
 //! An adaptive attempt solves the full step and the first half step side by side, each with its
 //! own Newton work space and preconditioners (the two start from the same level and do not depend
-//! on each other); the second half step follows, with the operators' rows in parallel. Each
-//! row and each inner product is summed in the same order either way, so the result does not
-//! depend on the number of threads.
+//! on each other); the second half step follows, with the operators' rows in parallel on large
+//! scenes (as a fixed step). Each row and each inner product is summed in the same order either
+//! way, so the result does not depend on the number of threads.
 
 use super::controller::StepClock;
 use super::convex_splitting::SolveCost;
@@ -65,6 +65,8 @@ pub struct TernaryConvexSplitting<'a> {
     /// The thermal noise and the increment of the step being tried (empty without noise).
     noise: Option<ThermalNoise>,
     xi: Vec<f64>,
+    /// Whether a solve that runs alone runs the operators' rows in parallel.
+    rows_in_parallel: bool,
 }
 
 impl<'a> TernaryConvexSplitting<'a> {
@@ -117,6 +119,7 @@ impl<'a> TernaryConvexSplitting<'a> {
             double: z(),
             noise: (strength > 0.0).then(|| ThermalNoise::new(scene, strength, seed)),
             xi: if strength > 0.0 { z() } else { Vec::new() },
+            rows_in_parallel: scene.len() >= PARALLEL_FROM,
         })
     }
 
@@ -133,7 +136,7 @@ impl<'a> TernaryConvexSplitting<'a> {
         };
         let (main, full, half) = (&mut self.main, &mut self.full, &mut self.half);
         let Some(side) = self.side.as_mut() else {
-            main.newton.parallel = true;
+            main.newton.parallel = self.rows_in_parallel;
             return main.solve(scene, p, start, dt, full);
         };
         main.newton.parallel = false;
@@ -148,13 +151,18 @@ impl<'a> TernaryConvexSplitting<'a> {
             guess: Some(&self.full),
             noise: None,
         };
-        self.main.newton.parallel = true;
+        self.main.newton.parallel = self.rows_in_parallel;
         let c2 = self
             .main
             .solve(scene, p, second, 0.5 * dt, &mut self.double)?;
         Ok(c0 + c1 + c2)
     }
 }
+
+/// Particles from which a solve that runs alone runs its rows in parallel. Below, the scheduler's
+/// hand-over costs about what it gains (`configs/ternary-periodic.toml`, 10⁴ particles:
+/// 0.86–1.10× in paired runs; the NIPS scene, 1.3·10⁵: 0.79×).
+const PARALLEL_FROM: usize = 1 << 15;
 
 /// Bytes of the ternary stepper's work space for `n` particles with `neighbours` each: per Newton
 /// worker (two when adaptive) 50 vectors of N, the GMRES basis of (RESTART + 1) vectors of 2N,
@@ -284,5 +292,47 @@ impl TimeStepper for TernaryConvexSplitting<'_> {
             self.params.newton_tol,
             self.main.solvers[0].name()
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TernaryConvexSplitting;
+    use crate::integrate::TimeStepper;
+    use crate::scene::TernaryScene;
+
+    /// Rows in parallel give the serial fields bitwise: noisy fixed steps of a small NIPS film
+    /// (composition-dependent mobility, layer stencils, Fourier-banded preconditioner).
+    #[test]
+    fn rows_in_parallel_give_the_serial_fields_bitwise() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/nips.toml");
+        let sets = [
+            "domain.particles=[48,40]",
+            "initial.layers=[{ y_max = 14.0, phi = [0.2, 0.25] }, { phi = [0.006, 0.98] }]",
+            "model.mobility_p=0.03",
+            "model.noise=1e-4",
+            "time.adaptive=false",
+            "time.order=1",
+            "time.dt=4.0",
+        ]
+        .map(String::from);
+        let cfg = crate::config::load(Some(&path), &sets).unwrap().scene;
+        let scene = TernaryScene::build(cfg).unwrap();
+        let fields = |parallel: bool| {
+            let mut stepper = TernaryConvexSplitting::for_scene(&scene).unwrap();
+            stepper.rows_in_parallel = parallel;
+            let mut phi = scene.initial_field().unwrap();
+            for _ in 0..3 {
+                stepper.step(&mut phi, 1e9).unwrap();
+            }
+            phi
+        };
+        let (serial, parallel) = (fields(false), fields(true));
+        let initial = scene.initial_field().unwrap();
+        assert!(serial.iter().zip(&initial).any(|(a, b)| a != b));
+        assert!(serial
+            .iter()
+            .zip(&parallel)
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
     }
 }
