@@ -471,9 +471,10 @@ impl<'a> MobilityLaplacian<'a> {
     /// The fluxes' operator of two fields with a 2×2 mobility, `[yp, yn] = [[pp, pn], [pn, nn]]
     /// [xp, xn]` (each entry an operator of one entry of M on the same unit Laplacian), in one
     /// pass over the pattern: the column indices are read once instead of four times, which
-    /// the four separate products spend most of their time on. Rows in parallel when
-    /// `parallel` (a solve that has the machine to itself); each row is summed in the same order
-    /// either way, so the two are bitwise equal.
+    /// the four separate products spend most of their time on. On layer stencils the pair means
+    /// are formed on the fly instead (`LayerStencils::apply_pair`; the same terms, summed in
+    /// stencil order). Rows in parallel when `parallel` (a solve that has the machine to
+    /// itself); each row is summed in the same order either way, so the two are bitwise equal.
     pub fn apply_pair(
         [pp, pn, nn]: [&Self; 3],
         [xp, xn]: [&[f64]; 2],
