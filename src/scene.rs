@@ -3,7 +3,9 @@
 //! free energy and the initial field.
 
 use crate::bad_input;
-use crate::config::{InitialConfig, Mobility, ModelConfig, SceneConfig, TernaryMobility};
+use crate::config::{
+    InitialConfig, Mobility, ModelConfig, SceneConfig, TernaryMobility, ThermalNoiseConfig,
+};
 use crate::error::Result;
 use crate::geometry::Lattice;
 use crate::kernel::{Kernel, QuinticSpline};
@@ -55,8 +57,8 @@ pub struct TernaryScene {
     /// κ_P, κ_N.
     pub kappa: [f64; 2],
     pub mobility: TernaryMobility,
-    /// ε and seed of the thermal noise (`model.noise`, `model.noise_seed`); ε = 0 for none.
-    pub noise: (f64, u64),
+    /// The thermal noise (ε = 0 for none).
+    pub noise: ThermalNoiseConfig,
 }
 
 impl std::ops::Deref for TernaryScene {
@@ -231,7 +233,7 @@ impl TernaryScene {
             model.free_energy.clone(),
             [model.kappa_p, model.kappa_n],
             model.mobility,
-            (model.noise, model.noise_seed),
+            model.noise,
         );
         Ok(TernaryScene {
             particles: Particles::build(config),

@@ -636,6 +636,11 @@ fn run_writes_the_ternary_columns_and_refuses_the_stabilised_schemes() {
     // Thermal noise: never negative, and only with fixed steps of order 1.
     for (sets, want) in [
         (&["model.noise=-1e-4"][..], "must be >= 0"),
+        (
+            &["model.noise_cap=-3.0"][..],
+            "`model.noise_cap` = -3: must be >= 0",
+        ),
+        (&["model.noise_cap=nan"][..], "`model.noise_cap` = NaN"),
         (&["model.noise=1e-4"][..], "time.adaptive = false"),
         (
             &["model.noise=1e-4", "time.adaptive=false", "time.dt=1.0"][..],

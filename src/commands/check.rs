@@ -424,11 +424,21 @@ pub fn ternary_report(cfg: &SceneConfig) -> Result<String> {
             None => "refused: a ternary scene needs time.scheme = \"convex_splitting\" or \"auto\"".to_string(),
         }
     );
-    if model.noise > 0.0 {
+    let noise = model.noise;
+    if noise.strength > 0.0 {
         let _ = writeln!(
             s,
-            "thermal noise: ε = {:e} (seed {}), a random flux per neighbour pair, stationary state ∝ exp(−F/ε)",
-            model.noise, model.noise_seed
+            "thermal noise: ε = {:e} (seed {}), a random flux per neighbour pair, stationary state ∝ exp(−F/ε){}",
+            noise.strength,
+            noise.seed,
+            if noise.cap > 0.0 {
+                format!(
+                    " where no fraction lies within {} standard deviations of the noise from 0 (model.noise_cap; less noise there)",
+                    noise.cap
+                )
+            } else {
+                String::new()
+            }
         );
     }
     let _ = writeln!(

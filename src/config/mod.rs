@@ -23,7 +23,7 @@ pub use initial::{
 pub use kernel::{KernelConfig, KernelKind, KernelWidth};
 pub use model::{
     BinaryModel, FreeEnergyConfig, Mobility, ModelConfig, TernaryMobility, TernaryModel,
-    TERNARY_TAG,
+    ThermalNoiseConfig, TERNARY_TAG,
 };
 pub use output::OutputConfig;
 pub use solver::{CgConfig, SolverConfig, SolverKind};
@@ -273,7 +273,7 @@ impl SceneConfig {
                 neighbours,
                 t.adaptive,
                 matches!(m.mobility, TernaryMobility::Composition { .. }),
-                m.noise > 0.0,
+                m.noise.strength > 0.0,
                 solver,
             ),
             _ => 0.0,
@@ -345,10 +345,10 @@ impl SceneConfig {
                 .scheme
                 .convex_splitting_control()
                 .is_some_and(|t| !t.adaptive && t.order == 1);
-            if m.noise > 0.0 && !fixed_first_order {
+            if m.noise.strength > 0.0 && !fixed_first_order {
                 return Err(bad_input!(
                     "key `model.noise` = {:e}: thermal noise is drawn per step of fixed length, so it needs `time.adaptive = false` and `time.order = 1` (a step-doubling estimate would measure the noise, and BDF2's weights change its variance)",
-                    m.noise
+                    m.noise.strength
                 ));
             }
         }

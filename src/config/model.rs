@@ -157,11 +157,20 @@ pub struct TernaryModel {
     pub kappa_p: f64,
     pub kappa_n: f64,
     pub mobility: TernaryMobility,
-    /// ε of the thermal (Cahn–Hilliard–Cook) noise, `model.noise`: the site volume over the
-    /// particle volume; 0 (the default) for the mean-field model. See `integrate::thermal_noise`.
-    pub noise: f64,
-    /// The noise's random stream, `model.noise_seed`.
-    pub noise_seed: u64,
+    pub noise: ThermalNoiseConfig,
+}
+
+/// The thermal (Cahn–Hilliard–Cook) noise of a ternary model; see `integrate::thermal_noise`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ThermalNoiseConfig {
+    /// ε, `model.noise`: the site volume over the particle volume; 0 (the default) for the
+    /// mean-field model.
+    pub strength: f64,
+    /// The random stream, `model.noise_seed`.
+    pub seed: u64,
+    /// `model.noise_cap` = k: at each particle the noise's standard deviation of each fraction is
+    /// at most 1/k of that fraction; 0 (the default) for none.
+    pub cap: f64,
 }
 
 /// The Onsager matrix M of the independent fields (φ_P, φ_N): the fluxes are
@@ -252,6 +261,8 @@ struct TernaryKeys {
     noise: f64,
     #[serde(default = "default_noise_seed")]
     noise_seed: u64,
+    #[serde(default)]
+    noise_cap: f64,
 }
 
 fn default_noise_seed() -> u64 {
@@ -276,6 +287,8 @@ struct TernaryRecord<'a> {
     noise: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     noise_seed: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    noise_cap: Option<f64>,
 }
 
 #[derive(Serialize)]
@@ -292,6 +305,7 @@ impl Serialize for TernaryModel {
             TernaryMobility::Matrix(m) => (Some(MobilityValue::Matrix(m)), None, None),
             TernaryMobility::Composition { m_p, m_n } => (None, Some(m_p), Some(m_n)),
         };
+        let noise = self.noise;
         TernaryRecord {
             free_energy: TERNARY_TAG,
             energy: &self.free_energy,
@@ -300,8 +314,9 @@ impl Serialize for TernaryModel {
             mobility,
             mobility_p,
             mobility_n,
-            noise: (self.noise > 0.0).then_some(self.noise),
-            noise_seed: (self.noise > 0.0).then_some(self.noise_seed),
+            noise: (noise.strength > 0.0).then_some(noise.strength),
+            noise_seed: (noise.strength > 0.0).then_some(noise.seed),
+            noise_cap: (noise.strength > 0.0 && noise.cap > 0.0).then_some(noise.cap),
         }
         .serialize(s)
     }
@@ -377,8 +392,11 @@ impl TernaryModel {
             kappa_p: keys.kappa_p,
             kappa_n: keys.kappa_n,
             mobility,
-            noise: keys.noise,
-            noise_seed: keys.noise_seed,
+            noise: ThermalNoiseConfig {
+                strength: keys.noise,
+                seed: keys.noise_seed,
+                cap: keys.noise_cap,
+            },
         })
     }
 
@@ -386,7 +404,8 @@ impl TernaryModel {
         self.free_energy.validate()?;
         positive(self.kappa_p, "model.kappa_p")?;
         positive(self.kappa_n, "model.kappa_n")?;
-        non_negative(self.noise, "model.noise")?;
+        non_negative(self.noise.strength, "model.noise")?;
+        non_negative(self.noise.cap, "model.noise_cap")?;
         self.mobility.validate()
     }
 }

@@ -84,7 +84,7 @@ impl<'a> TernaryConvexSplitting<'a> {
     pub fn new(scene: &'a TernaryScene, t: &StepControl) -> Result<Self> {
         let n = 2 * scene.len();
         // The scene's checks allow noise only with fixed steps of order 1.
-        let (strength, seed) = scene.noise;
+        let noise = scene.noise;
         let ell = symmetric_eigenvalues(scene.free_energy.cave_hessian())[0].abs();
         // The reference mobility of the Douglas–Dupont term: the largest eigenvalue of a
         // constant M; for M(φ), the largest value its diagonal takes, m_a/4.
@@ -117,8 +117,12 @@ impl<'a> TernaryConvexSplitting<'a> {
             full: z(),
             half: z(),
             double: z(),
-            noise: (strength > 0.0).then(|| ThermalNoise::new(scene, strength, seed)),
-            xi: if strength > 0.0 { z() } else { Vec::new() },
+            noise: (noise.strength > 0.0).then(|| ThermalNoise::new(scene, noise)),
+            xi: if noise.strength > 0.0 {
+                z()
+            } else {
+                Vec::new()
+            },
             rows_in_parallel: scene.len() >= PARALLEL_FROM,
         })
     }
@@ -281,8 +285,12 @@ impl TimeStepper for TernaryConvexSplitting<'_> {
     }
 
     fn describe(&self) -> String {
-        let noise = match self.scene.noise {
-            (e, seed) if e > 0.0 => format!(", thermal noise ε = {e:e} (seed {seed})"),
+        let n = self.scene.noise;
+        let noise = match (n.strength, n.cap) {
+            (e, k) if e > 0.0 && k > 0.0 => {
+                format!(", thermal noise ε = {e:e} (seed {}, cap {k})", n.seed)
+            }
+            (e, _) if e > 0.0 => format!(", thermal noise ε = {e:e} (seed {})", n.seed),
             _ => String::new(),
         };
         format!(

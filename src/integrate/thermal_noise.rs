@@ -16,10 +16,24 @@
 //! stays inside the simplex however large ξ. Fixed steps of order 1 only: a step-doubling error
 //! estimate would measure the noise, not the error, and BDF2's weights change its variance.
 //!
+//! **The dilute cap** (`model.noise_cap` = k > 0). Where a fraction is small the Gaussian noise
+//! is wider than the fraction: a particle of a polymer-lean bath (N_P = 20, ε = 1e-4, φ_P = 1e-3)
+//! holds φ_P V/(ε N_P) = 0.5 chains, and its noise's standard deviation is about φ_P. Each step
+//! then pushes some particles' right-hand side below 0; the implicit entropy brings them back, but
+//! Newton needs several iterations for each (about 12 a step on the films of results/nips against
+//! 7 with k = 3), and single particles' φ_P fall to 1e-20 (the noiseless bath keeps 1e-4). With
+//! a cap every pair's flux is scaled by min(α_i, α_j), α_i = min(1, φ_s,i/(k σ_s,i)) over the three
+//! fractions s, σ_s,i the uncapped standard deviation of ξ_s,i: no particle's fraction moves by more
+//! than 1/k of itself in one standard deviation. The balance above then holds only where α = 1;
+//! where α < 1 (fewer than about k² chains of polymer in a particle, where a Gaussian increment
+//! misrepresents the counts anyway) the fluctuations are smaller than exp(−F/ε)'s. Each pair's
+//! flux stays ± symmetric, so the increment's mean is still 0.
+//!
 //! **Reproducible.** Step k draws from its own ChaCha8 stream (the seed, stream k), so a resumed
 //! run draws what the uninterrupted one would have, and a retried step (Newton failed) redraws
 //! the same ζ scaled to its new Δt.
 
+use crate::config::ThermalNoiseConfig;
 use crate::model::Composition;
 use crate::scene::TernaryScene;
 use rand::{Rng, SeedableRng};
@@ -29,15 +43,19 @@ use rand_chacha::ChaCha8Rng;
 pub(crate) struct ThermalNoise {
     strength: f64,
     seed: u64,
+    /// k of the dilute cap; 0 for none.
+    cap: f64,
     /// (i, j, V_i L_ij) for every pair i < j with a positive weight.
     pairs: Vec<(u32, u32, f64)>,
     inv_volume: Vec<f64>,
     /// M_PP, M_PN, M_NN at each particle.
     mobility: Vec<[f64; 3]>,
+    /// With a cap: the variances of ξ_P, ξ_N, ξ_S at each particle, then α_i in the first entry.
+    capped: Vec<[f64; 3]>,
 }
 
 impl ThermalNoise {
-    pub(crate) fn new(scene: &TernaryScene, strength: f64, seed: u64) -> Self {
+    pub(crate) fn new(scene: &TernaryScene, params: ThermalNoiseConfig) -> Self {
         let m = scene.laplacian.matrix();
         let (offsets, cols, vals) = (m.row_offsets(), m.col_indices(), m.values());
         let v = &scene.volume;
@@ -50,12 +68,15 @@ impl ThermalNoise {
                 }
             }
         }
+        let n = m.nrows();
         ThermalNoise {
-            strength,
-            seed,
+            strength: params.strength,
+            seed: params.seed,
+            cap: params.cap,
             pairs,
             inv_volume: v.iter().map(|v| 1.0 / v).collect(),
-            mobility: vec![[0.0; 3]; m.nrows()],
+            mobility: vec![[0.0; 3]; n],
+            capped: vec![[0.0; 3]; if params.cap > 0.0 { n } else { 0 }],
         }
     }
 
@@ -75,26 +96,65 @@ impl ThermalNoise {
                 .at(&Composition::from_pn([phi[i], phi[n + i]]));
             *m = [mm[0][0], mm[0][1], mm[1][1]];
         }
+        let scale = 2.0 * self.strength * dt;
+        if self.cap > 0.0 {
+            self.cap_factors(phi, scale);
+        }
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
         rng.set_stream(step);
         xi.iter_mut().for_each(|x| *x = 0.0);
-        let scale = 2.0 * self.strength * dt;
         for &(i, j, a) in &self.pairs {
             let (i, j) = (i as usize, j as usize);
-            let (mi, mj) = (self.mobility[i], self.mobility[j]);
-            let c = cholesky([
-                0.5 * (mi[0] + mj[0]),
-                0.5 * (mi[1] + mj[1]),
-                0.5 * (mi[2] + mj[2]),
-            ]);
+            let c = cholesky(self.pair_mobility(i, j));
             let [z1, z2] = standard_normal_pair(&mut rng);
-            let s = (scale * a).sqrt();
+            let alpha = match self.capped.as_slice() {
+                [] => 1.0,
+                f => f[i][0].min(f[j][0]),
+            };
+            let s = (scale * a).sqrt() * alpha;
             let (fp, fn_) = (s * c[0] * z1, s * (c[1] * z1 + c[2] * z2));
             let (wi, wj) = (self.inv_volume[i], self.inv_volume[j]);
             xi[i] += fp * wi;
             xi[j] -= fp * wj;
             xi[n + i] += fn_ * wi;
             xi[n + j] -= fn_ * wj;
+        }
+    }
+}
+
+impl ThermalNoise {
+    /// The pair mean of M_PP, M_PN, M_NN.
+    fn pair_mobility(&self, i: usize, j: usize) -> [f64; 3] {
+        let (mi, mj) = (self.mobility[i], self.mobility[j]);
+        [0, 1, 2].map(|k| 0.5 * (mi[k] + mj[k]))
+    }
+
+    /// α_i of the dilute cap into `capped[i][0]`, from the uncapped variances of ξ_P, ξ_N and
+    /// ξ_S = −ξ_P − ξ_N (each pair adds scale·a_ij·(its variance in M̄_ij)/V²).
+    fn cap_factors(&mut self, phi: &[f64], scale: f64) {
+        let n = self.mobility.len();
+        self.capped.iter_mut().for_each(|c| *c = [0.0; 3]);
+        for &(i, j, a) in &self.pairs {
+            let (i, j) = (i as usize, j as usize);
+            let m = self.pair_mobility(i, j);
+            let var = [m[0], m[2], m[0] + 2.0 * m[1] + m[2]].map(|x| scale * a * x);
+            for p in [i, j] {
+                let w = self.inv_volume[p] * self.inv_volume[p];
+                for (c, v) in self.capped[p].iter_mut().zip(var) {
+                    *c += v * w;
+                }
+            }
+        }
+        for (i, c) in self.capped.iter_mut().enumerate() {
+            let f = [phi[i], phi[n + i], 1.0 - phi[i] - phi[n + i]];
+            let mut alpha: f64 = 1.0;
+            for (var, f) in c.iter().zip(f) {
+                let sd = self.cap * var.sqrt();
+                if sd > f {
+                    alpha = alpha.min(f / sd);
+                }
+            }
+            c[0] = alpha;
         }
     }
 }
@@ -122,6 +182,7 @@ fn standard_normal_pair(rng: &mut ChaCha8Rng) -> [f64; 2] {
 #[cfg(test)]
 mod tests {
     use super::{cholesky, ThermalNoise};
+    use crate::config::ThermalNoiseConfig;
     use crate::model::Composition;
     use crate::operators::MobilityLaplacian;
     use crate::scene::TernaryScene;
@@ -137,6 +198,14 @@ mod tests {
             model.mobility = crate::config::TernaryMobility::Composition { m_p: 0.2, m_n: 1.0 };
         }
         TernaryScene::build(cfg).unwrap()
+    }
+
+    fn params(strength: f64, seed: u64, cap: f64) -> ThermalNoiseConfig {
+        ThermalNoiseConfig {
+            strength,
+            seed,
+            cap,
+        }
     }
 
     /// A composition field inside the simplex that varies from particle to particle.
@@ -197,7 +266,7 @@ mod tests {
             let s = scene(&geometry);
             let n = s.len();
             let phi = field(n);
-            let mut noise = ThermalNoise::new(&s, eps, 7);
+            let mut noise = ThermalNoise::new(&s, params(eps, 7, 0.0));
             let us: Vec<Vec<f64>> = (0..3)
                 .map(|k| {
                     (0..2 * n)
@@ -250,8 +319,8 @@ mod tests {
         let n = s.len();
         let phi = field(n);
         let (mut a, mut b) = (
-            ThermalNoise::new(&s, 1e-3, 3),
-            ThermalNoise::new(&s, 1e-3, 3),
+            ThermalNoise::new(&s, params(1e-3, 3, 0.0)),
+            ThermalNoise::new(&s, params(1e-3, 3, 0.0)),
         );
         let (mut x, mut y, mut z) = (vec![0.0; 2 * n], vec![0.0; 2 * n], vec![0.0; 2 * n]);
         a.draw(&s, &phi, 5, 0.1, &mut x);
@@ -259,6 +328,67 @@ mod tests {
         b.draw(&s, &phi, 5, 0.1, &mut y);
         assert_eq!(x, y);
         assert!(x.iter().zip(&z).all(|(p, q)| p != q));
+    }
+
+    /// The cap changes nothing where every fraction is many standard deviations from 0, and
+    /// bounds the standard deviation at dilute particles to 1/k of their fraction (where the
+    /// uncapped noise exceeds it threefold), with the increment's mean still 0 and no mass made.
+    #[test]
+    fn cap_bounds_the_noise_only_at_dilute_particles() {
+        let s = scene(&["domain.particles=[12,10]"]);
+        let n = s.len();
+        let (dt, k) = (0.5, 3.0);
+        let mut phi = field(n);
+        let draw = |eps: f64, cap: f64, phi: &[f64], step: u64| {
+            let mut xi = vec![0.0; 2 * n];
+            ThermalNoise::new(&s, params(eps, 5, cap)).draw(&s, phi, step, dt, &mut xi);
+            xi
+        };
+        for step in 0..5 {
+            assert_eq!(draw(1e-7, k, &phi, step), draw(1e-7, 0.0, &phi, step));
+        }
+        // Every 7th particle dilute in polymer; ε large enough that its uncapped noise is wider.
+        let dilute: Vec<usize> = (0..n).step_by(7).collect();
+        for &i in &dilute {
+            phi[i] = 1e-4;
+        }
+        let (eps, draws) = (1e-3, 3000);
+        let mut capped = ThermalNoise::new(&s, params(eps, 5, k));
+        let mut free = ThermalNoise::new(&s, params(eps, 5, 0.0));
+        let (mut sum, mut sq, mut sq_free) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        let mut xi = vec![0.0; 2 * n];
+        let mass_scale: f64 = s.volume.iter().sum();
+        for step in 0..draws {
+            free.draw(&s, &phi, step, dt, &mut xi);
+            for i in 0..n {
+                sq_free[i] += xi[i] * xi[i];
+            }
+            capped.draw(&s, &phi, step, dt, &mut xi);
+            for f in 0..2 {
+                let m: f64 = (0..n).map(|i| s.volume[i] * xi[f * n + i]).sum();
+                assert!(m.abs() < 1e-14 * mass_scale, "mass {m:e} made");
+            }
+            for i in 0..n {
+                sum[i] += xi[i];
+                sq[i] += xi[i] * xi[i];
+            }
+        }
+        let d = draws as f64;
+        let mut tightest: f64 = 0.0;
+        for &i in &dilute {
+            let (sd, sd_free) = ((sq[i] / d).sqrt(), (sq_free[i] / d).sqrt());
+            assert!(sd_free > 3.0 * phi[i] / k, "uncapped σ {sd_free:e} at {i}");
+            assert!(
+                sd <= 1.1 * phi[i] / k,
+                "capped σ {sd:e} at {i}, φ_P {:e}",
+                phi[i]
+            );
+            tightest = tightest.max(sd / (phi[i] / k));
+            let mean = sum[i] / d;
+            assert!(mean.abs() < 4.0 * sd / d.sqrt(), "mean {mean:e} at {i}");
+        }
+        // A particle whose neighbours are not dilute reaches the cap: the noise is not removed.
+        assert!(tightest > 0.9, "largest σ/(φ_P/k) {tightest}");
     }
 
     #[test]
