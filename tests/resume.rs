@@ -207,7 +207,8 @@ fn resumed_ternary_run_equals_the_uninterrupted_run() {
 }
 
 /// With thermal noise: each step's draw depends on the step number alone, so the resumed run
-/// draws what the uninterrupted one drew.
+/// draws what the uninterrupted one drew. A dilute cap that binds at every particle (σ ≈ 0.02
+/// against φ/100) must come back from the recorded config.
 #[test]
 fn resumed_noisy_ternary_run_equals_the_uninterrupted_run() {
     resume_matches_uninterrupted_in(
@@ -215,6 +216,7 @@ fn resumed_noisy_ternary_run_equals_the_uninterrupted_run() {
         &[
             "domain.particles=[24,24]",
             "model.noise=1e-4",
+            "model.noise_cap=100.0",
             "time.adaptive=false",
             "time.order=1",
             "time.dt=0.5",

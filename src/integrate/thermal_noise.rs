@@ -50,8 +50,9 @@ pub(crate) struct ThermalNoise {
     inv_volume: Vec<f64>,
     /// M_PP, M_PN, M_NN at each particle.
     mobility: Vec<[f64; 3]>,
-    /// With a cap: the variances of ξ_P, ξ_N, ξ_S at each particle, then α_i in the first entry.
-    capped: Vec<[f64; 3]>,
+    /// With a cap (else empty): the uncapped variances of ξ_P, ξ_N, ξ_S at each particle, and α.
+    variance: Vec<[f64; 3]>,
+    alpha: Vec<f64>,
 }
 
 impl ThermalNoise {
@@ -76,7 +77,8 @@ impl ThermalNoise {
             pairs,
             inv_volume: v.iter().map(|v| 1.0 / v).collect(),
             mobility: vec![[0.0; 3]; n],
-            capped: vec![[0.0; 3]; if params.cap > 0.0 { n } else { 0 }],
+            variance: vec![[0.0; 3]; if params.cap > 0.0 { n } else { 0 }],
+            alpha: vec![1.0; if params.cap > 0.0 { n } else { 0 }],
         }
     }
 
@@ -107,9 +109,9 @@ impl ThermalNoise {
             let (i, j) = (i as usize, j as usize);
             let c = cholesky(self.pair_mobility(i, j));
             let [z1, z2] = standard_normal_pair(&mut rng);
-            let alpha = match self.capped.as_slice() {
+            let alpha = match self.alpha.as_slice() {
                 [] => 1.0,
-                f => f[i][0].min(f[j][0]),
+                alpha => alpha[i].min(alpha[j]),
             };
             let s = (scale * a).sqrt() * alpha;
             let (fp, fn_) = (s * c[0] * z1, s * (c[1] * z1 + c[2] * z2));
@@ -120,41 +122,38 @@ impl ThermalNoise {
             xi[n + j] -= fn_ * wj;
         }
     }
-}
 
-impl ThermalNoise {
     /// The pair mean of M_PP, M_PN, M_NN.
     fn pair_mobility(&self, i: usize, j: usize) -> [f64; 3] {
         let (mi, mj) = (self.mobility[i], self.mobility[j]);
         [0, 1, 2].map(|k| 0.5 * (mi[k] + mj[k]))
     }
 
-    /// α_i of the dilute cap into `capped[i][0]`, from the uncapped variances of ξ_P, ξ_N and
-    /// ξ_S = −ξ_P − ξ_N (each pair adds scale·a_ij·(its variance in M̄_ij)/V²).
+    /// α of the dilute cap from the uncapped variances of ξ_P, ξ_N and ξ_S = −ξ_P − ξ_N (each
+    /// pair adds scale·a_ij·(its variance in M̄_ij)/V² at both its particles).
     fn cap_factors(&mut self, phi: &[f64], scale: f64) {
         let n = self.mobility.len();
-        self.capped.iter_mut().for_each(|c| *c = [0.0; 3]);
+        self.variance.iter_mut().for_each(|v| *v = [0.0; 3]);
         for &(i, j, a) in &self.pairs {
             let (i, j) = (i as usize, j as usize);
             let m = self.pair_mobility(i, j);
             let var = [m[0], m[2], m[0] + 2.0 * m[1] + m[2]].map(|x| scale * a * x);
             for p in [i, j] {
                 let w = self.inv_volume[p] * self.inv_volume[p];
-                for (c, v) in self.capped[p].iter_mut().zip(var) {
-                    *c += v * w;
+                for (sum, v) in self.variance[p].iter_mut().zip(var) {
+                    *sum += v * w;
                 }
             }
         }
-        for (i, c) in self.capped.iter_mut().enumerate() {
+        for (i, (alpha, var)) in self.alpha.iter_mut().zip(&self.variance).enumerate() {
             let f = [phi[i], phi[n + i], 1.0 - phi[i] - phi[n + i]];
-            let mut alpha: f64 = 1.0;
-            for (var, f) in c.iter().zip(f) {
+            *alpha = 1.0;
+            for (var, f) in var.iter().zip(f) {
                 let sd = self.cap * var.sqrt();
                 if sd > f {
-                    alpha = alpha.min(f / sd);
+                    *alpha = alpha.min(f / sd);
                 }
             }
-            c[0] = alpha;
         }
     }
 }
