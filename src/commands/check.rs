@@ -433,7 +433,7 @@ pub fn ternary_report(cfg: &SceneConfig) -> Result<String> {
             noise.seed,
             if noise.cap > 0.0 {
                 format!(
-                    " where no fraction lies within {} standard deviations of the noise from 0 (model.noise_cap; less noise there)",
+                    "; model.noise_cap = {}: thinner noise where a fraction lies within that many of its noise's standard deviations of 0",
                     noise.cap
                 )
             } else {
