@@ -286,12 +286,18 @@ impl TimeStepper for TernaryConvexSplitting<'_> {
 
     fn describe(&self) -> String {
         let n = self.scene.noise;
-        let noise = match (n.strength, n.cap) {
-            (e, k) if e > 0.0 && k > 0.0 => {
-                format!(", thermal noise ε = {e:e} (seed {}, cap {k})", n.seed)
-            }
-            (e, _) if e > 0.0 => format!(", thermal noise ε = {e:e} (seed {})", n.seed),
-            _ => String::new(),
+        let cap = if n.cap > 0.0 {
+            format!(", cap {}", n.cap)
+        } else {
+            String::new()
+        };
+        let noise = if n.strength > 0.0 {
+            format!(
+                ", thermal noise ε = {:e} (seed {}{cap})",
+                n.strength, n.seed
+            )
+        } else {
+            String::new()
         };
         format!(
             "ternary convex splitting order {} ({}), Newton tol = {:e}, GMRES with the {} solver as preconditioner{noise}",

@@ -16,18 +16,24 @@
 //! stays inside the simplex however large ξ. Fixed steps of order 1 only: a step-doubling error
 //! estimate would measure the noise, not the error, and BDF2's weights change its variance.
 //!
-//! **The dilute cap** (`model.noise_cap` = k > 0). Where a fraction is small the Gaussian noise
-//! is wider than the fraction: a particle of a polymer-lean bath (N_P = 20, ε = 1e-4, φ_P = 1e-3)
-//! holds φ_P V/(ε N_P) = 0.5 chains, and its noise's standard deviation is about φ_P. Each step
-//! then pushes some particles' right-hand side below 0; the implicit entropy brings them back, but
-//! Newton needs several iterations for each (about 12 a step on the films of results/nips against
-//! 7 with k = 3), and single particles' φ_P fall to 1e-20 (the noiseless bath keeps 1e-4). With
-//! a cap every pair's flux is scaled by min(α_i, α_j), α_i = min(1, φ_s,i/(k σ_s,i)) over the three
-//! fractions s, σ_s,i the uncapped standard deviation of ξ_s,i: no particle's fraction moves by more
-//! than 1/k of itself in one standard deviation. The balance above then holds only where α = 1;
-//! where α < 1 (fewer than about k² chains of polymer in a particle, where a Gaussian increment
-//! misrepresents the counts anyway) the fluctuations are smaller than exp(−F/ε)'s. Each pair's
-//! flux stays ± symmetric, so the increment's mean is still 0.
+//! **The dilute cap** (`model.noise_cap` = k > 0). One step's increment of a fraction s at a
+//! particle has the variance σ_s² ≈ 2εΔt M_ss Σ_j L_ij, and for a small fraction M_ss ∝ φ_s, so
+//! σ_s/φ_s grows as √(Δt/φ_s). In a polymer-lean bath (m_P = 0.03, ε = 1e-4, Δt = 8) σ_P is about
+//! 0.15 φ_P at φ_P = 6e-3 and 1.1 φ_P at 1e-4. Each step then pushes some particles' right-hand
+//! side below 0. The implicit entropy brings them back inside the simplex, but Newton needs
+//! several damped iterations for each (about 12 a step on the films of results/nips against 7
+//! with k = 3), and single particles' φ_P fall to 1e-20 (the noiseless bath keeps 1e-4). With a
+//! cap every pair's flux is scaled by min(α_i, α_j), α_i = min(1, φ_s,i/(k σ_s,i)) over the three
+//! fractions s, σ_s,i the uncapped standard deviation of ξ_s,i, so no fraction's one-step noise is
+//! wider than 1/k of it. Where it binds depends on Δt and the mobility, not on the fraction alone:
+//! at Δt = 16 it thins the bath's polymer and solvent noise, and, while φ_N < 0.075, the
+//! non-solvent noise of a film that starts at φ_N = 0.01. The balance above holds only where α = 1
+//! at a particle and at all its neighbours; elsewhere the noise is weaker, and since its strength
+//! depends on φ with no matching drift, the stationary state there is not exp(−F/ε). (A
+//! backward-Euler step with Δt far beyond a grid mode's relaxation time already keeps about
+//! 2/(λΔt) of that mode's Gibbs variance, so the grid-scale fluctuations the cap touches most are
+//! already far below it.) Each pair's flux keeps its sign symmetry and its two ends, so the
+//! increment's mean is still 0 and it moves no mass.
 //!
 //! **Reproducible.** Step k draws from its own ChaCha8 stream (the seed, stream k), so a resumed
 //! run draws what the uninterrupted one would have, and a retried step (Newton failed) redraws
@@ -41,17 +47,15 @@ use rand_chacha::ChaCha8Rng;
 
 /// The pairs of the operator and the scratch of one draw (allocated once).
 pub(crate) struct ThermalNoise {
-    strength: f64,
-    seed: u64,
-    /// k of the dilute cap; 0 for none.
-    cap: f64,
+    params: ThermalNoiseConfig,
     /// (i, j, V_i L_ij) for every pair i < j with a positive weight.
     pairs: Vec<(u32, u32, f64)>,
     inv_volume: Vec<f64>,
     /// M_PP, M_PN, M_NN at each particle.
     mobility: Vec<[f64; 3]>,
-    /// With a cap (else empty): the uncapped variances of ξ_P, ξ_N, ξ_S at each particle, and α.
+    /// With a cap (else empty): the uncapped variances of ξ_P, ξ_N, ξ_S at each particle.
     variance: Vec<[f64; 3]>,
+    /// The cap's α at each particle (1 without a cap).
     alpha: Vec<f64>,
 }
 
@@ -71,14 +75,12 @@ impl ThermalNoise {
         }
         let n = m.nrows();
         ThermalNoise {
-            strength: params.strength,
-            seed: params.seed,
-            cap: params.cap,
+            params,
             pairs,
             inv_volume: v.iter().map(|v| 1.0 / v).collect(),
             mobility: vec![[0.0; 3]; n],
             variance: vec![[0.0; 3]; if params.cap > 0.0 { n } else { 0 }],
-            alpha: vec![1.0; if params.cap > 0.0 { n } else { 0 }],
+            alpha: vec![1.0; n],
         }
     }
 
@@ -98,22 +100,18 @@ impl ThermalNoise {
                 .at(&Composition::from_pn([phi[i], phi[n + i]]));
             *m = [mm[0][0], mm[0][1], mm[1][1]];
         }
-        let scale = 2.0 * self.strength * dt;
-        if self.cap > 0.0 {
+        let scale = 2.0 * self.params.strength * dt;
+        if self.params.cap > 0.0 {
             self.cap_factors(phi, scale);
         }
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        let mut rng = ChaCha8Rng::seed_from_u64(self.params.seed);
         rng.set_stream(step);
         xi.iter_mut().for_each(|x| *x = 0.0);
         for &(i, j, a) in &self.pairs {
             let (i, j) = (i as usize, j as usize);
             let c = cholesky(self.pair_mobility(i, j));
             let [z1, z2] = standard_normal_pair(&mut rng);
-            let alpha = match self.alpha.as_slice() {
-                [] => 1.0,
-                alpha => alpha[i].min(alpha[j]),
-            };
-            let s = (scale * a).sqrt() * alpha;
+            let s = (scale * a).sqrt() * self.alpha[i].min(self.alpha[j]);
             let (fp, fn_) = (s * c[0] * z1, s * (c[1] * z1 + c[2] * z2));
             let (wi, wj) = (self.inv_volume[i], self.inv_volume[j]);
             xi[i] += fp * wi;
@@ -145,13 +143,14 @@ impl ThermalNoise {
                 }
             }
         }
+        let k = self.params.cap;
         for (i, (alpha, var)) in self.alpha.iter_mut().zip(&self.variance).enumerate() {
-            let f = [phi[i], phi[n + i], 1.0 - phi[i] - phi[n + i]];
+            let fractions = [phi[i], phi[n + i], 1.0 - phi[i] - phi[n + i]];
             *alpha = 1.0;
-            for (var, f) in var.iter().zip(f) {
-                let sd = self.cap * var.sqrt();
+            for (v, f) in var.iter().zip(fractions) {
+                let sd = k * v.sqrt();
                 if sd > f {
-                    *alpha = alpha.min(f / sd);
+                    *alpha = alpha.min(f.max(0.0) / sd);
                 }
             }
         }
@@ -329,12 +328,17 @@ mod tests {
         assert!(x.iter().zip(&z).all(|(p, q)| p != q));
     }
 
-    /// The cap changes nothing where every fraction is many standard deviations from 0, and
-    /// bounds the standard deviation at dilute particles to 1/k of their fraction (where the
-    /// uncapped noise exceeds it threefold), with the increment's mean still 0 and no mass made.
+    /// The cap changes nothing where every fraction is many standard deviations from 0. At a
+    /// particle dilute in one fraction (φ_P, φ_N or φ_S = 1e-4, its neighbours not dilute) on a
+    /// free-surface film (a surface row has fewer pairs), that fraction's standard deviation is
+    /// 1/k of it (within 6 % at 3000 draws), where the uncapped noise is more than 3 times wider;
+    /// the increment's mean stays 0 and no mass is made.
     #[test]
     fn cap_bounds_the_noise_only_at_dilute_particles() {
-        let s = scene(&["domain.particles=[12,10]"]);
+        let s = scene(&[
+            "domain.particles=[10,12]",
+            "domain.boundary=[\"periodic\",\"free_surface\"]",
+        ]);
         let n = s.len();
         let (dt, k) = (0.5, 3.0);
         let mut phi = field(n);
@@ -346,48 +350,61 @@ mod tests {
         for step in 0..5 {
             assert_eq!(draw(1e-7, k, &phi, step), draw(1e-7, 0.0, &phi, step));
         }
-        // Every 7th particle dilute in polymer; ε large enough that its uncapped noise is wider.
-        let dilute: Vec<usize> = (0..n).step_by(7).collect();
-        for &i in &dilute {
-            phi[i] = 1e-4;
+        // (x, y, fraction): more than the support apart, three of them on a surface row.
+        let dilute = [
+            (1, 0, 0),
+            (6, 8, 0),
+            (6, 0, 1),
+            (1, 11, 1),
+            (3, 5, 2),
+            (8, 5, 2),
+        ];
+        let small = 1e-4;
+        for &(x, y, f) in &dilute {
+            let i = y * 10 + x;
+            match f {
+                0 => phi[i] = small,
+                1 => phi[n + i] = small,
+                _ => phi[n + i] = 1.0 - phi[i] - small,
+            }
         }
+        let fraction = |xi: &[f64], i: usize, f: usize| match f {
+            0 => xi[i],
+            1 => xi[n + i],
+            _ => -xi[i] - xi[n + i],
+        };
         let (eps, draws) = (1e-3, 3000);
         let mut capped = ThermalNoise::new(&s, params(eps, 5, k));
         let mut free = ThermalNoise::new(&s, params(eps, 5, 0.0));
-        let (mut sum, mut sq, mut sq_free) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        let m = dilute.len();
+        let (mut sum, mut sq, mut sq_free) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
         let mut xi = vec![0.0; 2 * n];
         let mass_scale: f64 = s.volume.iter().sum();
         for step in 0..draws {
             free.draw(&s, &phi, step, dt, &mut xi);
-            for i in 0..n {
-                sq_free[i] += xi[i] * xi[i];
+            for (d, &(x, y, f)) in dilute.iter().enumerate() {
+                sq_free[d] += fraction(&xi, y * 10 + x, f).powi(2);
             }
             capped.draw(&s, &phi, step, dt, &mut xi);
             for f in 0..2 {
                 let m: f64 = (0..n).map(|i| s.volume[i] * xi[f * n + i]).sum();
                 assert!(m.abs() < 1e-14 * mass_scale, "mass {m:e} made");
             }
-            for i in 0..n {
-                sum[i] += xi[i];
-                sq[i] += xi[i] * xi[i];
+            for (d, &(x, y, f)) in dilute.iter().enumerate() {
+                let v = fraction(&xi, y * 10 + x, f);
+                sum[d] += v;
+                sq[d] += v * v;
             }
         }
         let d = draws as f64;
-        let mut tightest: f64 = 0.0;
-        for &i in &dilute {
-            let (sd, sd_free) = ((sq[i] / d).sqrt(), (sq_free[i] / d).sqrt());
-            assert!(sd_free > 3.0 * phi[i] / k, "uncapped σ {sd_free:e} at {i}");
-            assert!(
-                sd <= 1.1 * phi[i] / k,
-                "capped σ {sd:e} at {i}, φ_P {:e}",
-                phi[i]
-            );
-            tightest = tightest.max(sd / (phi[i] / k));
-            let mean = sum[i] / d;
-            assert!(mean.abs() < 4.0 * sd / d.sqrt(), "mean {mean:e} at {i}");
+        for (j, p) in dilute.iter().enumerate() {
+            let (sd, sd_free) = ((sq[j] / d).sqrt(), (sq_free[j] / d).sqrt());
+            assert!(sd_free > 3.0 * small / k, "{p:?}: uncapped σ {sd_free:e}");
+            let ratio = sd / (small / k);
+            assert!((ratio - 1.0).abs() < 0.06, "{p:?}: σ/(φ/k) = {ratio}");
+            let mean = sum[j] / d;
+            assert!(mean.abs() < 4.0 * sd / d.sqrt(), "{p:?}: mean {mean:e}");
         }
-        // A particle whose neighbours are not dilute reaches the cap: the noise is not removed.
-        assert!(tightest > 0.9, "largest σ/(φ_P/k) {tightest}");
     }
 
     #[test]
