@@ -339,6 +339,7 @@ impl<'a> TernaryNewton<'a> {
         }
         match guess {
             Some(gs) => self.x.copy_from_slice(gs),
+            None if noise.is_some() => noisy_start(v, phi, &self.b, &mut self.x),
             None if !extrapolate => self.x.copy_from_slice(phi),
             None => {}
         }
@@ -735,6 +736,33 @@ impl<'a> TernaryNewton<'a> {
     }
 }
 
+/// Newton's start for a noisy step: b = φⁿ + ξ where it keeps every fraction at least half of
+/// φⁿ's, φⁿ where not (the 3σ tail of a dilute fraction), with both masses restored to φⁿ's in
+/// proportion to φ_a φ_S. Away from interfaces the step's solution is close to b (the implicit
+/// part damps the noise's fine scales little at these mobilities), so Newton starts near it.
+fn noisy_start(v: &[f64], phi: &[f64], b: &[f64], x: &mut [f64]) {
+    let n = v.len();
+    for i in 0..n {
+        let now = Composition::from_pn([phi[i], phi[n + i]]);
+        let use_b = half_inside(&Composition::from_pn([b[i], b[n + i]]), &now);
+        let src = if use_b { b } else { phi };
+        x[i] = src[i];
+        x[n + i] = src[n + i];
+    }
+    for a in 0..2 {
+        let (mut missing, mut weight) = (0.0, 0.0);
+        for i in 0..n {
+            let s = 1.0 - x[i] - x[n + i];
+            missing += v[i] * (phi[a * n + i] - x[a * n + i]);
+            weight += v[i] * x[a * n + i] * s;
+        }
+        for i in 0..n {
+            let s = 1.0 - x[i] - x[n + i];
+            x[a * n + i] += missing / weight * x[a * n + i] * s;
+        }
+    }
+}
+
 /// Every fraction of `ex` at least half of that of `now` (so M stays positive definite there).
 fn half_inside(ex: &Composition, now: &Composition) -> bool {
     ex.p >= 0.5 * now.p && ex.n >= 0.5 * now.n && ex.s >= 0.5 * now.s
@@ -760,6 +788,96 @@ fn project_mass(v: &[f64], x: &[f64], delta: &mut [f64]) {
         for i in 0..n {
             let s = 1.0 - x[i] - x[n + i];
             delta[a * n + i] -= m / w * x[a * n + i] * s;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{noisy_start, StepParams, StepStart, TernaryNewton};
+    use crate::config::ThermalNoiseConfig;
+    use crate::integrate::thermal_noise::ThermalNoise;
+    use crate::scene::TernaryScene;
+
+    /// The noisy start changes where Newton begins, not where it ends: a noisy step of a small
+    /// NIPS film (capped noise at Δt = 16, so that some dilute particles' b falls below half of
+    /// φⁿ) gives the step from φⁿ to Newton's tolerance. The start keeps both masses, takes b where b keeps
+    /// every fraction at least half of φⁿ's, and φⁿ where not.
+    #[test]
+    fn noisy_start_keeps_the_masses_and_the_step() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/nips.toml");
+        let sets = [
+            "domain.particles=[32,40]",
+            "initial.layers=[{ y_max = 14.0, phi = [0.2, 0.25] }, { phi = [0.006, 0.98] }]",
+            "time.dt=16.0",
+            "solver.newton_tol=1e-10",
+        ]
+        .map(String::from);
+        let cfg = crate::config::load(Some(&path), &sets).unwrap().scene;
+        let scene = TernaryScene::build(cfg).unwrap();
+        let (n, v) = (scene.len(), &scene.volume[..]);
+        let phi = scene.initial_field().unwrap();
+        let mut xi = vec![0.0; 2 * n];
+        let noise = ThermalNoiseConfig {
+            strength: 1e-4,
+            seed: 3,
+            cap: 3.0,
+        };
+        ThermalNoise::new(&scene, noise).draw(&scene, &phi, 0, 16.0, &mut xi);
+        let b: Vec<f64> = phi.iter().zip(&xi).map(|(p, x)| p + x).collect();
+        // Whether b keeps each fraction (P, N, S) of particle i at least half of φⁿ's.
+        let keeps = |i: usize| {
+            let s = |f: &[f64]| 1.0 - f[i] - f[n + i];
+            b[i] >= 0.5 * phi[i] && b[n + i] >= 0.5 * phi[n + i] && s(&b) >= 0.5 * s(&phi)
+        };
+        let outside = (0..n).filter(|&i| !keeps(i)).count();
+        assert!(outside > 0, "the test needs dilute particles that b leaves");
+
+        let mut x0 = vec![0.0; 2 * n];
+        noisy_start(v, &phi, &b, &mut x0);
+        for a in 0..2 {
+            let mass = |f: &[f64]| (0..n).map(|i| v[i] * f[a * n + i]).sum::<f64>();
+            assert!((mass(&x0) - mass(&phi)).abs() <= 1e-14 * mass(&phi));
+        }
+        for i in 0..n {
+            let from = if keeps(i) { &b } else { &phi };
+            for j in [i, n + i] {
+                assert!((x0[j] - from[j]).abs() <= 1e-2 * from[j], "particle {i}");
+            }
+        }
+
+        let params = StepParams {
+            order: 1,
+            newton_tol: 1e-10,
+            max_krylov: 2000,
+            dd: 0.0,
+            m_ref: 1.0,
+            total_volume: v.iter().sum(),
+        };
+        let step = |guess: Option<&[f64]>| {
+            let mut newton = TernaryNewton::new(&scene);
+            let solver = || crate::linsolve::for_scene(&scene, &scene.config.solver).unwrap();
+            let mut solvers = [solver(), solver()];
+            let start = StepStart {
+                phi: &phi,
+                prev: None,
+                guess,
+                noise: Some(&xi),
+            };
+            let mut out = vec![0.0; 2 * n];
+            newton
+                .solve_step(&scene, &mut solvers, &params, start, 16.0, &mut out)
+                .unwrap();
+            out
+        };
+        let (noisy, plain) = (step(None), step(Some(&phi)));
+        for i in 0..n {
+            for (a, c) in [(noisy[i], plain[i]), (noisy[n + i], plain[n + i])] {
+                assert!(
+                    (a - c).abs() <= 1e-9 * a.min(1.0 - a),
+                    "particle {i}: {a} {c}"
+                );
+            }
         }
     }
 }
