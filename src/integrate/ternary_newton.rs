@@ -744,10 +744,10 @@ fn noisy_start(v: &[f64], phi: &[f64], b: &[f64], x: &mut [f64]) {
     let n = v.len();
     for i in 0..n {
         let now = Composition::from_pn([phi[i], phi[n + i]]);
-        let use_b = half_inside(&Composition::from_pn([b[i], b[n + i]]), &now);
-        let src = if use_b { b } else { phi };
-        x[i] = src[i];
-        x[n + i] = src[n + i];
+        let keep = half_inside(&Composition::from_pn([b[i], b[n + i]]), &now);
+        for j in [i, n + i] {
+            x[j] = if keep { b[j] } else { phi[j] };
+        }
     }
     for a in 0..2 {
         let (mut missing, mut weight) = (0.0, 0.0);
