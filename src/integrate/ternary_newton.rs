@@ -43,8 +43,10 @@
 //! simplex. Armijo backtracking on the residual's V-norm; where it fails, the straight step cut to
 //! 0.99 of the distance to the simplex's edges.
 //!
-//! **Converged**: max |δ_k| / (φ_k (1 − φ_k)) ≤ `solver.newton_tol` over the three fractions
-//! (changes within four ulps count as zero), or stagnation at round-off, as in the binary scheme.
+//! **Converged**: the update's measure err = max |δ_k| / (φ_k (1 − φ_k)) over the three fractions
+//! (changes within four ulps count as zero) ≤ `solver.newton_tol`, or the error it leaves,
+//! estimated from the contraction since the last whole update (`converged`), ≤ `newton_tol`; or
+//! stagnation at round-off, as in the binary scheme.
 
 // Index loops over several equally long vectors read more plainly than zipped iterators here.
 #![allow(clippy::needless_range_loop)]
@@ -394,6 +396,8 @@ impl<'a> TernaryNewton<'a> {
         );
         let mut stalls = 0;
         let mut last_err = f64::INFINITY;
+        // The last update's size when it was taken whole (for the contraction rate).
+        let mut last_whole = None;
         loop {
             if cost.newton >= MAX_NEWTON as u64 {
                 return Err(format!(
@@ -493,7 +497,7 @@ impl<'a> TernaryNewton<'a> {
             if !err.is_finite() {
                 return Err("Newton produced a non-finite update".into());
             }
-            if err <= p.newton_tol {
+            if converged(err, last_whole, p.newton_tol) {
                 if big <= STRAIGHT {
                     for i in 0..2 * n {
                         self.x[i] += self.delta[i];
@@ -522,6 +526,7 @@ impl<'a> TernaryNewton<'a> {
                 return Err("Newton left the simplex despite damping".into());
             }
             last_err = err;
+            last_whole = (theta == 1.0).then_some(err);
             // Stagnation at round-off, as in the binary scheme.
             let rn_new = wnorm(&self.v2, &self.r);
             let flat = theta == 1.0 && rn_new > 0.9 * rnorm && err * err <= p.newton_tol;
@@ -736,6 +741,26 @@ impl<'a> TernaryNewton<'a> {
     }
 }
 
+/// Whether the update of size `err` (the convergence measure) ends Newton: within `tol` itself,
+/// or, after a whole step of size `last`, the error it leaves within `tol`. Inexact Newton with
+/// GMRES stopped at a relative residual η converges linearly at about η per iteration (1e-2:
+/// updates 8e-4, 5e-6, 3e-8, 1e-11 on `configs/ternary-periodic.toml`), so the error after this
+/// update is about ρ err with ρ = err/last; ρ err/(1 − ρ) bounds the rest of the series, and
+/// later updates contract at least as fast (the forcing only tightens). This saves the last
+/// iteration, which only confirmed an error already far below `tol`.
+fn converged(err: f64, last: Option<f64>, tol: f64) -> bool {
+    if err <= tol {
+        return true;
+    }
+    match last {
+        Some(last) if err < 0.5 * last => {
+            let rho = err / last;
+            rho * err / (1.0 - rho) <= tol
+        }
+        _ => false,
+    }
+}
+
 /// Newton's start for a noisy step: b = φⁿ + ξ where it keeps every fraction at least half of
 /// φⁿ's, φⁿ where not (the 3σ tail of a dilute fraction), with both masses restored to φⁿ's in
 /// proportion to φ_a φ_S. Away from interfaces the step's solution is close to b (the implicit
@@ -879,5 +904,61 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// Newton ends once the error it leaves is within `newton_tol`, not one confirming iteration
+    /// later, and not before: a step of `configs/ternary-periodic.toml` (40 × 40) from its noisy
+    /// start at tolerance 1e-11 agrees with the step at 1e-14 to 1e-11 in the convergence measure
+    /// (3.4e-14; stopping one iteration earlier leaves 1.6e-10), in fewer iterations.
+    #[test]
+    fn newton_stops_when_the_error_left_is_within_tolerance() {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/ternary-periodic.toml");
+        let sets = ["domain.particles=[40,40]".to_string()];
+        let cfg = crate::config::load(Some(&path), &sets).unwrap().scene;
+        let scene = TernaryScene::build(cfg).unwrap();
+        let (n, v) = (scene.len(), &scene.volume[..]);
+        let phi = scene.initial_field().unwrap();
+        let step = |tol: f64| {
+            let params = StepParams {
+                order: 1,
+                newton_tol: tol,
+                max_krylov: 2000,
+                dd: 0.0,
+                m_ref: 1.0,
+                total_volume: v.iter().sum(),
+            };
+            let mut newton = TernaryNewton::new(&scene);
+            let solver = || crate::linsolve::for_scene(&scene, &scene.config.solver).unwrap();
+            let mut solvers = [solver(), solver()];
+            let start = StepStart {
+                phi: &phi,
+                prev: None,
+                guess: None,
+                noise: None,
+            };
+            let mut out = vec![0.0; 2 * n];
+            let cost = newton
+                .solve_step(&scene, &mut solvers, &params, start, 20.0, &mut out)
+                .unwrap();
+            (out, cost.newton)
+        };
+        let ((loose, k_loose), (tight, k_tight)) = (step(1e-11), step(1e-14));
+        assert!(
+            k_loose >= 2 && k_loose < k_tight,
+            "{k_loose} and {k_tight} iterations"
+        );
+        let mut worst: f64 = 0.0;
+        for i in 0..n {
+            let (a, b) = ([loose[i], loose[n + i]], [tight[i], tight[n + i]]);
+            let (sa, sb) = (1.0 - a[0] - a[1], 1.0 - b[0] - b[1]);
+            for (x, y) in [(a[0], b[0]), (a[1], b[1]), (sa, sb)] {
+                worst = worst.max((x - y).abs() / (y * (1.0 - y)));
+            }
+        }
+        assert!(
+            worst <= 1e-11,
+            "the step at 1e-11 is {worst:e} from the converged one"
+        );
     }
 }
