@@ -13,6 +13,7 @@ use crate::geometry::Lattice;
 use crate::kernel::Kernel;
 use nalgebra_sparse::CsrMatrix;
 use rayon::prelude::*;
+use std::sync::Mutex;
 
 /// One neighbour in a layer's stencil: particle (ix, iy) of the layer reaches particle
 /// (ix + dx mod nx, iy + dy mod ny) of layer `layer` with `weight` (the diagonal included).
@@ -29,9 +30,52 @@ pub(crate) struct LayerStencils {
     /// Particles along the periodic axes: [nx, ny] in 3D, [nx, 1] in 2D.
     plane: [usize; 2],
     layers: Vec<Vec<Entry>>,
+    /// The largest |offset| along x of any entry; each entry's column offset in a padded row
+    /// (`with_padded`); whether the products take the blocked path (`blocked_row`): x long
+    /// enough for one block and for the offsets to be unambiguous.
+    reach: usize,
+    shifts: Vec<Vec<usize>>,
+    blocked: bool,
+    /// Padded copies of the vectors a product reads, kept for reuse: a product takes one and
+    /// gives it back, so once each concurrent caller has had one no product allocates.
+    pads: Mutex<Vec<Vec<f64>>>,
 }
 
+/// Columns one register block of `blocked_row` and of `blocked_pair_row` computes.
+const BLOCK: usize = 32;
+const PAIR_BLOCK: usize = 8;
+
 impl LayerStencils {
+    fn new(plane: [usize; 2], layers: Vec<Vec<Entry>>) -> Self {
+        let nx = plane[0];
+        let reach = layers
+            .iter()
+            .flatten()
+            .map(|e| e.dx.min(nx - e.dx))
+            .max()
+            .unwrap_or(0);
+        // Offset dx along x, or dx − nx where the neighbour lies to the left.
+        let shift = |e: &Entry| {
+            if e.dx <= reach {
+                reach + e.dx
+            } else {
+                reach + e.dx - nx
+            }
+        };
+        let shifts = layers
+            .iter()
+            .map(|l| l.iter().map(shift).collect())
+            .collect();
+        LayerStencils {
+            plane,
+            layers,
+            reach,
+            shifts,
+            blocked: nx >= BLOCK.max(PAIR_BLOCK) && nx > 2 * reach,
+            pads: Mutex::new(Vec::new()),
+        }
+    }
+
     /// Read the stencils off the matrix of a lattice with `plane` particles per layer (particles
     /// numbered along x fastest, then y, then the layer), if every particle of a layer has its
     /// layer's stencil shifted; `None` otherwise.
@@ -79,7 +123,7 @@ impl LayerStencils {
                     .zip(&expected)
                     .all(|(a, b)| key(a) == key(b) && (a.weight - b.weight).abs() <= tol)
         });
-        invariant.then_some(LayerStencils { plane, layers })
+        invariant.then(|| LayerStencils::new(plane, layers))
     }
 
     /// The stencils of a 2D or 3D lattice built directly from the kernel, without neighbour lists
@@ -199,7 +243,7 @@ impl LayerStencils {
         let volume = (0..lattice.len())
             .map(|i| layer_volume[i / per_layer])
             .collect();
-        Some((LayerStencils { plane, layers }, volume))
+        Some((LayerStencils::new(plane, layers), volume))
     }
 
     pub(crate) fn len(&self) -> usize {
@@ -237,16 +281,84 @@ impl LayerStencils {
     }
 
     pub(crate) fn apply(&self, x: &[f64], y: &mut [f64]) {
-        y.par_chunks_mut(self.plane[0])
-            .enumerate()
-            .for_each(|(r, row)| self.apply_row(x, r, row));
+        if !self.blocked {
+            y.par_chunks_mut(self.plane[0])
+                .enumerate()
+                .for_each(|(r, row)| self.apply_row(x, r, row));
+            return;
+        }
+        self.with_padded(&[x], |xp| {
+            y.par_chunks_mut(self.plane[0])
+                .enumerate()
+                .for_each(|(r, row)| self.blocked_row(xp, r, row));
+        });
     }
 
     /// The same rows one after the other: bitwise the parallel result (each row is summed in the
     /// same order), without the scheduler's cost on small lattices.
     pub(crate) fn apply_serial(&self, x: &[f64], y: &mut [f64]) {
-        for (r, row) in y.chunks_mut(self.plane[0]).enumerate() {
-            self.apply_row(x, r, row);
+        let rows = y.chunks_mut(self.plane[0]).enumerate();
+        if !self.blocked {
+            rows.for_each(|(r, row)| self.apply_row(x, r, row));
+            return;
+        }
+        self.with_padded(&[x], |xp| {
+            rows.for_each(|(r, row)| self.blocked_row(xp, r, row));
+        });
+    }
+
+    /// `f` of copies of `fields`, one after the other, whose rows (nx particles along x) have
+    /// `reach` wrapped columns on each side, so that every neighbour of a row is a contiguous
+    /// read.
+    fn with_padded(&self, fields: &[&[f64]], f: impl FnOnce(&[f64])) {
+        let (nx, reach) = (self.plane[0], self.reach);
+        let stride = nx + 2 * reach;
+        let take = || self.pads.lock().unwrap_or_else(|e| e.into_inner());
+        let mut pad = take().pop().unwrap_or_default();
+        pad.resize(fields.len() * self.len() / nx * stride, 0.0);
+        let rows = fields.iter().flat_map(|x| x.chunks_exact(nx));
+        for (src, dst) in rows.zip(pad.chunks_exact_mut(stride)) {
+            dst[..reach].copy_from_slice(&src[nx - reach..]);
+            dst[reach..reach + nx].copy_from_slice(src);
+            dst[reach + nx..].copy_from_slice(&src[..reach]);
+        }
+        f(&pad);
+        take().push(pad);
+    }
+
+    /// Row `r` of `L x` from the padded `xp`, `BLOCK` columns at a time with the sums in
+    /// registers across the stencil's entries (the plain row adds each entry's pass into memory,
+    /// which bounds it by loads and stores; a block of 32 is 8 independent AVX sums, enough to
+    /// hide the adds' latency). Each column is summed in entry order, as in `apply_row`, so the
+    /// two are bitwise equal; the last block is shifted back to end at nx and recomputes a few
+    /// columns to the same values.
+    fn blocked_row(&self, xp: &[f64], r: usize, row: &mut [f64]) {
+        let [nx, ny] = self.plane;
+        let (layer, iy) = (r / ny, r % ny);
+        let stride = nx + 2 * self.reach;
+        let entries = self.layers[layer].iter().zip(&self.shifts[layer]);
+        let mut c = 0;
+        loop {
+            let c0 = c.min(nx - BLOCK);
+            let mut acc = [0.0; BLOCK];
+            for (e, &shift) in entries.clone() {
+                let jy = if iy + e.dy >= ny {
+                    iy + e.dy - ny
+                } else {
+                    iy + e.dy
+                };
+                let src: &[f64; BLOCK] = xp[(e.layer * ny + jy) * stride + shift + c0..][..BLOCK]
+                    .try_into()
+                    .unwrap();
+                for k in 0..BLOCK {
+                    acc[k] += e.weight * src[k];
+                }
+            }
+            row[c0..c0 + BLOCK].copy_from_slice(&acc);
+            if c0 + BLOCK == nx {
+                break;
+            }
+            c += BLOCK;
         }
     }
 
@@ -263,15 +375,80 @@ impl LayerStencils {
         parallel: bool,
     ) {
         let nx = self.plane[0];
-        if parallel {
-            yp.par_chunks_mut(nx)
-                .zip(yn.par_chunks_mut(nx))
-                .enumerate()
-                .for_each(|(r, (a, b))| self.pair_row(m, x, r, [a, b]));
-        } else {
-            for (r, (a, b)) in yp.chunks_mut(nx).zip(yn.chunks_mut(nx)).enumerate() {
-                self.pair_row(m, x, r, [a, b]);
+        let fields = [m[0], m[1], m[2], x[0], x[1]];
+        let mut rows = |row: &(dyn Fn(usize, [&mut [f64]; 2]) + Sync)| {
+            if parallel {
+                yp.par_chunks_mut(nx)
+                    .zip(yn.par_chunks_mut(nx))
+                    .enumerate()
+                    .for_each(|(r, (a, b))| row(r, [a, b]));
+            } else {
+                for (r, (a, b)) in yp.chunks_mut(nx).zip(yn.chunks_mut(nx)).enumerate() {
+                    row(r, [a, b]);
+                }
             }
+        };
+        if self.blocked {
+            self.with_padded(&fields, |pad| {
+                rows(&|r, y| self.blocked_pair_row(fields, pad, r, y))
+            });
+        } else {
+            rows(&|r, y| self.pair_row(m, x, r, y));
+        }
+    }
+
+    /// Row `r` of `apply_pair` from the padded copies of its five fields, `PAIR_BLOCK` columns
+    /// at a time with the sums in registers, as `blocked_row`: the same terms in the same order
+    /// as `pair_row`, so bitwise its result.
+    fn blocked_pair_row(
+        &self,
+        fields: [&[f64]; 5],
+        pad: &[f64],
+        r: usize,
+        [yp, yn]: [&mut [f64]; 2],
+    ) {
+        const B: usize = PAIR_BLOCK;
+        let [nx, ny] = self.plane;
+        let (layer, iy) = (r / ny, r % ny);
+        let stride = nx + 2 * self.reach;
+        let field_len = pad.len() / 5;
+        let own = fields.map(|f| &f[r * nx..][..nx]);
+        let entries = self.layers[layer].iter().zip(&self.shifts[layer]);
+        let mut c = 0;
+        loop {
+            let c0 = c.min(nx - B);
+            let o: [&[f64; B]; 5] = own.map(|f| f[c0..][..B].try_into().unwrap());
+            let (mut ap, mut an) = ([0.0; B], [0.0; B]);
+            for (e, &shift) in entries.clone() {
+                if (e.dx, e.dy, e.layer) == (0, 0, layer) {
+                    continue;
+                }
+                let jy = if iy + e.dy >= ny {
+                    iy + e.dy - ny
+                } else {
+                    iy + e.dy
+                };
+                let at = (e.layer * ny + jy) * stride + shift + c0;
+                let nb: [&[f64; B]; 5] =
+                    std::array::from_fn(|f| pad[f * field_len + at..][..B].try_into().unwrap());
+                let w = e.weight;
+                for k in 0..B {
+                    let (a, b, cc) = (
+                        0.5 * (o[0][k] + nb[0][k]) * w,
+                        0.5 * (o[1][k] + nb[1][k]) * w,
+                        0.5 * (o[2][k] + nb[2][k]) * w,
+                    );
+                    let (dp, dn) = (nb[3][k] - o[3][k], nb[4][k] - o[4][k]);
+                    ap[k] += a * dp + b * dn;
+                    an[k] += b * dp + cc * dn;
+                }
+            }
+            yp[c0..c0 + B].copy_from_slice(&ap);
+            yn[c0..c0 + B].copy_from_slice(&an);
+            if c0 + B == nx {
+                break;
+            }
+            c += B;
         }
     }
 
@@ -402,6 +579,78 @@ mod tests {
         (0..n)
             .map(|i| ((i * 7919) % 1013) as f64 / 1013.0)
             .collect()
+    }
+
+    /// The blocked rows (sums in registers, padded copies) are bitwise the plain rows, for the
+    /// stencil and the two-field pair product, in 2D and 3D, with a free surface (layers with
+    /// their own stencils), nx not a multiple of either block, and rows in parallel.
+    #[test]
+    fn blocked_rows_are_bitwise_the_plain_rows() {
+        let cases = [
+            (
+                vec![45, 24],
+                vec![Boundary::Periodic, Boundary::FreeSurface],
+            ),
+            (vec![37, 30], vec![Boundary::Periodic; 2]),
+            (
+                vec![34, 8, 9],
+                vec![
+                    Boundary::Periodic,
+                    Boundary::Periodic,
+                    Boundary::FreeSurface,
+                ],
+            ),
+        ];
+        for (counts, b) in cases {
+            let dim = counts.len();
+            let lat = Lattice::new(counts.clone(), 1.0, b);
+            let k = QuinticSpline::with_support(3.1, dim);
+            let (layers, _) = LayerStencils::on_lattice(&lat, &k).expect("x, y periodic");
+            assert!(layers.blocked, "{counts:?} takes the blocked path");
+            let n = lat.len();
+            let x = pattern(n);
+            let field = |shift: usize, scale: f64| -> Vec<f64> {
+                (0..n)
+                    .map(|i| 0.1 + scale * x[(i + shift) % n].abs())
+                    .collect()
+            };
+            let (plain, mut blocked, mut parallel) = (
+                {
+                    let mut y = vec![0.0; n];
+                    for (r, row) in y.chunks_mut(counts[0]).enumerate() {
+                        layers.apply_row(&x, r, row);
+                    }
+                    y
+                },
+                vec![0.0; n],
+                vec![0.0; n],
+            );
+            layers.apply_serial(&x, &mut blocked);
+            layers.apply(&x, &mut parallel);
+            assert_eq!(plain, blocked, "{counts:?} stencil");
+            assert_eq!(plain, parallel, "{counts:?} stencil, rows in parallel");
+
+            let (mpp, mpn, mnn, xn) =
+                (field(3, 1.0), field(7, -0.2), field(11, 0.8), field(5, 2.0));
+            let (m, xs) = ([&mpp[..], &mpn[..], &mnn[..]], [&x[..], &xn[..]]);
+            let (mut pp, mut pn) = (vec![0.0; n], vec![0.0; n]);
+            for (r, (a, b)) in pp
+                .chunks_mut(counts[0])
+                .zip(pn.chunks_mut(counts[0]))
+                .enumerate()
+            {
+                layers.pair_row(m, xs, r, [a, b]);
+            }
+            for par in [false, true] {
+                let (mut bp, mut bn) = (vec![0.0; n], vec![0.0; n]);
+                layers.apply_pair(m, xs, [&mut bp, &mut bn], par);
+                assert_eq!(
+                    (&pp, &pn),
+                    (&bp, &bn),
+                    "{counts:?} pair product, parallel {par}"
+                );
+            }
+        }
     }
 
     #[test]
