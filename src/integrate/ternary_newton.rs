@@ -824,6 +824,27 @@ mod tests {
     use crate::integrate::thermal_noise::ThermalNoise;
     use crate::scene::TernaryScene;
 
+    /// One step of order 1 of `dt` from `start` at Newton tolerance `tol`: the fields and the
+    /// Newton iterations.
+    fn solve_one(scene: &TernaryScene, start: StepStart, tol: f64, dt: f64) -> (Vec<f64>, u64) {
+        let params = StepParams {
+            order: 1,
+            newton_tol: tol,
+            max_krylov: 2000,
+            dd: 0.0,
+            m_ref: 1.0,
+            total_volume: scene.volume.iter().sum(),
+        };
+        let mut newton = TernaryNewton::new(scene);
+        let solver = || crate::linsolve::for_scene(scene, &scene.config.solver).unwrap();
+        let mut solvers = [solver(), solver()];
+        let mut out = vec![0.0; 2 * scene.len()];
+        let cost = newton
+            .solve_step(scene, &mut solvers, &params, start, dt, &mut out)
+            .unwrap();
+        (out, cost.newton)
+    }
+
     /// The noisy start changes where Newton begins, not where it ends: a noisy step of a small
     /// NIPS film (capped noise at Δt = 16, so that some dilute particles' b falls below half of
     /// φⁿ) gives the step from φⁿ to Newton's tolerance. The start keeps both masses, takes b where b keeps
@@ -871,29 +892,14 @@ mod tests {
             }
         }
 
-        let params = StepParams {
-            order: 1,
-            newton_tol: 1e-10,
-            max_krylov: 2000,
-            dd: 0.0,
-            m_ref: 1.0,
-            total_volume: v.iter().sum(),
-        };
         let step = |guess: Option<&[f64]>| {
-            let mut newton = TernaryNewton::new(&scene);
-            let solver = || crate::linsolve::for_scene(&scene, &scene.config.solver).unwrap();
-            let mut solvers = [solver(), solver()];
             let start = StepStart {
                 phi: &phi,
                 prev: None,
                 guess,
                 noise: Some(&xi),
             };
-            let mut out = vec![0.0; 2 * n];
-            newton
-                .solve_step(&scene, &mut solvers, &params, start, 16.0, &mut out)
-                .unwrap();
-            out
+            solve_one(&scene, start, 1e-10, 16.0).0
         };
         let (noisy, plain) = (step(None), step(Some(&phi)));
         for i in 0..n {
@@ -917,31 +923,16 @@ mod tests {
         let sets = ["domain.particles=[40,40]".to_string()];
         let cfg = crate::config::load(Some(&path), &sets).unwrap().scene;
         let scene = TernaryScene::build(cfg).unwrap();
-        let (n, v) = (scene.len(), &scene.volume[..]);
+        let n = scene.len();
         let phi = scene.initial_field().unwrap();
         let step = |tol: f64| {
-            let params = StepParams {
-                order: 1,
-                newton_tol: tol,
-                max_krylov: 2000,
-                dd: 0.0,
-                m_ref: 1.0,
-                total_volume: v.iter().sum(),
-            };
-            let mut newton = TernaryNewton::new(&scene);
-            let solver = || crate::linsolve::for_scene(&scene, &scene.config.solver).unwrap();
-            let mut solvers = [solver(), solver()];
             let start = StepStart {
                 phi: &phi,
                 prev: None,
                 guess: None,
                 noise: None,
             };
-            let mut out = vec![0.0; 2 * n];
-            let cost = newton
-                .solve_step(&scene, &mut solvers, &params, start, 20.0, &mut out)
-                .unwrap();
-            (out, cost.newton)
+            solve_one(&scene, start, tol, 20.0)
         };
         let ((loose, k_loose), (tight, k_tight)) = (step(1e-11), step(1e-14));
         assert!(
