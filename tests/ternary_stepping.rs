@@ -507,8 +507,8 @@ fn thermal_noise_has_the_stationary_variance_of_the_scheme() {
     let n = s.len();
     let c0 = Composition::from_pn(phi0);
     let (hv, hc) = (
-        s.free_energy.vex_hessian_at(&c0),
-        s.free_energy.cave_hessian(),
+        s.free_energy.split().vex_hessian_at(&c0),
+        s.free_energy.split().cave_hessian(),
     );
     let v = s.volume[0];
     let mut predicted = [[0.0; 2]; 2];

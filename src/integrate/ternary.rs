@@ -85,7 +85,7 @@ impl<'a> TernaryConvexSplitting<'a> {
         let n = 2 * scene.len();
         // The scene's checks allow noise only with fixed steps of order 1.
         let noise = scene.noise;
-        let ell = symmetric_eigenvalues(scene.free_energy.cave_hessian())[0].abs();
+        let ell = symmetric_eigenvalues(scene.free_energy.split().cave_hessian())[0].abs();
         // The reference mobility of the Douglas–Dupont term: the largest eigenvalue of a
         // constant M; for M(φ), the largest value its diagonal takes, m_a/4.
         let m_ref = match scene.mobility {

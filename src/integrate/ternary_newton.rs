@@ -252,12 +252,12 @@ impl<'a> TernaryNewton<'a> {
         t: (&mut [f64], &mut [f64]),
     ) {
         let n = scene.len();
-        let fe = &scene.free_energy;
+        let split = scene.free_energy.split();
         let (lx, t) = t;
         scene.laplacian.apply_rows(&x[..n], &mut lx[..n], par);
         scene.laplacian.apply_rows(&x[n..], &mut lx[n..], par);
         for i in 0..n {
-            let v = fe.vex_mu_at(&Composition::from_pn([x[i], x[n + i]]));
+            let v = split.vex_mu_at(&Composition::from_pn([x[i], x[n + i]]));
             mu[i] = v[0] + g[i] - kappa[0] * lx[i];
             mu[n + i] = v[1] + g[n + i] - kappa[1] * lx[n + i];
         }
@@ -283,7 +283,7 @@ impl<'a> TernaryNewton<'a> {
             guess,
             noise,
         } = from;
-        let fe = &scene.free_energy;
+        let split = scene.free_energy.split();
         let n = scene.len();
         let v = &scene.volume[..];
         let lap = &scene.laplacian;
@@ -321,7 +321,7 @@ impl<'a> TernaryNewton<'a> {
                 phi[i] + w * (phi[i] - pp[i]),
                 phi[n + i] + w * (phi[n + i] - pp[n + i]),
             ];
-            let cave = fe.cave_mu_at(&Composition::from_pn(ex));
+            let cave = split.cave_mu_at(&Composition::from_pn(ex));
             self.g[i] = cave[0] + dd_t * self.t1[i];
             self.g[n + i] = cave[1] + dd_t * self.t1[n + i];
         }
@@ -349,7 +349,7 @@ impl<'a> TernaryNewton<'a> {
         // coupled system where the solver has one (the FFT), else one solve per field.
         let (mut mh, mut mbar, mut diag) = ([[0.0; 2]; 2], [[0.0; 2]; 2], [0.0; 2]);
         for i in 0..n {
-            let hv = fe.vex_hessian_at(&Composition::from_pn([phi[i], phi[n + i]]));
+            let hv = split.vex_hessian_at(&Composition::from_pn([phi[i], phi[n + i]]));
             let m = [
                 [self.m[i], self.m[n + i]],
                 [self.m[n + i], self.m[2 * n + i]],
@@ -573,9 +573,9 @@ impl<'a> TernaryNewton<'a> {
         mm: [f64; 2],
     ) {
         let n = scene.len();
-        let fe = &scene.free_energy;
+        let split = scene.free_energy.split();
         for i in 0..n {
-            let hv = fe.vex_hessian_at(&Composition::from_pn([self.x[i], self.x[n + i]]));
+            let hv = split.vex_hessian_at(&Composition::from_pn([self.x[i], self.x[n + i]]));
             let h = [hv[0][0], hv[0][1], hv[1][1]];
             for k in 0..3 {
                 self.h[k * n + i] = h[k];

@@ -261,39 +261,58 @@ impl FloryHugginsTernary {
         0.5 * symmetric_eigenvalues(self.chi_hessian())[1].max(0.0)
     }
 
+    /// The split with A worked out once: A is an eigenvalue, and the stepping evaluates the split
+    /// at every particle of every Newton iteration.
+    pub fn split(&self) -> Split<'_> {
+        Split {
+            fe: self,
+            a: self.stabilization(),
+        }
+    }
+}
+
+/// The convex–concave split f = f_vex + f_cave of a `FloryHugginsTernary`, with its A.
+#[derive(Clone, Copy, Debug)]
+pub struct Split<'a> {
+    fe: &'a FloryHugginsTernary,
+    /// `FloryHugginsTernary::stabilization`.
+    pub a: f64,
+}
+
+impl Split<'_> {
     /// f_vex = entropy + A(φ_P² + φ_N²): convex, singular on the edges (implicit).
     pub fn vex_f_at(&self, c: &Composition) -> f64 {
-        self.entropy_at(c) + self.stabilization() * (c.p * c.p + c.n * c.n)
+        self.fe.entropy_at(c) + self.a * (c.p * c.p + c.n * c.n)
     }
 
     pub fn vex_mu_at(&self, c: &Composition) -> [f64; 2] {
-        let (e, a) = (self.entropy_mu_at(c), self.stabilization());
-        [e[0] + 2.0 * a * c.p, e[1] + 2.0 * a * c.n]
+        let e = self.fe.entropy_mu_at(c);
+        [e[0] + 2.0 * self.a * c.p, e[1] + 2.0 * self.a * c.n]
     }
 
     /// Positive definite inside the simplex.
     pub fn vex_hessian_at(&self, c: &Composition) -> [[f64; 2]; 2] {
-        let (mut h, a) = (self.entropy_hessian_at(c), self.stabilization());
-        h[0][0] += 2.0 * a;
-        h[1][1] += 2.0 * a;
+        let mut h = self.fe.entropy_hessian_at(c);
+        h[0][0] += 2.0 * self.a;
+        h[1][1] += 2.0 * self.a;
         h
     }
 
     /// f_cave = χ part − A(φ_P² + φ_N²): concave (explicit).
     pub fn cave_f_at(&self, c: &Composition) -> f64 {
-        self.interaction_at(c) - self.stabilization() * (c.p * c.p + c.n * c.n)
+        self.fe.interaction_at(c) - self.a * (c.p * c.p + c.n * c.n)
     }
 
     pub fn cave_mu_at(&self, c: &Composition) -> [f64; 2] {
-        let (i, a) = (self.interaction_mu_at(c), self.stabilization());
-        [i[0] - 2.0 * a * c.p, i[1] - 2.0 * a * c.n]
+        let i = self.fe.interaction_mu_at(c);
+        [i[0] - 2.0 * self.a * c.p, i[1] - 2.0 * self.a * c.n]
     }
 
     /// The constant Hessian of f_cave, Q − 2A·I: negative semi-definite.
     pub fn cave_hessian(&self) -> [[f64; 2]; 2] {
-        let (mut q, a) = (self.chi_hessian(), self.stabilization());
-        q[0][0] -= 2.0 * a;
-        q[1][1] -= 2.0 * a;
+        let mut q = self.fe.chi_hessian();
+        q[0][0] -= 2.0 * self.a;
+        q[1][1] -= 2.0 * self.a;
         q
     }
 }
@@ -400,19 +419,30 @@ mod tests {
             let q = fe.chi_hessian();
             let concave = q[0][0] <= 0.0 && q[1][1] <= 0.0 && q[0][0] * q[1][1] >= q[0][1].powi(2);
             assert_eq!(a == 0.0, concave, "{fe:?}: A = {a}");
-            let cave = symmetric_eigenvalues(fe.cave_hessian());
+            let cave = symmetric_eigenvalues(fe.split().cave_hessian());
             assert!(cave[1] <= 1e-12, "f_cave concave: {cave:?}");
             if a > 0.0 {
                 assert!(cave[1].abs() < 1e-12, "A is the least that works: {cave:?}");
             }
             for phi in POINTS {
                 let c = Composition::from_pn(phi);
-                assert!((fe.vex_f_at(&c) + fe.cave_f_at(&c) - fe.f_at(&c)).abs() < 1e-13);
-                let (v, k, mu) = (fe.vex_mu_at(&c), fe.cave_mu_at(&c), fe.mu_at(&c));
+                assert!(
+                    (fe.split().vex_f_at(&c) + fe.split().cave_f_at(&c) - fe.f_at(&c)).abs()
+                        < 1e-13
+                );
+                let (v, k, mu) = (
+                    fe.split().vex_mu_at(&c),
+                    fe.split().cave_mu_at(&c),
+                    fe.mu_at(&c),
+                );
                 for i in 0..2 {
                     assert!((v[i] + k[i] - mu[i]).abs() < 1e-12 * (1.0 + mu[i].abs()));
                 }
-                let (vh, kh, h) = (fe.vex_hessian_at(&c), fe.cave_hessian(), fe.hessian_at(&c));
+                let (vh, kh, h) = (
+                    fe.split().vex_hessian_at(&c),
+                    fe.split().cave_hessian(),
+                    fe.hessian_at(&c),
+                );
                 for i in 0..2 {
                     for j in 0..2 {
                         assert!(
@@ -426,8 +456,12 @@ mod tests {
                 );
                 // f_cave's gradient has the constant Hessian: a finite difference is exact.
                 let d = 1e-3;
-                let up = fe.cave_mu_at(&Composition::from_pn([phi[0] + d, phi[1]]));
-                let lo = fe.cave_mu_at(&Composition::from_pn([phi[0] - d, phi[1]]));
+                let up = fe
+                    .split()
+                    .cave_mu_at(&Composition::from_pn([phi[0] + d, phi[1]]));
+                let lo = fe
+                    .split()
+                    .cave_mu_at(&Composition::from_pn([phi[0] - d, phi[1]]));
                 assert!(((up[0] - lo[0]) / (2.0 * d) - kh[0][0]).abs() < 1e-9);
                 assert!(((up[1] - lo[1]) / (2.0 * d) - kh[1][0]).abs() < 1e-9);
             }
