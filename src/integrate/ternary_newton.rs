@@ -41,7 +41,9 @@
 //! dφ/dy (capped at 8 in each component), σ the map back to the simplex and λ ∈ R² restoring
 //! both masses: its tangent at θ = 0 is δ where no cap binds, and every φ stays inside the
 //! simplex. Armijo backtracking on the residual's V-norm; where it fails, the straight step cut to
-//! 0.99 of the distance to the simplex's edges.
+//! 0.99 of the distance to the simplex's edges. After a curved update, the particles it moved
+//! that far have their own equations solved with their neighbours held (`settle_dilute`): on
+//! the NIPS scene's noisy bath, 4 Newton iterations a step instead of 6.
 //!
 //! **Converged**: the update's measure err = max |δ_k| / (φ_k (1 − φ_k)) over the three fractions
 //! (changes within four ulps count as zero) ≤ `solver.newton_tol`, or the error it leaves,
@@ -55,7 +57,7 @@ use super::convex_splitting::SolveCost;
 use crate::config::TernaryMobility;
 use crate::linsolve::gmres::{wnorm, Gmres};
 use crate::linsolve::LinearSolver;
-use crate::model::Composition;
+use crate::model::{Composition, Split};
 use crate::operators::{Laplacian, MobilityLaplacian};
 use crate::scene::TernaryScene;
 
@@ -157,6 +159,9 @@ pub(crate) struct TernaryNewton<'a> {
     /// Whether the operators run their rows in parallel: for a solve that has the machine to
     /// itself (fixed steps, an adaptive attempt's second half step). Bitwise the same either way.
     pub(crate) parallel: bool,
+    /// Whether a curved update settles its dilute particles (`settle_dilute`); off only to
+    /// measure what that saves.
+    settle: bool,
 }
 
 impl<'a> TernaryNewton<'a> {
@@ -201,6 +206,7 @@ impl<'a> TernaryNewton<'a> {
             y: z(2),
             dy: z(2),
             parallel: false,
+            settle: true,
         }
     }
 
@@ -664,6 +670,9 @@ impl<'a> TernaryNewton<'a> {
             self.along_curve(v, theta, m0);
             let rn = residual_at_xt(self);
             if rn <= (1.0 - 1e-4 * theta) * rnorm {
+                if self.settle {
+                    self.settle_dilute(scene, params, rn);
+                }
                 return (theta, true);
             }
             theta *= 0.5;
@@ -690,6 +699,70 @@ impl<'a> TernaryNewton<'a> {
             theta *= 0.5;
         }
         (theta, false)
+    }
+
+    /// Where the update moved a fraction by more than `STRAIGHT` of itself, Newton's linear model
+    /// is poor: a dilute particle whose right-hand side the noise pushed over an edge creeps
+    /// towards its solution by about a factor e per iteration (its log barrier against the
+    /// linear terms). There each particle's own equation, its neighbours held, is solved
+    /// (`LocalEquation`), the masses are restored in proportion to φ_a φ_S, and `xt`, `rt`
+    /// keep the result if the residual's norm did not rise above `rn`.
+    fn settle_dilute(&mut self, scene: &TernaryScene, (tau, kappa): (f64, [f64; 2]), rn: f64) {
+        let n = scene.len();
+        let v = &scene.volume[..];
+        let split = scene.free_energy.split();
+        let mut moved = false;
+        for i in 0..n {
+            let (xp, xn) = (self.x[i], self.x[n + i]);
+            let (dp, dn) = (self.delta[i], self.delta[n + i]);
+            let far = [(xp, dp), (xn, dn), (1.0 - xp - xn, -dp - dn)]
+                .iter()
+                .any(|&(x, d)| d.abs() > STRAIGHT * x * (1.0 - x));
+            self.t3[i] = 0.0;
+            self.t3[n + i] = 0.0;
+            if !far {
+                continue;
+            }
+            let at = |k: &[f64]| [[k[i], k[n + i]], [k[n + i], k[2 * n + i]]];
+            let local = LocalEquation {
+                x: Composition::from_pn([self.xt[i], self.xt[n + i]]),
+                r: [self.rt[i], self.rt[n + i]],
+                km: at(&self.km),
+                kmk: at(&self.kmk),
+                tau,
+                kappa,
+            };
+            if let Some(c) = local.solve(&split) {
+                self.t3[i] = c.p - self.xt[i];
+                self.t3[n + i] = c.n - self.xt[n + i];
+                moved = true;
+            }
+        }
+        if !moved {
+            return;
+        }
+        project_mass(v, &self.xt, &mut self.t3);
+        for i in 0..2 * n {
+            self.sr[i] = self.xt[i];
+            self.xt[i] += self.t3[i];
+        }
+        std::mem::swap(&mut self.rt, &mut self.rhs);
+        Self::residual(
+            scene,
+            (&self.flux, self.parallel),
+            (tau, kappa),
+            &self.xt,
+            &self.b,
+            &self.g,
+            &mut self.mu,
+            &mut self.rt,
+            (&mut self.t1, &mut self.t2),
+        );
+        let settled = wnorm(&self.v2, &self.rt);
+        if !(settled <= rn && inside_simplex(&self.xt)) {
+            std::mem::swap(&mut self.xt, &mut self.sr);
+            std::mem::swap(&mut self.rt, &mut self.rhs);
+        }
     }
 
     /// `xt` = σ(y + θΔy + λ) with λ ∈ R² such that both masses are `m0` (Newton on λ).
@@ -738,6 +811,88 @@ impl<'a> TernaryNewton<'a> {
             self.xt[i] = c.p;
             self.xt[n + i] = c.n;
         }
+    }
+}
+
+/// One particle's residual as a function of its own composition c, its neighbours held:
+/// r + (c − x)/τ + K_M (f_vex'(c) − f_vex'(x)) + (K_M K)(κ ∘ (c − x)), with K_M, K_M K the
+/// particle's 2×2 diagonals of −L_M and −L_M L (`jacobi_blocks`' J is its derivative).
+struct LocalEquation {
+    x: Composition,
+    r: [f64; 2],
+    km: [[f64; 2]; 2],
+    kmk: [[f64; 2]; 2],
+    tau: f64,
+    kappa: [f64; 2],
+}
+
+impl LocalEquation {
+    fn at(&self, split: &Split, c: &Composition, f0: [f64; 2]) -> [f64; 2] {
+        let f = split.vex_mu_at(c);
+        let d = [c.p - self.x.p, c.n - self.x.n];
+        [0, 1].map(|a| {
+            self.r[a]
+                + d[a] / self.tau
+                + (0..2)
+                    .map(|b| self.km[a][b] * (f[b] - f0[b]) + self.kmk[a][b] * self.kappa[b] * d[b])
+                    .sum::<f64>()
+        })
+    }
+
+    /// Its root by Newton in the log-ratios with backtracking (inside the simplex by
+    /// construction), to a residual of 1e-10 of the start's; None when that fails.
+    fn solve(&self, split: &Split) -> Option<Composition> {
+        let f0 = split.vex_mu_at(&self.x);
+        let norm = |g: [f64; 2]| g[0].hypot(g[1]);
+        let (mut c, mut g) = (self.x, self.r);
+        let goal = 1e-10 * norm(self.r);
+        for _ in 0..30 {
+            if norm(g) <= goal {
+                return Some(c);
+            }
+            let h = split.vex_hessian_at(&c);
+            let dphi = c.jacobian_of_log_ratios();
+            // dG/dy = (I/τ + K_M H + K_M K κ) dφ/dy.
+            let mut j = [[0.0; 2]; 2];
+            for a in 0..2 {
+                for b in 0..2 {
+                    let dgdphi = |k: usize| {
+                        let id = if a == k { 1.0 / self.tau } else { 0.0 };
+                        id + self.km[a][0] * h[0][k]
+                            + self.km[a][1] * h[1][k]
+                            + self.kmk[a][k] * self.kappa[k]
+                    };
+                    j[a][b] = dgdphi(0) * dphi[0][b] + dgdphi(1) * dphi[1][b];
+                }
+            }
+            let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
+            let mut eta = [
+                -(j[1][1] * g[0] - j[0][1] * g[1]) / det,
+                -(-j[1][0] * g[0] + j[0][0] * g[1]) / det,
+            ];
+            if !(eta[0].is_finite() && eta[1].is_finite()) {
+                return None;
+            }
+            let largest = eta[0].abs().max(eta[1].abs());
+            if largest > LOG_RATIO_STEP {
+                eta = eta.map(|e| e * LOG_RATIO_STEP / largest);
+            }
+            let y = c.log_ratios();
+            let mut t = 1.0;
+            loop {
+                let cn = Composition::from_log_ratios([y[0] + t * eta[0], y[1] + t * eta[1]]);
+                let gn = self.at(split, &cn, f0);
+                if norm(gn) < (1.0 - 1e-4 * t) * norm(g) {
+                    (c, g) = (cn, gn);
+                    break;
+                }
+                t *= 0.5;
+                if t < 1e-6 {
+                    return None;
+                }
+            }
+        }
+        (norm(g) <= 1e-3 * norm(self.r)).then_some(c)
     }
 }
 
@@ -819,14 +974,26 @@ fn project_mass(v: &[f64], x: &[f64], delta: &mut [f64]) {
 
 #[cfg(test)]
 mod tests {
-    use super::{noisy_start, StepParams, StepStart, TernaryNewton};
+    use super::{noisy_start, LocalEquation, StepParams, StepStart, TernaryNewton};
     use crate::config::ThermalNoiseConfig;
     use crate::integrate::thermal_noise::ThermalNoise;
+    use crate::model::Composition;
     use crate::scene::TernaryScene;
 
     /// One step of order 1 of `dt` from `start` at Newton tolerance `tol`: the fields and the
     /// Newton iterations.
     fn solve_one(scene: &TernaryScene, start: StepStart, tol: f64, dt: f64) -> (Vec<f64>, u64) {
+        solve_with(scene, start, tol, dt, true)
+    }
+
+    /// `solve_one`, with the dilute particles settled or not.
+    fn solve_with(
+        scene: &TernaryScene,
+        start: StepStart,
+        tol: f64,
+        dt: f64,
+        settle: bool,
+    ) -> (Vec<f64>, u64) {
         let params = StepParams {
             order: 1,
             newton_tol: tol,
@@ -836,6 +1003,7 @@ mod tests {
             total_volume: scene.volume.iter().sum(),
         };
         let mut newton = TernaryNewton::new(scene);
+        newton.settle = settle;
         let solver = || crate::linsolve::for_scene(scene, &scene.config.solver).unwrap();
         let mut solvers = [solver(), solver()];
         let mut out = vec![0.0; 2 * scene.len()];
@@ -845,31 +1013,45 @@ mod tests {
         (out, cost.newton)
     }
 
-    /// The noisy start changes where Newton begins, not where it ends: a noisy step of a small
-    /// NIPS film (capped noise at Δt = 16, so that some dilute particles' b falls below half of
-    /// φⁿ) gives the step from φⁿ to Newton's tolerance. The start keeps both masses, takes b where b keeps
-    /// every fraction at least half of φⁿ's, and φⁿ where not.
-    #[test]
-    fn noisy_start_keeps_the_masses_and_the_step() {
+    /// Two solutions of a step at Newton tolerance 1e-10 agree to 1e-9 of each φ_a's distance to
+    /// the nearer edge.
+    fn assert_same_step(x: &[f64], y: &[f64]) {
+        for (j, (&a, &c)) in x.iter().zip(y).enumerate() {
+            assert!((a - c).abs() <= 1e-9 * a.min(1.0 - a), "entry {j}: {a} {c}");
+        }
+    }
+
+    /// A small NIPS film (32 × 40, the dope (0.2, 0.25) under the bath) and one step's capped
+    /// noise at Δt = 16, which pushes some dilute bath particles' b below half of φⁿ: φⁿ and ξ.
+    fn noisy_film() -> (TernaryScene, Vec<f64>, Vec<f64>) {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/nips.toml");
         let sets = [
             "domain.particles=[32,40]",
             "initial.layers=[{ y_max = 14.0, phi = [0.2, 0.25] }, { phi = [0.006, 0.98] }]",
             "time.dt=16.0",
-            "solver.newton_tol=1e-10",
         ]
         .map(String::from);
         let cfg = crate::config::load(Some(&path), &sets).unwrap().scene;
         let scene = TernaryScene::build(cfg).unwrap();
-        let (n, v) = (scene.len(), &scene.volume[..]);
         let phi = scene.initial_field().unwrap();
-        let mut xi = vec![0.0; 2 * n];
+        let mut xi = vec![0.0; 2 * scene.len()];
         let noise = ThermalNoiseConfig {
             strength: 1e-4,
             seed: 3,
             cap: 3.0,
         };
         ThermalNoise::new(&scene, noise).draw(&scene, &phi, 0, 16.0, &mut xi);
+        (scene, phi, xi)
+    }
+
+    /// The noisy start changes where Newton begins, not where it ends: a noisy step of a small
+    /// NIPS film (capped noise at Δt = 16, so that some dilute particles' b falls below half of
+    /// φⁿ) gives the step from φⁿ to Newton's tolerance. The start keeps both masses, takes b where b keeps
+    /// every fraction at least half of φⁿ's, and φⁿ where not.
+    #[test]
+    fn noisy_start_keeps_the_masses_and_the_step() {
+        let (scene, phi, xi) = noisy_film();
+        let (n, v) = (scene.len(), &scene.volume[..]);
         let b: Vec<f64> = phi.iter().zip(&xi).map(|(p, x)| p + x).collect();
         // Whether b keeps each fraction (P, N, S) of particle i at least half of φⁿ's.
         let keeps = |i: usize| {
@@ -901,15 +1083,7 @@ mod tests {
             };
             solve_one(&scene, start, 1e-10, 16.0).0
         };
-        let (noisy, plain) = (step(None), step(Some(&phi)));
-        for i in 0..n {
-            for (a, c) in [(noisy[i], plain[i]), (noisy[n + i], plain[n + i])] {
-                assert!(
-                    (a - c).abs() <= 1e-9 * a.min(1.0 - a),
-                    "particle {i}: {a} {c}"
-                );
-            }
-        }
+        assert_same_step(&step(None), &step(Some(&phi)));
     }
 
     /// Newton ends once the error it leaves is within `newton_tol`, not one confirming iteration
@@ -951,5 +1125,104 @@ mod tests {
             worst <= 1e-11,
             "the step at 1e-11 is {worst:e} from the converged one"
         );
+    }
+
+    /// Settling the dilute particles changes the path, not the end: the noisy film's step with
+    /// them settled equals the step without to Newton's tolerance (1e-10), in fewer iterations
+    /// (8 against 10 on this step).
+    #[test]
+    fn settled_dilute_particles_reach_the_same_step_sooner() {
+        let (scene, phi, xi) = noisy_film();
+        let step = |settle: bool| {
+            let start = StepStart {
+                phi: &phi,
+                prev: None,
+                guess: None,
+                noise: Some(&xi),
+            };
+            solve_with(&scene, start, 1e-10, 16.0, settle)
+        };
+        let ((settled, k_settled), (plain, k_plain)) = (step(true), step(false));
+        assert!(
+            k_settled < k_plain,
+            "{k_settled} iterations settled, {k_plain} not"
+        );
+        assert_same_step(&settled, &plain);
+    }
+
+    /// `LocalEquation` is one particle's residual with its neighbours held, exactly: moving one
+    /// particle's composition far (the log-ratios by (0.7, −0.4)) changes the whole residual
+    /// there as the local equation says, to round-off, at a dilute bath particle and in the film.
+    #[test]
+    fn local_equation_is_one_particles_residual() {
+        let (scene, phi, xi) = noisy_film();
+        let n = scene.len();
+        let params = StepParams {
+            order: 1,
+            newton_tol: 1e-8,
+            max_krylov: 2000,
+            dd: 0.0,
+            m_ref: 1.0,
+            total_volume: scene.volume.iter().sum(),
+        };
+        let mut newton = TernaryNewton::new(&scene);
+        let solver = || crate::linsolve::for_scene(&scene, &scene.config.solver).unwrap();
+        let mut solvers = [solver(), solver()];
+        let mut out = vec![0.0; 2 * n];
+        let start = StepStart {
+            phi: &phi,
+            prev: None,
+            guess: None,
+            noise: Some(&xi),
+        };
+        // The step leaves the mobility, b and g of its equation in the solver.
+        newton
+            .solve_step(&scene, &mut solvers, &params, start, 16.0, &mut out)
+            .unwrap();
+        let (tau, kappa) = (16.0, scene.kappa);
+        let residual_at = |x: &[f64]| {
+            let (mut mu, mut r) = (vec![0.0; 2 * n], vec![0.0; 2 * n]);
+            let (mut t1, mut t2) = (vec![0.0; 2 * n], vec![0.0; 2 * n]);
+            TernaryNewton::residual(
+                &scene,
+                (&newton.flux, false),
+                (tau, kappa),
+                x,
+                &newton.b,
+                &newton.g,
+                &mut mu,
+                &mut r,
+                (&mut t1, &mut t2),
+            );
+            r
+        };
+        let r0 = residual_at(&out);
+        let split = scene.free_energy.split();
+        // A bath particle (the top row) and a film particle (the bottom row).
+        for i in [n - 5, 5] {
+            let x = Composition::from_pn([out[i], out[n + i]]);
+            let y = x.log_ratios();
+            let c = Composition::from_log_ratios([y[0] + 0.7, y[1] - 0.4]);
+            let mut moved = out.clone();
+            (moved[i], moved[n + i]) = (c.p, c.n);
+            let r1 = residual_at(&moved);
+            let at = |k: &[f64]| [[k[i], k[n + i]], [k[n + i], k[2 * n + i]]];
+            let local = LocalEquation {
+                x,
+                r: [r0[i], r0[n + i]],
+                km: at(&newton.km),
+                kmk: at(&newton.kmk),
+                tau,
+                kappa,
+            };
+            let predicted = local.at(&split, &c, split.vex_mu_at(&x));
+            for (a, j) in [(0, i), (1, n + i)] {
+                let (full, model) = (r1[j] - r0[j], predicted[a] - r0[j]);
+                assert!(
+                    (full - model).abs() <= 1e-9 * full.abs().max(model.abs()),
+                    "particle {i}, field {a}: the residual moved by {full:e}, the local equation says {model:e}"
+                );
+            }
+        }
     }
 }

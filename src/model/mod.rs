@@ -14,7 +14,7 @@ pub mod ternary_phase_diagram;
 
 pub use double_well::DoubleWell;
 pub use flory_huggins::FloryHuggins;
-pub use flory_huggins_ternary::{symmetric_eigenvalues, Composition, FloryHugginsTernary};
+pub use flory_huggins_ternary::{symmetric_eigenvalues, Composition, FloryHugginsTernary, Split};
 pub use phase_diagram::PhaseDiagram;
 pub use regular_solution::RegularSolution;
 pub use ternary_phase_diagram::{TernaryPhaseDiagram, TieLine};
