@@ -44,6 +44,7 @@ use crate::model::Composition;
 use crate::scene::TernaryScene;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 
 /// The pairs of the operator and the scratch of one draw (allocated once).
 pub(crate) struct ThermalNoise {
@@ -57,7 +58,14 @@ pub(crate) struct ThermalNoise {
     variance: Vec<[f64; 3]>,
     /// The cap's α at each particle (1 without a cap).
     alpha: Vec<f64>,
+    /// Each pair's ζ of the current draw.
+    normals: Vec<[f64; 2]>,
 }
+
+/// Pairs per task of the normal draws. Each pair takes four 32-bit words of its step's stream
+/// (two `f64`s of 64 bits), so a task seeks to word 4 × its first pair and draws what the
+/// sequential stream would.
+const DRAW_CHUNK: usize = 1 << 14;
 
 impl ThermalNoise {
     pub(crate) fn new(scene: &TernaryScene, params: ThermalNoiseConfig) -> Self {
@@ -76,11 +84,12 @@ impl ThermalNoise {
         let n = m.nrows();
         ThermalNoise {
             params,
-            pairs,
             inv_volume: v.iter().map(|v| 1.0 / v).collect(),
             mobility: vec![[0.0; 3]; n],
             variance: vec![[0.0; 3]; if params.cap > 0.0 { n } else { 0 }],
             alpha: vec![1.0; n],
+            normals: vec![[0.0; 2]; pairs.len()],
+            pairs,
         }
     }
 
@@ -104,13 +113,21 @@ impl ThermalNoise {
         if self.params.cap > 0.0 {
             self.cap_factors(phi, scale);
         }
-        let mut rng = ChaCha8Rng::seed_from_u64(self.params.seed);
-        rng.set_stream(step);
+        let seed = self.params.seed;
+        self.normals
+            .par_chunks_mut(DRAW_CHUNK)
+            .enumerate()
+            .for_each(|(k, z)| {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                rng.set_stream(step);
+                rng.set_word_pos(4 * (k * DRAW_CHUNK) as u128);
+                z.iter_mut()
+                    .for_each(|z| *z = standard_normal_pair(&mut rng));
+            });
         xi.iter_mut().for_each(|x| *x = 0.0);
-        for &(i, j, a) in &self.pairs {
+        for (&(i, j, a), &[z1, z2]) in self.pairs.iter().zip(&self.normals) {
             let (i, j) = (i as usize, j as usize);
             let c = cholesky(self.pair_mobility(i, j));
-            let [z1, z2] = standard_normal_pair(&mut rng);
             let s = (scale * a).sqrt() * self.alpha[i].min(self.alpha[j]);
             let (fp, fn_) = (s * c[0] * z1, s * (c[1] * z1 + c[2] * z2));
             let (wi, wj) = (self.inv_volume[i], self.inv_volume[j]);
@@ -420,6 +437,27 @@ mod tests {
             for k in 0..3 {
                 assert!((back[k] - m[k]).abs() < 1e-14, "{m:?}: {back:?}");
             }
+        }
+    }
+
+    /// The draws in parallel tasks are the step's sequential stream: every pair's ζ equals the
+    /// one drawn in order from (seed, stream = step), across several tasks.
+    #[test]
+    fn parallel_draws_are_the_sequential_stream() {
+        use rand::SeedableRng;
+        let s = scene(&["domain.particles=[64,64]"]);
+        let phi = field(s.len());
+        let mut noise = ThermalNoise::new(&s, params(1e-4, 7, 0.0));
+        assert!(
+            noise.pairs.len() > 2 * super::DRAW_CHUNK,
+            "the test needs several tasks"
+        );
+        let mut xi = vec![0.0; 2 * s.len()];
+        noise.draw(&s, &phi, 5, 1.0, &mut xi);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        rng.set_stream(5);
+        for (k, z) in noise.normals.iter().enumerate() {
+            assert_eq!(*z, super::standard_normal_pair(&mut rng), "pair {k}");
         }
     }
 }

@@ -13,6 +13,8 @@
 // Index loops over several equally long vectors read more plainly than zipped iterators here.
 #![allow(clippy::needless_range_loop)]
 
+use rayon::prelude::*;
+
 /// Outcome of one solve.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct GmresStats {
@@ -37,10 +39,37 @@ pub struct Gmres {
     y: Vec<f64>,
 }
 
-/// Σ_i w_i a_i b_i, in eight interleaved partial sums: one running sum would wait an addition's
+/// Entries per leaf of a dot's summation tree, and per task of an update.
+const LEAF: usize = 1 << 14;
+/// Vectors at least this long have their dots and updates in parallel (the NIPS scene's
+/// 2 × 131 072 unknowns); shorter ones are not worth the tasks.
+const PARALLEL_FROM: usize = 1 << 16;
+
+/// Σ_i w_i a_i b_i over a summation tree fixed by the length alone (halves split at multiples of
+/// `LEAF`), so the same bits serial or in parallel; the halves run in parallel for long vectors.
+pub(crate) fn wdot(w: &[f64], a: &[f64], b: &[f64]) -> f64 {
+    tree_dot(w, a, b, a.len() >= PARALLEL_FROM)
+}
+
+fn tree_dot(w: &[f64], a: &[f64], b: &[f64], par: bool) -> f64 {
+    let n = a.len();
+    if n <= LEAF {
+        return leaf_dot(w, a, b);
+    }
+    let mid = (n / 2).div_ceil(LEAF) * LEAF;
+    let ((wl, wr), (al, ar), (bl, br)) = (w.split_at(mid), a.split_at(mid), b.split_at(mid));
+    let (l, r) = if par {
+        rayon::join(|| tree_dot(wl, al, bl, par), || tree_dot(wr, ar, br, par))
+    } else {
+        (tree_dot(wl, al, bl, par), tree_dot(wr, ar, br, par))
+    };
+    l + r
+}
+
+/// Σ_i w_i a_i b_i in eight interleaved partial sums: one running sum would wait an addition's
 /// latency per element (the compiler may not reorder floating-point sums), and these dots and
 /// norms are a sixth of a ternary run.
-pub(crate) fn wdot(w: &[f64], a: &[f64], b: &[f64]) -> f64 {
+fn leaf_dot(w: &[f64], a: &[f64], b: &[f64]) -> f64 {
     const LANES: usize = 8;
     let (w8, a8, b8) = (
         w.chunks_exact(LANES),
@@ -61,6 +90,30 @@ pub(crate) fn wdot(w: &[f64], a: &[f64], b: &[f64]) -> f64 {
         }
     }
     acc.iter().sum::<f64>() + tail
+}
+
+/// y += α x, in parallel tasks for long vectors (each entry on its own: the same bits).
+fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
+    let update = |(y, x): (&mut [f64], &[f64])| {
+        y.iter_mut().zip(x).for_each(|(y, x)| *y += alpha * x);
+    };
+    if y.len() >= PARALLEL_FROM {
+        y.par_chunks_mut(LEAF)
+            .zip(x.par_chunks(LEAF))
+            .for_each(update);
+    } else {
+        update((y, x));
+    }
+}
+
+/// y *= α, as `axpy`.
+fn scale(alpha: f64, y: &mut [f64]) {
+    let update = |y: &mut [f64]| y.iter_mut().for_each(|y| *y *= alpha);
+    if y.len() >= PARALLEL_FROM {
+        y.par_chunks_mut(LEAF).for_each(update);
+    } else {
+        update(y);
+    }
 }
 
 /// The `w`-weighted norm of `a`.
@@ -135,8 +188,7 @@ impl Gmres {
         let mut beta = bnorm;
         loop {
             // v₀ = r/β, g = β e₀.
-            let inv = 1.0 / beta;
-            self.v[0].iter_mut().for_each(|v| *v *= inv);
+            scale(1.0 / beta, &mut self.v[0]);
             self.g.iter_mut().for_each(|g| *g = 0.0);
             self.g[0] = beta;
             let mut k = 0;
@@ -151,10 +203,7 @@ impl Gmres {
                 for i in 0..=j {
                     let hij = wdot(weights, w, &head[i]);
                     col[i] = hij;
-                    let vi = &head[i];
-                    for p in 0..n {
-                        w[p] -= hij * vi[p];
-                    }
+                    axpy(-hij, &head[i], w);
                 }
                 let hn = wdot(weights, w, w).sqrt();
                 col[j + 1] = hn;
@@ -162,8 +211,7 @@ impl Gmres {
                     return Err("GMRES: non-finite Krylov vector".into());
                 }
                 if hn > 0.0 {
-                    let inv = 1.0 / hn;
-                    w.iter_mut().for_each(|v| *v *= inv);
+                    scale(1.0 / hn, w);
                 }
                 // The previous rotations on the new column, then the one that zeroes h_{j+1,j}.
                 for i in 0..j {
@@ -196,10 +244,7 @@ impl Gmres {
                 self.y[i] = if d != 0.0 { s / d } else { 0.0 };
             }
             for l in 0..k {
-                let (yl, zl) = (self.y[l], &self.z[l]);
-                for p in 0..n {
-                    x[p] += yl * zl[p];
-                }
+                axpy(self.y[l], &self.z[l], x);
             }
             if stats.relative <= tol {
                 stats.converged = true;
@@ -283,5 +328,23 @@ mod tests {
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
         assert!(err < 1e-10, "error {err}");
+    }
+
+    /// A long dot is the same bits in parallel as serial (its tree is fixed by the length), and
+    /// the plain sum to round-off.
+    #[test]
+    fn long_dots_are_the_same_serial_and_parallel() {
+        let n = 3 * PARALLEL_FROM + 12_345;
+        let f = |k: u64| {
+            (0..n as u64)
+                .map(|i| ((i * k + 7) % 1000) as f64 / 997.0 - 0.4)
+                .collect::<Vec<f64>>()
+        };
+        let (w, a, b) = (f(3), f(11), f(29));
+        let (par, serial) = (tree_dot(&w, &a, &b, true), tree_dot(&w, &a, &b, false));
+        assert_eq!(par.to_bits(), serial.to_bits());
+        let plain: f64 = (0..n).map(|i| w[i] * a[i] * b[i]).sum();
+        let size: f64 = (0..n).map(|i| (w[i] * a[i] * b[i]).abs()).sum();
+        assert!((par - plain).abs() <= 1e-14 * size, "{par} against {plain}");
     }
 }
