@@ -418,18 +418,21 @@ impl<'a> MobilityLaplacian<'a> {
             self.base.col_indices(),
             self.base.values(),
         );
-        for i in 0..self.mobility.len() {
-            let (mut s1, mut s2) = (0.0, 0.0);
-            for p in offsets[i]..offsets[i + 1] {
-                if cols[p] != i {
-                    let (m, a) = (self.values[p], base[p]);
-                    s1 += m;
-                    s2 += m * a;
+        km.par_iter_mut()
+            .zip(kmk.par_iter_mut())
+            .enumerate()
+            .for_each(|(i, (km, kmk))| {
+                let (mut s1, mut s2) = (0.0, 0.0);
+                for p in offsets[i]..offsets[i + 1] {
+                    if cols[p] != i {
+                        let (m, a) = (self.values[p], base[p]);
+                        s1 += m;
+                        s2 += m * a;
+                    }
                 }
-            }
-            km[i] = s1;
-            kmk[i] = s1 * k[i] + s2;
-        }
+                *km = s1;
+                *kmk = s1 * k[i] + s2;
+            });
     }
 
     /// `y_i = Σ_j |(L_M)_ij| (u_i + u_j)` for u ≥ 0: a bound on the round-off that errors u

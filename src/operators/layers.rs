@@ -287,7 +287,7 @@ impl LayerStencils {
                 .for_each(|(r, row)| self.apply_row(x, r, row));
             return;
         }
-        self.with_padded(&[x], |xp| {
+        self.with_padded(&[x], true, |xp| {
             y.par_chunks_mut(self.plane[0])
                 .enumerate()
                 .for_each(|(r, row)| self.blocked_row(xp, r, row));
@@ -302,7 +302,7 @@ impl LayerStencils {
             rows.for_each(|(r, row)| self.apply_row(x, r, row));
             return;
         }
-        self.with_padded(&[x], |xp| {
+        self.with_padded(&[x], false, |xp| {
             rows.for_each(|(r, row)| self.blocked_row(xp, r, row));
         });
     }
@@ -310,17 +310,28 @@ impl LayerStencils {
     /// `f` of copies of `fields`, one after the other, whose rows (nx particles along x) have
     /// `reach` wrapped columns on each side, so that every neighbour of a row is a contiguous
     /// read.
-    fn with_padded(&self, fields: &[&[f64]], f: impl FnOnce(&[f64])) {
+    fn with_padded(&self, fields: &[&[f64]], parallel: bool, f: impl FnOnce(&[f64])) {
         let (nx, reach) = (self.plane[0], self.reach);
         let stride = nx + 2 * reach;
+        let rows = self.len() / nx;
         let take = || self.pads.lock().unwrap_or_else(|e| e.into_inner());
         let mut pad = take().pop().unwrap_or_default();
-        pad.resize(fields.len() * self.len() / nx * stride, 0.0);
-        let rows = fields.iter().flat_map(|x| x.chunks_exact(nx));
-        for (src, dst) in rows.zip(pad.chunks_exact_mut(stride)) {
+        pad.resize(fields.len() * rows * stride, 0.0);
+        let copy = |(k, dst): (usize, &mut [f64])| {
+            let src = &fields[k / rows][(k % rows) * nx..][..nx];
             dst[..reach].copy_from_slice(&src[nx - reach..]);
             dst[reach..reach + nx].copy_from_slice(src);
             dst[reach + nx..].copy_from_slice(&src[..reach]);
+        };
+        // In parallel only where the copy is long (the NIPS scene's five fields are 5 MB); each
+        // task copies at least 64 rows.
+        if parallel && pad.len() >= 1 << 18 {
+            pad.par_chunks_exact_mut(stride)
+                .enumerate()
+                .with_min_len(64)
+                .for_each(copy);
+        } else {
+            pad.chunks_exact_mut(stride).enumerate().for_each(copy);
         }
         f(&pad);
         take().push(pad);
@@ -389,7 +400,7 @@ impl LayerStencils {
             }
         };
         if self.blocked {
-            self.with_padded(&fields, |pad| {
+            self.with_padded(&fields, parallel, |pad| {
                 rows(&|r, y| self.blocked_pair_row(fields, pad, r, y))
             });
         } else {
