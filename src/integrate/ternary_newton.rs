@@ -816,7 +816,7 @@ impl<'a> TernaryNewton<'a> {
 
 /// One particle's residual as a function of its own composition c, its neighbours held:
 /// r + (c − x)/τ + K_M (f_vex'(c) − f_vex'(x)) + (K_M K)(κ ∘ (c − x)), with K_M, K_M K the
-/// particle's 2×2 diagonals of −L_M and −L_M L (`jacobi_blocks`' J is its derivative).
+/// particle's 2×2 diagonals of −L_M and L_M L (`jacobi_blocks`' J is its derivative).
 struct LocalEquation {
     x: Composition,
     r: [f64; 2],
