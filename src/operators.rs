@@ -365,6 +365,9 @@ pub struct MobilityLaplacian<'a> {
     mobility: Vec<f64>,
     /// `M̄_ij (−w_ij)` at each off-diagonal entry, 0 on the diagonal.
     values: Vec<f64>,
+    /// The stencil applied to M, where `apply_pair` reads it (`for_pair_product` on layer
+    /// stencils); empty otherwise.
+    stencil_mobility: Vec<f64>,
 }
 
 impl<'a> MobilityLaplacian<'a> {
@@ -382,7 +385,18 @@ impl<'a> MobilityLaplacian<'a> {
             row,
             mobility: vec![0.0; m.nrows()],
             values: vec![0.0; m.nnz()],
+            stencil_mobility: Vec::new(),
         }
+    }
+
+    /// An entry of the two-field product (`apply_pair`): on layer stencils, `refresh` also
+    /// applies the stencil to M, which the product's rows read.
+    pub fn for_pair_product(base: &'a Laplacian) -> Self {
+        let mut op = Self::new(base);
+        if op.stencils.is_some() {
+            op.stencil_mobility = vec![0.0; op.mobility.len()];
+        }
+        op
     }
 
     /// Set M_i = `mobility(c_i)` and the pair weights from it, in place.
@@ -401,6 +415,9 @@ impl<'a> MobilityLaplacian<'a> {
                 let i = i as usize;
                 *v = if i == j { 0.0 } else { 0.5 * (m[i] + m[j]) * a };
             });
+        if let Some(st) = self.stencils.filter(|_| !self.stencil_mobility.is_empty()) {
+            st.apply(&self.mobility, &mut self.stencil_mobility);
+        }
     }
 
     /// M at each particle, as last refreshed.
@@ -474,10 +491,11 @@ impl<'a> MobilityLaplacian<'a> {
     /// The fluxes' operator of two fields with a 2×2 mobility, `[yp, yn] = [[pp, pn], [pn, nn]]
     /// [xp, xn]` (each entry an operator of one entry of M on the same unit Laplacian), in one
     /// pass over the pattern: the column indices are read once instead of four times, which
-    /// the four separate products spend most of their time on. On layer stencils the pair means
-    /// are formed on the fly instead (`LayerStencils::apply_pair`; the same terms, summed in
-    /// stencil order). Rows in parallel when `parallel` (a solve that has the machine to
-    /// itself); each row is summed in the same order either way, so the two are bitwise equal.
+    /// the four separate products spend most of their time on. On layer stencils it is the
+    /// stencil applied to four fields instead, by the product rule (`LayerStencils::apply_pair`;
+    /// the same operator to round-off), for entries made by `for_pair_product`. Rows in parallel
+    /// when `parallel` (a solve that has the machine to itself); each row is summed in the same
+    /// order either way, so the two are bitwise equal.
     pub fn apply_pair(
         [pp, pn, nn]: [&Self; 3],
         [xp, xn]: [&[f64]; 2],
@@ -487,7 +505,12 @@ impl<'a> MobilityLaplacian<'a> {
         debug_assert!(std::ptr::eq(pp.base, pn.base) && std::ptr::eq(pp.base, nn.base));
         if let Some(st) = pp.stencils {
             let m = [&pp.mobility[..], &pn.mobility[..], &nn.mobility[..]];
-            return st.apply_pair(m, [xp, xn], [yp, yn], parallel);
+            let sm = [pp, pn, nn].map(|op| &op.stencil_mobility[..]);
+            assert!(
+                sm.iter().all(|s| s.len() == xp.len()),
+                "the product's entries are made by `for_pair_product`"
+            );
+            return st.apply_pair(m, sm, [xp, xn], [yp, yn], parallel);
         }
         let (offsets, cols) = (pp.base.row_offsets(), pp.base.col_indices());
         let (a, b, c) = (&pp.values[..], &pn.values[..], &nn.values[..]);
@@ -635,7 +658,7 @@ mod tests {
             let lap = Laplacian::new(m, layered.then_some([nx, ny]));
             assert_eq!(lap.has_fast_path(), layered);
             let f = |i: usize, a: usize| ((i * (31 + a) + 7 * a) % 97) as f64 / 97.0;
-            let mut ops = [0, 1, 2].map(|_| MobilityLaplacian::new(&lap));
+            let mut ops = [0, 1, 2].map(|_| MobilityLaplacian::for_pair_product(&lap));
             for (a, op) in ops.iter_mut().enumerate() {
                 let m: Vec<f64> = (0..n)
                     .map(|i| f(i, a) - if a == 1 { 0.5 } else { 0.0 })

@@ -171,7 +171,7 @@ impl<'a> TernaryNewton<'a> {
             TernaryMobility::Scalar(m) => Flux::Constant([[m, 0.0], [0.0, m]]),
             TernaryMobility::Matrix(m) => Flux::Constant(m),
             TernaryMobility::Composition { .. } => Flux::Variable(Box::new(
-                [0, 1, 2].map(|_| MobilityLaplacian::new(&scene.laplacian)),
+                [0, 1, 2].map(|_| MobilityLaplacian::for_pair_product(&scene.laplacian)),
             )),
         };
         let z = |k: usize| vec![0.0; k * n];

@@ -287,7 +287,7 @@ impl LayerStencils {
                 .for_each(|(r, row)| self.apply_row(x, r, row));
             return;
         }
-        self.with_padded(&[x], true, |xp| {
+        self.with_padded_copy(x, true, |xp| {
             y.par_chunks_mut(self.plane[0])
                 .enumerate()
                 .for_each(|(r, row)| self.blocked_row(xp, r, row));
@@ -302,28 +302,33 @@ impl LayerStencils {
             rows.for_each(|(r, row)| self.apply_row(x, r, row));
             return;
         }
-        self.with_padded(&[x], false, |xp| {
+        self.with_padded_copy(x, false, |xp| {
             rows.for_each(|(r, row)| self.blocked_row(xp, r, row));
         });
     }
 
-    /// `f` of copies of `fields`, one after the other, whose rows (nx particles along x) have
-    /// `reach` wrapped columns on each side, so that every neighbour of a row is a contiguous
-    /// read.
-    fn with_padded(&self, fields: &[&[f64]], parallel: bool, f: impl FnOnce(&[f64])) {
+    /// `f` of `count` padded fields, one after the other: row k of field f (nx particles along
+    /// x) written by `fill(f, k, row)`, with `reach` wrapped columns on each side, so that every
+    /// neighbour of a row is a contiguous read.
+    fn with_padded(
+        &self,
+        count: usize,
+        parallel: bool,
+        fill: impl Fn(usize, usize, &mut [f64]) + Sync,
+        f: impl FnOnce(&[f64]),
+    ) {
         let (nx, reach) = (self.plane[0], self.reach);
         let stride = nx + 2 * reach;
         let rows = self.len() / nx;
         let take = || self.pads.lock().unwrap_or_else(|e| e.into_inner());
         let mut pad = take().pop().unwrap_or_default();
-        pad.resize(fields.len() * rows * stride, 0.0);
+        pad.resize(count * rows * stride, 0.0);
         let copy = |(k, dst): (usize, &mut [f64])| {
-            let src = &fields[k / rows][(k % rows) * nx..][..nx];
-            dst[..reach].copy_from_slice(&src[nx - reach..]);
-            dst[reach..reach + nx].copy_from_slice(src);
-            dst[reach + nx..].copy_from_slice(&src[..reach]);
+            fill(k / rows, k % rows, &mut dst[reach..reach + nx]);
+            dst.copy_within(nx..nx + reach, 0);
+            dst.copy_within(reach..2 * reach, reach + nx);
         };
-        // In parallel only where the copy is long (the NIPS scene's five fields are 5 MB); each
+        // In parallel only where the copy is long (the NIPS scene's four fields are 4 MB); each
         // task copies at least 64 rows.
         if parallel && pad.len() >= 1 << 18 {
             pad.par_chunks_exact_mut(stride)
@@ -335,6 +340,13 @@ impl LayerStencils {
         }
         f(&pad);
         take().push(pad);
+    }
+
+    /// `with_padded` of copies of `x`.
+    fn with_padded_copy(&self, x: &[f64], parallel: bool, f: impl FnOnce(&[f64])) {
+        let nx = self.plane[0];
+        let fill = |_, k: usize, row: &mut [f64]| row.copy_from_slice(&x[k * nx..][..nx]);
+        self.with_padded(1, parallel, fill, f);
     }
 
     /// Row `r` of `L x` from the padded `xp`, `BLOCK` columns at a time with the sums in
@@ -374,19 +386,24 @@ impl LayerStencils {
     }
 
     /// The two-field mobility product `[yp, yn] = [[L_{M_PP}, L_{M_PN}], [L_{M_PN}, L_{M_NN}]]
-    /// [xp, xn]` with the pair means ½(M_i + M_j) taken on the fly from the particles' `m` =
-    /// [M_PP, M_PN, M_NN]: what `MobilityLaplacian::apply_pair` computes from its stored
-    /// pair weights, without reading three arrays of the pattern's size (the product is bound by
-    /// memory traffic, not arithmetic). Rows in parallel when `parallel`; bitwise the same.
+    /// [xp, xn]`, what `MobilityLaplacian::apply_pair` computes from its stored pair weights,
+    /// from the particles' `m` = [M_PP, M_PN, M_NN] and `sm` = [S M_PP, S M_PN, S M_NN] (S this
+    /// stencil, `apply`). Rows in parallel when `parallel`; bitwise the same.
+    ///
+    /// The blocked rows use the product rule of the pair form: since every row of S sums to 0,
+    /// Σ_j S_ij ½(M_i + M_j)(x_j − x_i) = ½ (M S x + S(M x) − x S M)_i exactly, so a product is
+    /// the stencil applied to x and to M x (four fields) instead of pair means formed at every
+    /// entry (five fields and three times the arithmetic). S M changes only with M. The other
+    /// rows (`pair_row`) sum the pair form itself; the two agree to round-off.
     pub(crate) fn apply_pair(
         &self,
         m: [&[f64]; 3],
+        sm: [&[f64]; 3],
         x: [&[f64]; 2],
         [yp, yn]: [&mut [f64]; 2],
         parallel: bool,
     ) {
         let nx = self.plane[0];
-        let fields = [m[0], m[1], m[2], x[0], x[1]];
         let mut rows = |row: &(dyn Fn(usize, [&mut [f64]; 2]) + Sync)| {
             if parallel {
                 yp.par_chunks_mut(nx)
@@ -399,21 +416,40 @@ impl LayerStencils {
                 }
             }
         };
-        if self.blocked {
-            self.with_padded(&fields, parallel, |pad| {
-                rows(&|r, y| self.blocked_pair_row(fields, pad, r, y))
-            });
-        } else {
-            rows(&|r, y| self.pair_row(m, x, r, y));
+        if !self.blocked {
+            return rows(&|r, y| self.pair_row(m, x, r, y));
         }
+        // The padded x_P, x_N, (M x)_P, (M x)_N.
+        let fill = |f: usize, k: usize, row: &mut [f64]| {
+            let at = k * nx;
+            let [xp, xn] = x.map(|x| &x[at..][..nx]);
+            let own = |a: usize| &m[a][at..][..nx];
+            match f {
+                0 | 1 => row.copy_from_slice([xp, xn][f]),
+                _ => {
+                    let (ma, mb) = if f == 2 {
+                        (own(0), own(1))
+                    } else {
+                        (own(1), own(2))
+                    };
+                    for c in 0..nx {
+                        row[c] = ma[c] * xp[c] + mb[c] * xn[c];
+                    }
+                }
+            }
+        };
+        self.with_padded(4, parallel, fill, |pad| {
+            rows(&|r, y| self.blocked_pair_row(m, sm, x, pad, r, y))
+        });
     }
 
-    /// Row `r` of `apply_pair` from the padded copies of its five fields, `PAIR_BLOCK` columns
-    /// at a time with the sums in registers, as `blocked_row`: the same terms in the same order
-    /// as `pair_row`, so bitwise its result.
-    fn blocked_pair_row(
+    /// Row `r` of `apply_pair` by the product rule, from the padded x_P, x_N, (M x)_P, (M x)_N:
+    /// `PAIR_BLOCK` columns of the four stencil sums at a time in registers, as `blocked_row`.
+    fn blocked_pair_row<'a>(
         &self,
-        fields: [&[f64]; 5],
+        m: [&'a [f64]; 3],
+        sm: [&'a [f64]; 3],
+        x: [&'a [f64]; 2],
         pad: &[f64],
         r: usize,
         [yp, yn]: [&mut [f64]; 2],
@@ -422,40 +458,38 @@ impl LayerStencils {
         let [nx, ny] = self.plane;
         let (layer, iy) = (r / ny, r % ny);
         let stride = nx + 2 * self.reach;
-        let field_len = pad.len() / 5;
-        let own = fields.map(|f| &f[r * nx..][..nx]);
+        let field_len = pad.len() / 4;
         let entries = self.layers[layer].iter().zip(&self.shifts[layer]);
+        let own = |f: [&'a [f64]; 3]| f.map(|f| &f[r * nx..][..nx]);
+        let ([mpp, mpn, mnn], [spp, spn, snn]) = (own(m), own(sm));
+        let [xp, xn] = x.map(|f| &f[r * nx..][..nx]);
         let mut c = 0;
         loop {
             let c0 = c.min(nx - B);
-            let o: [&[f64; B]; 5] = own.map(|f| f[c0..][..B].try_into().unwrap());
-            let (mut ap, mut an) = ([0.0; B], [0.0; B]);
+            let mut acc = [[0.0; B]; 4];
             for (e, &shift) in entries.clone() {
-                if (e.dx, e.dy, e.layer) == (0, 0, layer) {
-                    continue;
-                }
                 let jy = if iy + e.dy >= ny {
                     iy + e.dy - ny
                 } else {
                     iy + e.dy
                 };
                 let at = (e.layer * ny + jy) * stride + shift + c0;
-                let nb: [&[f64; B]; 5] =
-                    std::array::from_fn(|f| pad[f * field_len + at..][..B].try_into().unwrap());
-                let w = e.weight;
-                for k in 0..B {
-                    let (a, b, cc) = (
-                        0.5 * (o[0][k] + nb[0][k]) * w,
-                        0.5 * (o[1][k] + nb[1][k]) * w,
-                        0.5 * (o[2][k] + nb[2][k]) * w,
-                    );
-                    let (dp, dn) = (nb[3][k] - o[3][k], nb[4][k] - o[4][k]);
-                    ap[k] += a * dp + b * dn;
-                    an[k] += b * dp + cc * dn;
+                for (f, acc) in acc.iter_mut().enumerate() {
+                    let src: &[f64; B] = pad[f * field_len + at..][..B].try_into().unwrap();
+                    for k in 0..B {
+                        acc[k] += e.weight * src[k];
+                    }
                 }
             }
-            yp[c0..c0 + B].copy_from_slice(&ap);
-            yn[c0..c0 + B].copy_from_slice(&an);
+            let [sxp, sxn, sqp, sqn] = acc;
+            for k in 0..B {
+                let i = c0 + k;
+                let (p, q) = (xp[i], xn[i]);
+                yp[i] =
+                    0.5 * (mpp[i] * sxp[k] + mpn[i] * sxn[k] + sqp[k] - p * spp[i] - q * spn[i]);
+                yn[i] =
+                    0.5 * (mpn[i] * sxp[k] + mnn[i] * sxn[k] + sqn[k] - p * spn[i] - q * snn[i]);
+            }
             if c0 + B == nx {
                 break;
             }
@@ -592,11 +626,12 @@ mod tests {
             .collect()
     }
 
-    /// The blocked rows (sums in registers, padded copies) are bitwise the plain rows, for the
-    /// stencil and the two-field pair product, in 2D and 3D, with a free surface (layers with
-    /// their own stencils), nx not a multiple of either block, and rows in parallel.
+    /// The blocked rows (sums in registers, padded copies) are bitwise the plain rows for the
+    /// stencil; the two-field pair product's blocked rows (the product rule) equal its plain rows
+    /// (the pair form) to round-off. In 2D and 3D, with a free surface (layers with their own
+    /// stencils), nx not a multiple of either block, and rows in parallel (bitwise the serial).
     #[test]
-    fn blocked_rows_are_bitwise_the_plain_rows() {
+    fn blocked_rows_equal_the_plain_rows() {
         let cases = [
             (
                 vec![45, 24],
@@ -652,14 +687,29 @@ mod tests {
             {
                 layers.pair_row(m, xs, r, [a, b]);
             }
+            let sm = m.map(|m| {
+                let mut s = vec![0.0; n];
+                layers.apply(m, &mut s);
+                s
+            });
+            let sm = [&sm[0][..], &sm[1][..], &sm[2][..]];
+            let scale = pp.iter().chain(&pn).fold(0.0f64, |a, v| a.max(v.abs()));
+            let mut serial = None;
             for par in [false, true] {
                 let (mut bp, mut bn) = (vec![0.0; n], vec![0.0; n]);
-                layers.apply_pair(m, xs, [&mut bp, &mut bn], par);
-                assert_eq!(
-                    (&pp, &pn),
-                    (&bp, &bn),
-                    "{counts:?} pair product, parallel {par}"
+                layers.apply_pair(m, sm, xs, [&mut bp, &mut bn], par);
+                let (a, b) = (pp.iter().chain(&pn), bp.iter().chain(&bn));
+                let worst = a.zip(b).fold(0.0f64, |w, (a, b)| w.max((a - b).abs()));
+                assert!(
+                    worst < 1e-14 * scale,
+                    "{counts:?} pair product: {worst:e} of {scale:e}"
                 );
+                match &serial {
+                    None => serial = Some((bp, bn)),
+                    Some(s) => {
+                        assert_eq!(s, &(bp, bn), "{counts:?} pair product, rows in parallel")
+                    }
+                }
             }
         }
     }
