@@ -307,24 +307,25 @@ impl LayerStencils {
         });
     }
 
-    /// `f` of `count` padded fields, one after the other: row k of field f (nx particles along
-    /// x) written by `fill(f, k, row)`, with `reach` wrapped columns on each side, so that every
-    /// neighbour of a row is a contiguous read.
+    /// `f` of a padded copy of `lanes` fields interleaved (particle-major: the `lanes` values of
+    /// a particle side by side): row k (nx particles along x) written by `fill(k, row)`, with
+    /// `reach` wrapped particles on each side, so that every neighbour of a row is a contiguous
+    /// read.
     fn with_padded(
         &self,
-        count: usize,
+        lanes: usize,
         parallel: bool,
-        fill: impl Fn(usize, usize, &mut [f64]) + Sync,
+        fill: impl Fn(usize, &mut [f64]) + Sync,
         f: impl FnOnce(&[f64]),
     ) {
-        let (nx, reach) = (self.plane[0], self.reach);
+        let (nx, reach) = (self.plane[0] * lanes, self.reach * lanes);
         let stride = nx + 2 * reach;
-        let rows = self.len() / nx;
+        let rows = self.len() / self.plane[0];
         let take = || self.pads.lock().unwrap_or_else(|e| e.into_inner());
         let mut pad = take().pop().unwrap_or_default();
-        pad.resize(count * rows * stride, 0.0);
+        pad.resize(rows * stride, 0.0);
         let copy = |(k, dst): (usize, &mut [f64])| {
-            fill(k / rows, k % rows, &mut dst[reach..reach + nx]);
+            fill(k, &mut dst[reach..reach + nx]);
             dst.copy_within(nx..nx + reach, 0);
             dst.copy_within(reach..2 * reach, reach + nx);
         };
@@ -342,10 +343,10 @@ impl LayerStencils {
         take().push(pad);
     }
 
-    /// `with_padded` of copies of `x`.
+    /// `with_padded` of a copy of `x`.
     fn with_padded_copy(&self, x: &[f64], parallel: bool, f: impl FnOnce(&[f64])) {
         let nx = self.plane[0];
-        let fill = |_, k: usize, row: &mut [f64]| row.copy_from_slice(&x[k * nx..][..nx]);
+        let fill = |k: usize, row: &mut [f64]| row.copy_from_slice(&x[k * nx..][..nx]);
         self.with_padded(1, parallel, fill, f);
     }
 
@@ -419,23 +420,15 @@ impl LayerStencils {
         if !self.blocked {
             return rows(&|r, y| self.pair_row(m, x, r, y));
         }
-        // The padded x_P, x_N, (M x)_P, (M x)_N.
-        let fill = |f: usize, k: usize, row: &mut [f64]| {
+        // The padded x_P, x_N, (M x)_P, (M x)_N, interleaved: one entry's reads of a block are
+        // one contiguous run.
+        let fill = |k: usize, row: &mut [f64]| {
             let at = k * nx;
             let [xp, xn] = x.map(|x| &x[at..][..nx]);
-            let own = |a: usize| &m[a][at..][..nx];
-            match f {
-                0 | 1 => row.copy_from_slice([xp, xn][f]),
-                _ => {
-                    let (ma, mb) = if f == 2 {
-                        (own(0), own(1))
-                    } else {
-                        (own(1), own(2))
-                    };
-                    for c in 0..nx {
-                        row[c] = ma[c] * xp[c] + mb[c] * xn[c];
-                    }
-                }
+            let [mpp, mpn, mnn] = m.map(|m| &m[at..][..nx]);
+            for (c, v) in row.chunks_exact_mut(4).enumerate() {
+                let (p, q) = (xp[c], xn[c]);
+                v.copy_from_slice(&[p, q, mpp[c] * p + mpn[c] * q, mpn[c] * p + mnn[c] * q]);
             }
         };
         self.with_padded(4, parallel, fill, |pad| {
@@ -443,8 +436,9 @@ impl LayerStencils {
         });
     }
 
-    /// Row `r` of `apply_pair` by the product rule, from the padded x_P, x_N, (M x)_P, (M x)_N:
-    /// `PAIR_BLOCK` columns of the four stencil sums at a time in registers, as `blocked_row`.
+    /// Row `r` of `apply_pair` by the product rule, from the padded and interleaved x_P, x_N,
+    /// (M x)_P, (M x)_N: the four stencil sums of `PAIR_BLOCK` columns at a time in registers, as
+    /// `blocked_row`.
     fn blocked_pair_row<'a>(
         &self,
         m: [&'a [f64]; 3],
@@ -455,10 +449,10 @@ impl LayerStencils {
         [yp, yn]: [&mut [f64]; 2],
     ) {
         const B: usize = PAIR_BLOCK;
+        const L: usize = 4 * B;
         let [nx, ny] = self.plane;
         let (layer, iy) = (r / ny, r % ny);
         let stride = nx + 2 * self.reach;
-        let field_len = pad.len() / 4;
         let entries = self.layers[layer].iter().zip(&self.shifts[layer]);
         let own = |f: [&'a [f64]; 3]| f.map(|f| &f[r * nx..][..nx]);
         let ([mpp, mpn, mnn], [spp, spn, snn]) = (own(m), own(sm));
@@ -466,29 +460,27 @@ impl LayerStencils {
         let mut c = 0;
         loop {
             let c0 = c.min(nx - B);
-            let mut acc = [[0.0; B]; 4];
+            let mut acc = [0.0; L];
             for (e, &shift) in entries.clone() {
                 let jy = if iy + e.dy >= ny {
                     iy + e.dy - ny
                 } else {
                     iy + e.dy
                 };
-                let at = (e.layer * ny + jy) * stride + shift + c0;
-                for (f, acc) in acc.iter_mut().enumerate() {
-                    let src: &[f64; B] = pad[f * field_len + at..][..B].try_into().unwrap();
-                    for k in 0..B {
-                        acc[k] += e.weight * src[k];
-                    }
+                let at = 4 * ((e.layer * ny + jy) * stride + shift + c0);
+                let src: &[f64; L] = pad[at..][..L].try_into().unwrap();
+                for k in 0..L {
+                    acc[k] += e.weight * src[k];
                 }
             }
-            let [sxp, sxn, sqp, sqn] = acc;
             for k in 0..B {
                 let i = c0 + k;
                 let (p, q) = (xp[i], xn[i]);
-                yp[i] =
-                    0.5 * (mpp[i] * sxp[k] + mpn[i] * sxn[k] + sqp[k] - p * spp[i] - q * spn[i]);
-                yn[i] =
-                    0.5 * (mpn[i] * sxp[k] + mnn[i] * sxn[k] + sqn[k] - p * spn[i] - q * snn[i]);
+                let [sxp, sxn, sqp, sqn] = acc[4 * k..][..4] else {
+                    unreachable!()
+                };
+                yp[i] = 0.5 * (mpp[i] * sxp + mpn[i] * sxn + sqp - p * spp[i] - q * spn[i]);
+                yn[i] = 0.5 * (mpn[i] * sxp + mnn[i] * sxn + sqn - p * spn[i] - q * snn[i]);
             }
             if c0 + B == nx {
                 break;
