@@ -58,8 +58,8 @@ pub(crate) struct ThermalNoise {
     variance: Vec<[f64; 3]>,
     /// The cap's α at each particle (1 without a cap).
     alpha: Vec<f64>,
-    /// Each pair's ζ of the current draw.
-    normals: Vec<[f64; 2]>,
+    /// Each pair's fluxes of φ_P and φ_N in the current draw.
+    fluxes: Vec<[f64; 2]>,
 }
 
 /// Pairs per task of the normal draws. Each pair takes four 32-bit words of its step's stream
@@ -88,7 +88,7 @@ impl ThermalNoise {
             mobility: vec![[0.0; 3]; n],
             variance: vec![[0.0; 3]; if params.cap > 0.0 { n } else { 0 }],
             alpha: vec![1.0; n],
-            normals: vec![[0.0; 2]; pairs.len()],
+            fluxes: vec![[0.0; 2]; pairs.len()],
             pairs,
         }
     }
@@ -113,29 +113,38 @@ impl ThermalNoise {
         if self.params.cap > 0.0 {
             self.cap_factors(phi, scale);
         }
+        // Each pair's ζ and fluxes in parallel tasks; only their sums into ξ, four adds a pair,
+        // run in sequence.
         let seed = self.params.seed;
-        self.normals
+        let mut fluxes = std::mem::take(&mut self.fluxes);
+        let this = &*self;
+        let draw_task = |(k, (f, pairs)): (usize, (&mut [[f64; 2]], &[(u32, u32, f64)]))| {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            rng.set_stream(step);
+            rng.set_word_pos(4 * (k * DRAW_CHUNK) as u128);
+            for (f, &(i, j, a)) in f.iter_mut().zip(pairs) {
+                let [z1, z2] = standard_normal_pair(&mut rng);
+                let (i, j) = (i as usize, j as usize);
+                let c = cholesky(this.pair_mobility(i, j));
+                let s = (scale * a).sqrt() * this.alpha[i].min(this.alpha[j]);
+                *f = [s * c[0] * z1, s * (c[1] * z1 + c[2] * z2)];
+            }
+        };
+        fluxes
             .par_chunks_mut(DRAW_CHUNK)
+            .zip(self.pairs.par_chunks(DRAW_CHUNK))
             .enumerate()
-            .for_each(|(k, z)| {
-                let mut rng = ChaCha8Rng::seed_from_u64(seed);
-                rng.set_stream(step);
-                rng.set_word_pos(4 * (k * DRAW_CHUNK) as u128);
-                z.iter_mut()
-                    .for_each(|z| *z = standard_normal_pair(&mut rng));
-            });
+            .for_each(draw_task);
         xi.iter_mut().for_each(|x| *x = 0.0);
-        for (&(i, j, a), &[z1, z2]) in self.pairs.iter().zip(&self.normals) {
+        for (&(i, j, _), &[fp, fn_]) in self.pairs.iter().zip(&fluxes) {
             let (i, j) = (i as usize, j as usize);
-            let c = cholesky(self.pair_mobility(i, j));
-            let s = (scale * a).sqrt() * self.alpha[i].min(self.alpha[j]);
-            let (fp, fn_) = (s * c[0] * z1, s * (c[1] * z1 + c[2] * z2));
             let (wi, wj) = (self.inv_volume[i], self.inv_volume[j]);
             xi[i] += fp * wi;
             xi[j] -= fp * wj;
             xi[n + i] += fn_ * wi;
             xi[n + j] -= fn_ * wj;
         }
+        self.fluxes = fluxes;
     }
 
     /// The pair mean of M_PP, M_PN, M_NN.
@@ -440,8 +449,8 @@ mod tests {
         }
     }
 
-    /// The draws in parallel tasks are the step's sequential stream: every pair's ζ equals the
-    /// one drawn in order from (seed, stream = step), across several tasks.
+    /// The draws in parallel tasks are the step's sequential stream: every pair's fluxes are those
+    /// of the ζ drawn in order from (seed, stream = step), across several tasks.
     #[test]
     fn parallel_draws_are_the_sequential_stream() {
         use rand::SeedableRng;
@@ -456,8 +465,12 @@ mod tests {
         noise.draw(&s, &phi, 5, 1.0, &mut xi);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         rng.set_stream(5);
-        for (k, z) in noise.normals.iter().enumerate() {
-            assert_eq!(*z, super::standard_normal_pair(&mut rng), "pair {k}");
+        for (k, &(i, j, a)) in noise.pairs.iter().enumerate() {
+            let [z1, z2] = super::standard_normal_pair(&mut rng);
+            let c = cholesky(noise.pair_mobility(i as usize, j as usize));
+            let s = (2.0 * 1e-4 * a).sqrt();
+            let expected = [s * c[0] * z1, s * (c[1] * z1 + c[2] * z2)];
+            assert_eq!(noise.fluxes[k], expected, "pair {k}");
         }
     }
 }
