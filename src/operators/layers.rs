@@ -36,8 +36,8 @@ pub(crate) struct LayerStencils {
     reach: usize,
     shifts: Vec<Vec<usize>>,
     blocked: bool,
-    /// Padded copies of the vectors a product reads, kept for reuse: a product takes one and
-    /// gives it back, so once each concurrent caller has had one no product allocates.
+    /// Padded copies of the vectors a product reads, kept for reuse: a product takes one of its
+    /// size and gives it back, so once each concurrent caller has had one no product allocates.
     pads: Mutex<Vec<Vec<f64>>>,
 }
 
@@ -322,8 +322,15 @@ impl LayerStencils {
         let stride = nx + 2 * reach;
         let rows = self.len() / self.plane[0];
         let take = || self.pads.lock().unwrap_or_else(|e| e.into_inner());
-        let mut pad = take().pop().unwrap_or_default();
-        pad.resize(rows * stride, 0.0);
+        // One of this size (products of one and of four lanes alternate): every value is
+        // written below, and resizing another would first zero it.
+        let mut pad = {
+            let mut pads = take();
+            match pads.iter().position(|p| p.len() == rows * stride) {
+                Some(k) => pads.swap_remove(k),
+                None => vec![0.0; rows * stride],
+            }
+        };
         let copy = |(k, dst): (usize, &mut [f64])| {
             fill(k, &mut dst[reach..reach + nx]);
             dst.copy_within(nx..nx + reach, 0);
