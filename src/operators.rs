@@ -389,14 +389,22 @@ impl<'a> MobilityLaplacian<'a> {
         }
     }
 
-    /// An entry of the two-field product (`apply_pair`): on layer stencils, `refresh` also
-    /// applies the stencil to M, which the product's rows read.
+    /// An entry of the two-field product (`apply_pair`). On layer stencils the product and
+    /// `diagonals` read the stencils, M and the stencil applied to M (which `refresh` makes),
+    /// so no pair weights are stored or refreshed: only those two and `mobility` serve there.
     pub fn for_pair_product(base: &'a Laplacian) -> Self {
-        let mut op = Self::new(base);
-        if op.stencils.is_some() {
-            op.stencil_mobility = vec![0.0; op.mobility.len()];
+        let Some(stencils) = base.layers() else {
+            return Self::new(base);
+        };
+        let n = base.matrix().nrows();
+        MobilityLaplacian {
+            base: base.matrix(),
+            stencils: Some(stencils),
+            row: Vec::new(),
+            mobility: vec![0.0; n],
+            values: Vec::new(),
+            stencil_mobility: vec![0.0; n],
         }
-        op
     }
 
     /// Set M_i = `mobility(c_i)` and the pair weights from it, in place.
@@ -430,6 +438,9 @@ impl<'a> MobilityLaplacian<'a> {
     /// uniform lattice and close with Shepard volumes): what a preconditioner needs to compare a
     /// row of the variable-coefficient Newton matrix with its constant-coefficient version.
     pub fn diagonals(&self, k: &[f64], km: &mut [f64], kmk: &mut [f64]) {
+        if let Some(st) = self.stencils.filter(|_| self.values.is_empty()) {
+            return st.mobility_diagonals(&self.mobility, k, km, kmk);
+        }
         let (offsets, cols, base) = (
             self.base.row_offsets(),
             self.base.col_indices(),
@@ -641,7 +652,7 @@ mod tests {
     /// The one-pass product of two fields equals the four products it replaces, through the CSR
     /// pattern (free surfaces all round) and through the layer stencils (periodic along x, with
     /// Shepard-like volumes varying by layer); its parallel rows (several blocks here) are bitwise
-    /// its serial ones.
+    /// its serial ones; the diagonals its entries give without pair weights are those with.
     #[test]
     fn pair_product_equals_the_four_products() {
         for (boundary, layered) in [
@@ -658,12 +669,15 @@ mod tests {
             let lap = Laplacian::new(m, layered.then_some([nx, ny]));
             assert_eq!(lap.has_fast_path(), layered);
             let f = |i: usize, a: usize| ((i * (31 + a) + 7 * a) % 97) as f64 / 97.0;
+            // The product's entries, and the plain operators of the same M (with pair weights).
             let mut ops = [0, 1, 2].map(|_| MobilityLaplacian::for_pair_product(&lap));
-            for (a, op) in ops.iter_mut().enumerate() {
+            let mut plain = [0, 1, 2].map(|_| MobilityLaplacian::new(&lap));
+            for (a, (op, plain)) in ops.iter_mut().zip(&mut plain).enumerate() {
                 let m: Vec<f64> = (0..n)
                     .map(|i| f(i, a) - if a == 1 { 0.5 } else { 0.0 })
                     .collect();
                 op.refresh(&m, |m| m);
+                plain.refresh(&m, |m| m);
             }
             let (xp, xn): (Vec<f64>, Vec<f64>) = (0..n).map(|i| (f(i, 3), f(i, 4))).unzip();
             let (mut yp, mut yn) = (vec![0.0; n], vec![0.0; n]);
@@ -674,14 +688,35 @@ mod tests {
             assert!(zp.iter().zip(&yp).all(|(z, y)| z.to_bits() == y.to_bits()));
             assert!(zn.iter().zip(&yn).all(|(z, y)| z.to_bits() == y.to_bits()));
             let mut t = [vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]];
-            ops[0].apply_serial(&xp, &mut t[0]);
-            ops[1].apply_serial(&xn, &mut t[1]);
-            ops[1].apply_serial(&xp, &mut t[2]);
-            ops[2].apply_serial(&xn, &mut t[3]);
+            plain[0].apply_serial(&xp, &mut t[0]);
+            plain[1].apply_serial(&xn, &mut t[1]);
+            plain[1].apply_serial(&xp, &mut t[2]);
+            plain[2].apply_serial(&xn, &mut t[3]);
             let scale = t.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
             for i in 0..n {
                 assert!((yp[i] - t[0][i] - t[1][i]).abs() < 1e-14 * scale, "row {i}");
                 assert!((yn[i] - t[2][i] - t[3][i]).abs() < 1e-14 * scale, "row {i}");
+            }
+            // On stencils the diagonals come from M alone: those of the stored pair weights.
+            let (mut k, mut kk) = (vec![0.0; n], vec![0.0; n]);
+            lap.unit_diagonals(&mut k, &mut kk);
+            let d = |op: &MobilityLaplacian| {
+                let (mut km, mut kmk) = (vec![0.0; n], vec![0.0; n]);
+                op.diagonals(&k, &mut km, &mut kmk);
+                [km, kmk]
+            };
+            let (got, expected) = (d(&ops[0]), d(&plain[0]));
+            for (g, e) in got.iter().zip(&expected) {
+                let scale = e.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                assert!(scale > 0.0);
+                for i in 0..n {
+                    assert!(
+                        (g[i] - e[i]).abs() < 1e-14 * scale,
+                        "diagonal {i}: {} {}",
+                        g[i],
+                        e[i]
+                    );
+                }
             }
         }
     }

@@ -273,6 +273,7 @@ impl SceneConfig {
                 neighbours,
                 t.adaptive,
                 matches!(m.mobility, TernaryMobility::Composition { .. }),
+                d.lattice().has_layer_stencils(),
                 m.noise.strength > 0.0,
                 solver,
             ),

@@ -170,7 +170,8 @@ const PARALLEL_FROM: usize = 1 << 15;
 
 /// Bytes of the ternary stepper's work space for `n` particles with `neighbours` each: per Newton
 /// worker (two when adaptive) 50 vectors of N, the GMRES basis of (RESTART + 1) vectors of 2N,
-/// the three pair operators of a composition-dependent M and one more preconditioner than the
+/// the three pair operators of a composition-dependent M (without pair weights on layer
+/// stencils, `layered`) and one more preconditioner than the
 /// scene's estimate counts (`preconditioner` bytes each); the stepper's four levels of 2N; the
 /// thermal noise's pairs and scratch.
 pub(crate) fn work_bytes(
@@ -178,14 +179,16 @@ pub(crate) fn work_bytes(
     neighbours: f64,
     adaptive: bool,
     variable_mobility: bool,
+    layered: bool,
     noise: bool,
     preconditioner: f64,
 ) -> f64 {
     let pairs = n * neighbours;
-    let operators = if variable_mobility {
-        3.0 * (12.0 * (pairs + n) + 8.0 * n)
-    } else {
-        0.0
+    // M and the stencil applied to it; and the pair weights with their rows, unless on stencils.
+    let operators = match (variable_mobility, layered) {
+        (false, _) => 0.0,
+        (true, true) => 3.0 * 16.0 * n,
+        (true, false) => 3.0 * (12.0 * (pairs + n) + 16.0 * n),
     };
     let worker = 8.0 * n * (50.0 + 2.0 * (RESTART + 1) as f64) + operators + preconditioner;
     let workers = if adaptive { 2.0 } else { 1.0 };

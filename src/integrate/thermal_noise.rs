@@ -46,11 +46,14 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
+/// A pair (i, j, V_i L_ij) of the operator.
+type Pair = (u32, u32, f64);
+
 /// The pairs of the operator and the scratch of one draw (allocated once).
 pub(crate) struct ThermalNoise {
     params: ThermalNoiseConfig,
     /// (i, j, V_i L_ij) for every pair i < j with a positive weight.
-    pairs: Vec<(u32, u32, f64)>,
+    pairs: Vec<Pair>,
     inv_volume: Vec<f64>,
     /// M_PP, M_PN, M_NN at each particle.
     mobility: Vec<[f64; 3]>,
@@ -118,7 +121,7 @@ impl ThermalNoise {
         let seed = self.params.seed;
         let mut fluxes = std::mem::take(&mut self.fluxes);
         let this = &*self;
-        let draw_task = |(k, (f, pairs)): (usize, (&mut [[f64; 2]], &[(u32, u32, f64)]))| {
+        let draw_task = |(k, (f, pairs)): (usize, (&mut [[f64; 2]], &[Pair]))| {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             rng.set_stream(step);
             rng.set_word_pos(4 * (k * DRAW_CHUNK) as u128);

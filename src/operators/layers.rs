@@ -496,6 +496,43 @@ impl LayerStencils {
         }
     }
 
+    /// `MobilityLaplacian::diagonals` of the pair means of `m` on these stencils, without the
+    /// pair weights: km_i = Σ_j ½(m_i + m_j) S_ij and kmk_i = km_i k_i + Σ_j ½(m_i + m_j) S_ij²
+    /// over the neighbours j of i.
+    pub(crate) fn mobility_diagonals(&self, m: &[f64], k: &[f64], km: &mut [f64], kmk: &mut [f64]) {
+        let [nx, ny] = self.plane;
+        km.par_chunks_mut(nx)
+            .zip(kmk.par_chunks_mut(nx))
+            .enumerate()
+            .for_each(|(r, (km, kmk))| {
+                let (layer, iy) = (r / ny, r % ny);
+                let own = &m[r * nx..][..nx];
+                km.iter_mut().for_each(|v| *v = 0.0);
+                kmk.iter_mut().for_each(|v| *v = 0.0);
+                for e in &self.layers[layer] {
+                    if (e.dx, e.dy, e.layer) == (0, 0, layer) {
+                        continue;
+                    }
+                    let src = &m[(e.layer * ny + (iy + e.dy) % ny) * nx..][..nx];
+                    let w = e.weight;
+                    // Neighbour of column c is column (c + dx) mod nx.
+                    for c in 0..nx {
+                        let j = if c + e.dx >= nx {
+                            c + e.dx - nx
+                        } else {
+                            c + e.dx
+                        };
+                        let mw = 0.5 * (own[c] + src[j]) * w;
+                        km[c] += mw;
+                        kmk[c] += mw * w;
+                    }
+                }
+                for c in 0..nx {
+                    kmk[c] += km[c] * k[r * nx + c];
+                }
+            });
+    }
+
     /// Row `r` of `apply_pair`.
     fn pair_row(&self, m: [&[f64]; 3], x: [&[f64]; 2], r: usize, [yp, yn]: [&mut [f64]; 2]) {
         let [nx, ny] = self.plane;
