@@ -60,7 +60,6 @@ use crate::linsolve::LinearSolver;
 use crate::model::{Composition, Split};
 use crate::operators::{Laplacian, MobilityLaplacian};
 use crate::scene::TernaryScene;
-use rayon::prelude::*;
 
 // The Newton–GMRES constants of the binary variable-mobility solver; `LOGIT_STEP` caps the change
 // of each log-ratio per iteration.
@@ -157,8 +156,6 @@ pub(crate) struct TernaryNewton<'a> {
     sr: Vec<f64>,
     y: Vec<f64>,
     dy: Vec<f64>,
-    /// The per-task sums of `each_particle_sum`.
-    partial: Vec<[f64; 6]>,
     /// Whether the operators run their rows in parallel: for a solve that has the machine to
     /// itself (fixed steps, an adaptive attempt's second half step). Bitwise the same either way.
     pub(crate) parallel: bool,
@@ -208,7 +205,6 @@ impl<'a> TernaryNewton<'a> {
             sr: z(2),
             y: z(2),
             dy: z(2),
-            partial: Vec::new(),
             parallel: false,
             settle: true,
         }
@@ -266,14 +262,15 @@ impl<'a> TernaryNewton<'a> {
         let (lx, t) = t;
         scene.laplacian.apply_rows(&x[..n], &mut lx[..n], par);
         scene.laplacian.apply_rows(&x[n..], &mut lx[n..], par);
-        each_particle(par, mu, |i, _| {
+        for i in 0..n {
             let v = split.vex_mu_at(&Composition::from_pn([x[i], x[n + i]]));
-            [0, 1].map(|a| v[a] + g[a * n + i] - kappa[a] * lx[a * n + i])
-        });
+            mu[i] = v[0] + g[i] - kappa[0] * lx[i];
+            mu[n + i] = v[1] + g[n + i] - kappa[1] * lx[n + i];
+        }
         flux.apply(&scene.laplacian, mu, r, t, par);
-        each_particle(par, r, |i, r| {
-            [0, 1].map(|a| (x[a * n + i] - b[a * n + i]) / tau - r[a])
-        });
+        for i in 0..2 * n {
+            r[i] = (x[i] - b[i]) / tau - r[i];
+        }
     }
 
     /// One step of length `dt` into `out` (2N).
@@ -425,6 +422,7 @@ impl<'a> TernaryNewton<'a> {
                 self.rhs[i] = -self.r[i];
             }
             let rnorm = wnorm(&self.v2, &self.r);
+            let any_jacobi = self.jacobi.iter().any(|&j| j);
             let (flux, h, t1, t2, t3, par) = (
                 &self.flux,
                 &self.h,
@@ -436,25 +434,26 @@ impl<'a> TernaryNewton<'a> {
             let apply = |z: &[f64], out: &mut [f64]| {
                 lap.apply_rows(&z[..n], &mut t1[..n], par);
                 lap.apply_rows(&z[n..], &mut t1[n..], par);
-                let t1 = &*t1;
-                each_particle(par, t2, |i, _| {
+                for i in 0..n {
                     let (zp, zn) = (z[i], z[n + i]);
-                    [
-                        h[i] * zp + h[n + i] * zn - kappa[0] * t1[i],
-                        h[n + i] * zp + h[2 * n + i] * zn - kappa[1] * t1[n + i],
-                    ]
-                });
+                    t2[i] = h[i] * zp + h[n + i] * zn - kappa[0] * t1[i];
+                    t2[n + i] = h[n + i] * zp + h[2 * n + i] * zn - kappa[1] * t1[n + i];
+                }
                 flux.apply(lap, t2, out, t3, par);
-                each_particle(par, out, |i, o| [0, 1].map(|a| z[a * n + i] / tau - o[a]));
+                for i in 0..2 * n {
+                    out[i] = z[i] / tau - out[i];
+                }
                 Ok(())
             };
             let (jacobi, jinv, sr) = (&self.jacobi, &self.jinv, &mut self.sr);
             let precondition = |y: &[f64], out: &mut [f64]| {
-                each_particle(par, sr, |i, _| {
-                    [0, 1].map(|a| if jacobi[i] { 0.0 } else { y[a * n + i] })
-                });
+                for i in 0..n {
+                    let keep = !jacobi[i];
+                    sr[i] = if keep { y[i] } else { 0.0 };
+                    sr[n + i] = if keep { y[n + i] } else { 0.0 };
+                }
                 // From zero: an iterative solver starts from `out`, which holds an older vector.
-                each_particle(par, out, |_, _| [0.0; 2]);
+                out.iter_mut().for_each(|o| *o = 0.0);
                 if coupled {
                     solvers[0].solve_coupled(sr, out)?;
                 } else {
@@ -463,13 +462,16 @@ impl<'a> TernaryNewton<'a> {
                     solvers[0].solve(sp, op)?;
                     solvers[1].solve(sn, on)?;
                 }
-                each_particle(par, out, |i, o| {
-                    if !jacobi[i] {
-                        return o.map(|o| o * tau);
+                out.iter_mut().for_each(|o| *o *= tau);
+                if any_jacobi {
+                    for i in 0..n {
+                        if jacobi[i] {
+                            let j = &jinv[4 * i..4 * i + 4];
+                            out[i] = j[0] * y[i] + j[1] * y[n + i];
+                            out[n + i] = j[2] * y[i] + j[3] * y[n + i];
+                        }
                     }
-                    let j = &jinv[4 * i..4 * i + 4];
-                    [j[0] * y[i] + j[1] * y[n + i], j[2] * y[i] + j[3] * y[n + i]]
-                });
+                }
                 Ok(())
             };
             let st = self.gmres.solve(
@@ -766,24 +768,25 @@ impl<'a> TernaryNewton<'a> {
     /// `xt` = σ(y + θΔy + λ) with λ ∈ R² such that both masses are `m0` (Newton on λ).
     fn along_curve(&mut self, v: &[f64], theta: f64, m0: [f64; 2]) {
         let n = v.len();
-        let (y, dy, par) = (&self.y, &self.dy, self.parallel);
-        let point = |i: usize, lam: [f64; 2]| {
-            Composition::from_log_ratios([
-                y[i] + theta * dy[i] + lam[0],
-                y[n + i] + theta * dy[n + i] + lam[1],
-            ])
-        };
-        let mut lam = [0.0f64; 2];
+        let mut lam = [0.0; 2];
         for _ in 0..50 {
-            // The masses at λ and their derivatives in λ.
-            let sums = each_particle_sum(par, &mut self.xt, &mut self.partial, |i, _| {
-                let c = point(i, lam);
+            let (mut m, mut dm) = ([0.0; 2], [[0.0; 2]; 2]);
+            for i in 0..n {
+                let c = Composition::from_log_ratios([
+                    self.y[i] + theta * self.dy[i] + lam[0],
+                    self.y[n + i] + theta * self.dy[n + i] + lam[1],
+                ]);
+                self.xt[i] = c.p;
+                self.xt[n + i] = c.n;
+                m[0] += v[i] * c.p;
+                m[1] += v[i] * c.n;
                 let j = c.jacobian_of_log_ratios();
-                let w = v[i];
-                let add = [c.p, c.n, j[0][0], j[0][1], j[1][0], j[1][1]].map(|x| w * x);
-                ([c.p, c.n], add)
-            });
-            let (m, dm) = ([sums[0], sums[1]], [[sums[2], sums[3]], [sums[4], sums[5]]]);
+                for a in 0..2 {
+                    for b in 0..2 {
+                        dm[a][b] += v[i] * j[a][b];
+                    }
+                }
+            }
             let (e0, e1) = (m0[0] - m[0], m0[1] - m[1]);
             let det = dm[0][0] * dm[1][1] - dm[0][1] * dm[1][0];
             let step = [
@@ -800,7 +803,14 @@ impl<'a> TernaryNewton<'a> {
                 break;
             }
         }
-        each_particle(par, &mut self.xt, |i, _| point(i, lam).pn());
+        for i in 0..n {
+            let c = Composition::from_log_ratios([
+                self.y[i] + theta * self.dy[i] + lam[0],
+                self.y[n + i] + theta * self.dy[n + i] + lam[1],
+            ]);
+            self.xt[i] = c.p;
+            self.xt[n + i] = c.n;
+        }
     }
 }
 
@@ -933,58 +943,6 @@ fn noisy_start(v: &[f64], phi: &[f64], b: &[f64], x: &mut [f64]) {
     }
 }
 
-/// Particles per task of `each_particle`: fixed, so that its sums do not depend on the threads.
-const TASK: usize = 4096;
-
-/// The particles of a 2N vector in tasks of `TASK`: (task, its first values, its second),
-/// split over the threads when `par`, else one after the other.
-fn tasks(
-    par: bool,
-    out: &mut [f64],
-) -> impl IndexedParallelIterator<Item = (usize, (&mut [f64], &mut [f64]))> {
-    let n = out.len() / 2;
-    let (a, b) = out.split_at_mut(n);
-    a.par_chunks_mut(TASK)
-        .zip(b.par_chunks_mut(TASK))
-        .enumerate()
-        .with_min_len(if par { 1 } else { usize::MAX })
-}
-
-/// For each particle i of a 2N vector `out`: `[out_i, out_{n+i}] = f(i, their values)`, in
-/// parallel tasks when `par`; bitwise the same either way.
-fn each_particle(par: bool, out: &mut [f64], f: impl Fn(usize, [f64; 2]) -> [f64; 2] + Sync) {
-    tasks(par, out).for_each(|(k, (a, b))| {
-        for (o, (a, b)) in a.iter_mut().zip(b).enumerate() {
-            [*a, *b] = f(k * TASK + o, [*a, *b]);
-        }
-    });
-}
-
-/// `each_particle` with `f` also giving six values to sum over the particles: summed in each task
-/// (in `partial`, reused) and then over the tasks in order, so the sum is the same in parallel.
-fn each_particle_sum(
-    par: bool,
-    out: &mut [f64],
-    partial: &mut Vec<[f64; 6]>,
-    f: impl Fn(usize, [f64; 2]) -> ([f64; 2], [f64; 6]) + Sync,
-) -> [f64; 6] {
-    tasks(par, out)
-        .map(|(k, (a, b))| {
-            let mut sum = [0.0; 6];
-            for (o, (a, b)) in a.iter_mut().zip(b).enumerate() {
-                let (new, add) = f(k * TASK + o, [*a, *b]);
-                [*a, *b] = new;
-                sum.iter_mut().zip(add).for_each(|(s, v)| *s += v);
-            }
-            sum
-        })
-        .collect_into_vec(partial);
-    partial.iter().fold([0.0; 6], |mut s, p| {
-        s.iter_mut().zip(p).for_each(|(s, v)| *s += v);
-        s
-    })
-}
-
 /// Every fraction of `ex` at least half of that of `now` (so M stays positive definite there).
 fn half_inside(ex: &Composition, now: &Composition) -> bool {
     ex.p >= 0.5 * now.p && ex.n >= 0.5 * now.n && ex.s >= 0.5 * now.s
@@ -1090,33 +1048,6 @@ mod tests {
     /// NIPS film (capped noise at Δt = 16, so that some dilute particles' b falls below half of
     /// φⁿ) gives the step from φⁿ to Newton's tolerance. The start keeps both masses, takes b where b keeps
     /// every fraction at least half of φⁿ's, and φⁿ where not.
-    /// The sums over particles in parallel tasks are bitwise the serial ones (several tasks), and
-    /// every particle is visited once.
-    #[test]
-    fn particle_sums_do_not_depend_on_the_threads() {
-        let n = 5 * super::TASK + 123;
-        let v: Vec<f64> = (0..n)
-            .map(|i| 1.0 + ((i * 7919) % 1013) as f64 / 1013.0)
-            .collect();
-        let sum = |par: bool| {
-            let (mut out, mut partial) = (vec![1.0; 2 * n], Vec::new());
-            let s = super::each_particle_sum(par, &mut out, &mut partial, |i, [a, b]| {
-                (
-                    [a + v[i], b - v[i]],
-                    [v[i], v[i] * v[i], 1.0, 0.0, 0.0, v[i].sin()],
-                )
-            });
-            (s, out)
-        };
-        let ((serial, a), (parallel, b)) = (sum(false), sum(true));
-        assert_eq!(serial.map(f64::to_bits), parallel.map(f64::to_bits));
-        assert_eq!(a, b);
-        assert_eq!(serial[2], n as f64);
-        let total: f64 = v.iter().sum();
-        assert!((serial[0] - total).abs() < 1e-9 * total);
-        assert!((0..n).all(|i| a[i] == 1.0 + v[i] && a[n + i] == 1.0 - v[i]));
-    }
-
     #[test]
     fn noisy_start_keeps_the_masses_and_the_step() {
         let (scene, phi, xi) = noisy_film();
