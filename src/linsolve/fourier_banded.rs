@@ -23,6 +23,8 @@ use std::sync::Arc;
 
 /// Factorisations kept (2.4 MB each for the membrane scene).
 const CACHED: usize = 4;
+/// Modes whose substitutions run side by side (`FourierBanded::substitute`).
+const SIDE_BY_SIDE: usize = 4;
 
 /// Bytes per particle the solver holds with a kernel reaching `reach` spacings across the free
 /// axis: the cached factors, the factor of −L, the mode bands of L and L² (each about 2·reach + 1
@@ -358,8 +360,7 @@ impl<'a> FourierBanded<'a> {
         }
     }
 
-    /// Banded Cholesky factor of `I − a L_m + b L_m²` into `g`: `G(i, j)` for i − q ≤ j ≤ i,
-    /// stored as `g[i·(q+1) + (i − j)]`.
+    /// Banded Cholesky factor of `I − a L_m + b L_m²` into `g`, laid out as `cholesky`'s.
     fn factorise_mode(
         lm: &[f64],
         lm2: &[f64],
@@ -375,45 +376,49 @@ impl<'a> FourierBanded<'a> {
             let identity = if k == 0 { 1.0 } else { 0.0 };
             identity - a * l + b * lm2[i * (q + 1) + k]
         };
-        for j in 0..nf {
-            for i in j..(j + q + 1).min(nf) {
-                let mut s = entry(i, i - j);
-                let gi = &g[i * (q + 1)..(i + 1) * (q + 1)];
-                let gj = &g[j * (q + 1)..(j + 1) * (q + 1)];
-                for k in i.saturating_sub(q)..j {
-                    s -= gi[i - k] * gj[j - k];
-                }
-                if i == j {
-                    if !(s > 0.0) {
-                        return Err(format!(
-                            "mode system not positive definite (pivot {s:.3e} at row {j})"
-                        ));
-                    }
-                    g[j * (q + 1)] = s.sqrt();
-                } else {
-                    g[i * (q + 1) + (i - j)] = s / g[j * (q + 1)];
-                }
-            }
-        }
-        Ok(())
+        Self::cholesky(nf, q, entry, g).map_err(|e| format!("mode system {e}"))
     }
 
-    /// Solve `G Gᵀ x = r` in place for a complex right-hand side and a real banded factor.
-    fn substitute(g: &[f64], q: usize, x: &mut [Complex64]) {
-        let n = x.len();
-        for i in 0..n {
-            let mut s = x[i];
-            for k in i.saturating_sub(q)..i {
-                s -= x[k] * g[i * (q + 1) + (i - k)];
+    /// Solve `G_j G_jᵀ x_j = r_j` in place for complex right-hand sides and real banded factors
+    /// (laid out as `cholesky`'s), for the modes side by side in `x` (`nf` values each) and `g`.
+    /// A row needs the row before it, and that dependence, not the arithmetic, bounds one mode's
+    /// loop; so each row is taken in every mode in turn (independent work to overlap), and each
+    /// row's sum takes the older unknowns first and the one just found last.
+    fn substitute(g: &[f64], q: usize, nf: usize, x: &mut [Complex64]) {
+        let row = q + 1;
+        let modes = x.len() / nf;
+        for i in 0..nf {
+            for j in 0..modes {
+                let x = &mut x[j * nf..(j + 1) * nf];
+                let gi = &g[(j * nf + i) * row..(j * nf + i + 1) * row];
+                let mut older = Complex64::default();
+                for k in i.saturating_sub(q)..i.saturating_sub(1) {
+                    older += x[k] * gi[i - k];
+                }
+                let newest = if i > 0 {
+                    x[i - 1] * gi[1]
+                } else {
+                    Complex64::default()
+                };
+                x[i] = (x[i] - older - newest) * gi[0];
             }
-            x[i] = s / g[i * (q + 1)];
         }
-        for i in (0..n).rev() {
-            let mut s = x[i];
-            for k in (i + 1)..(i + q + 1).min(n) {
-                s -= x[k] * g[k * (q + 1) + (k - i)];
+        for i in (0..nf).rev() {
+            let end = (i + q + 1).min(nf);
+            for j in 0..modes {
+                let x = &mut x[j * nf..(j + 1) * nf];
+                let g = &g[j * nf * row..(j + 1) * nf * row];
+                let mut older = Complex64::default();
+                for k in ((i + 2).min(end)..end).rev() {
+                    older += x[k] * g[k * row + (k - i)];
+                }
+                let newest = if i + 1 < nf {
+                    x[i + 1] * g[(i + 1) * row + 1]
+                } else {
+                    Complex64::default()
+                };
+                x[i] = (x[i] - older - newest) * g[i * row];
             }
-            x[i] = s / g[i * (q + 1)];
         }
     }
 
@@ -448,7 +453,8 @@ impl<'a> FourierBanded<'a> {
     }
 
     /// Banded Cholesky factor, half-bandwidth q, of the SPD matrix with lower band
-    /// `entry(i, k) = A(i, i − k)`, into `g[i·(q+1) + (i − j)] = G(i, j)`.
+    /// `entry(i, k) = A(i, i − k)`, into `g[i·(q+1) + (i − j)] = G(i, j)` below the diagonal and
+    /// `g[i·(q+1)] = 1 / G(i, i)` on it (the substitutions multiply instead of dividing).
     fn cholesky(
         nf: usize,
         q: usize,
@@ -467,9 +473,9 @@ impl<'a> FourierBanded<'a> {
                     if !(s > 0.0) {
                         return Err(format!("not positive definite (pivot {s:.3e} at row {j})"));
                     }
-                    g[j * (q + 1)] = s.sqrt();
+                    g[j * (q + 1)] = 1.0 / s.sqrt();
                 } else {
-                    g[i * (q + 1) + (i - j)] = s / g[j * (q + 1)];
+                    g[i * (q + 1) + (i - j)] = s * g[j * (q + 1)];
                 }
             }
         }
@@ -482,6 +488,9 @@ impl<'a> FourierBanded<'a> {
     fn forward(&mut self, x: &[f64]) {
         let (np, nf) = (self.np, self.nf);
         let index = self.indexer();
+        let Some(fy) = &self.fwd_y else {
+            return self.forward_strip(x);
+        };
         self.lines
             .par_chunks_mut(np)
             .enumerate()
@@ -491,89 +500,150 @@ impl<'a> FourierBanded<'a> {
                 }
             });
         transform_lines(&*self.fwd, &mut self.lines, np, &mut self.scratch);
-        let modes = match &self.fwd_y {
-            None => &self.lines,
-            Some(fy) => {
-                let [nx, ny] = self.plane;
-                self.columns
-                    .par_chunks_mut(np)
-                    .zip(self.lines.par_chunks(np))
-                    .for_each(|(columns, plane)| {
-                        for (x, column) in columns.chunks_mut(ny).enumerate() {
-                            for (y, v) in column.iter_mut().enumerate() {
-                                *v = plane[y * nx + x];
-                            }
-                        }
-                    });
-                transform_lines(&**fy, &mut self.columns, np, &mut self.scratch);
-                &self.columns
-            }
-        };
+        let [nx, ny] = self.plane;
+        self.columns
+            .par_chunks_mut(np)
+            .zip(self.lines.par_chunks(np))
+            .for_each(|(columns, plane)| {
+                for (x, column) in columns.chunks_mut(ny).enumerate() {
+                    for (y, v) in column.iter_mut().enumerate() {
+                        *v = plane[y * nx + x];
+                    }
+                }
+            });
+        transform_lines(&**fy, &mut self.columns, np, &mut self.scratch);
+        let columns = &self.columns;
         self.spec.par_chunks_mut(nf).enumerate().for_each(|(m, s)| {
             for (f, v) in s.iter_mut().enumerate() {
-                *v = modes[f * np + m];
+                *v = columns[f * np + m];
             }
         });
     }
 
-    /// `y` from the modes m ≤ np/2 in `spec2` (the others their conjugates: y is real).
-    fn inverse_from_spec2(&mut self, y: &mut [f64]) {
+    /// A strip's `forward`: lines f = 2h and 2h + 1 are real, so they share one complex
+    /// transform as z = x_2h + i x_2h+1, and X_2h(m) = (Z(m) + Z(−m)*)/2, X_2h+1(m) =
+    /// (Z(m) − Z(−m)*)/2i: half the transforms. Only the modes m ≤ np/2 are made.
+    fn forward_strip(&mut self, x: &[f64]) {
         let (np, nf, modes) = (self.np, self.nf, self.modes);
-        let (low, high) = self.spec2.split_at_mut(modes * nf);
-        for (k, x) in high.chunks_mut(nf).enumerate() {
-            let mirror = np - (modes + k);
-            for (v, u) in x.iter_mut().zip(&low[mirror * nf..(mirror + 1) * nf]) {
-                *v = u.conj();
+        let index = self.indexer();
+        let pairs = nf.div_ceil(2);
+        let packed = &mut self.lines[..pairs * np];
+        packed.par_chunks_mut(np).enumerate().for_each(|(h, line)| {
+            let odd = 2 * h + 1 < nf;
+            for (p, v) in line.iter_mut().enumerate() {
+                let im = if odd { x[index(p, 2 * h + 1)] } else { 0.0 };
+                *v = Complex64::new(x[index(p, 2 * h)], im);
             }
-        }
-        let spec2 = &self.spec2;
-        let gather = |f: usize, layer: &mut [Complex64]| {
-            for (m, v) in layer.iter_mut().enumerate() {
-                *v = spec2[m * nf + f];
-            }
+        });
+        transform_lines(&*self.fwd, packed, np, &mut self.scratch);
+        let packed = &self.lines[..pairs * np];
+        let half_over_i = Complex64::new(0.0, -0.5);
+        self.spec[..modes * nf]
+            .par_chunks_mut(nf)
+            .enumerate()
+            .for_each(|(m, s)| {
+                let mirror = (np - m) % np;
+                for (h, pair) in s.chunks_mut(2).enumerate() {
+                    let (z, zc) = (packed[h * np + m], packed[h * np + mirror].conj());
+                    pair[0] = (z + zc) * 0.5;
+                    if let Some(odd) = pair.get_mut(1) {
+                        *odd = (z - zc) * half_over_i;
+                    }
+                }
+            });
+    }
+
+    /// `y` from the modes in `spec2`: a strip's m ≤ np/2 (the others their conjugates, y being
+    /// real), a film's all.
+    fn inverse_from_spec2(&mut self, y: &mut [f64]) {
+        let (np, nf) = (self.np, self.nf);
+        let Some(iy) = &self.inv_y else {
+            return self.inverse_strip(y);
         };
-        match &self.inv_y {
-            None => self
-                .lines
-                .par_chunks_mut(np)
-                .enumerate()
-                .for_each(|(f, l)| gather(f, l)),
-            Some(iy) => {
-                let [nx, ny] = self.plane;
-                self.columns
-                    .par_chunks_mut(np)
-                    .enumerate()
-                    .for_each(|(f, l)| gather(f, l));
-                transform_lines(&**iy, &mut self.columns, np, &mut self.scratch);
-                self.lines
-                    .par_chunks_mut(np)
-                    .zip(self.columns.par_chunks(np))
-                    .for_each(|(plane, columns)| {
-                        for (x, column) in columns.chunks(ny).enumerate() {
-                            for (y, v) in column.iter().enumerate() {
-                                plane[y * nx + x] = *v;
-                            }
-                        }
-                    });
-            }
-        }
+        let spec2 = &self.spec2;
+        let [nx, ny] = self.plane;
+        self.columns
+            .par_chunks_mut(np)
+            .enumerate()
+            .for_each(|(f, layer)| {
+                for (m, v) in layer.iter_mut().enumerate() {
+                    *v = spec2[m * nf + f];
+                }
+            });
+        transform_lines(&**iy, &mut self.columns, np, &mut self.scratch);
+        self.lines
+            .par_chunks_mut(np)
+            .zip(self.columns.par_chunks(np))
+            .for_each(|(plane, columns)| {
+                for (x, column) in columns.chunks(ny).enumerate() {
+                    for (y, v) in column.iter().enumerate() {
+                        plane[y * nx + x] = *v;
+                    }
+                }
+            });
         transform_lines(&*self.inv, &mut self.lines, np, &mut self.scratch);
         let scale = 1.0 / np as f64;
-        let index = self.indexer();
+        // A film is x fastest in memory as in `lines`: write y layer by layer.
+        y.par_chunks_mut(np)
+            .zip(self.lines.par_chunks(np))
+            .for_each(|(y, line)| {
+                for (v, l) in y.iter_mut().zip(line) {
+                    *v = l.re * scale;
+                }
+            });
+    }
+
+    /// A strip's inverse, two lines a transform as in `forward_strip`: Z(m) = Y_2h(m) +
+    /// i Y_2h+1(m) transforms back to y_2h + i y_2h+1.
+    fn inverse_strip(&mut self, y: &mut [f64]) {
+        let (np, nf, modes) = (self.np, self.nf, self.modes);
+        let pairs = nf.div_ceil(2);
+        let spec2 = &self.spec2;
+        let i = Complex64::new(0.0, 1.0);
+        let packed = &mut self.lines[..pairs * np];
+        packed.par_chunks_mut(np).enumerate().for_each(|(h, line)| {
+            let (f, odd) = (2 * h, 2 * h + 1 < nf);
+            for (m, v) in line.iter_mut().enumerate() {
+                let (even, second) = if m < modes {
+                    let s = &spec2[m * nf + f..];
+                    (s[0], if odd { s[1] } else { Complex64::default() })
+                } else {
+                    let s = &spec2[(np - m) * nf + f..];
+                    let second = if odd {
+                        s[1].conj()
+                    } else {
+                        Complex64::default()
+                    };
+                    (s[0].conj(), second)
+                };
+                *v = even + i * second;
+            }
+        });
+        transform_lines(&*self.inv, packed, np, &mut self.scratch);
+        let scale = 1.0 / np as f64;
+        let packed = &self.lines[..pairs * np];
         match self.periodic_axis {
-            // x fastest in memory as in `lines`: write y line by line.
+            // x fastest in memory as in `lines`: write y two lines at a time.
             0 => y
-                .par_chunks_mut(np)
-                .zip(self.lines.par_chunks(np))
+                .par_chunks_mut(2 * np)
+                .zip(packed.par_chunks(np))
                 .for_each(|(y, line)| {
-                    for (v, l) in y.iter_mut().zip(line) {
-                        *v = l.re * scale;
+                    let (even, odd) = y.split_at_mut(np.min(y.len()));
+                    for (p, l) in line.iter().enumerate() {
+                        even[p] = l.re * scale;
+                        if let Some(o) = odd.get_mut(p) {
+                            *o = l.im * scale;
+                        }
                     }
                 }),
             _ => {
-                for (f, line) in self.lines.chunks(np).enumerate() {
+                let index = self.indexer();
+                for (h, line) in packed.chunks(np).enumerate() {
                     for (p, l) in line.iter().enumerate() {
-                        y[index(p, f)] = l.re * scale;
+                        y[index(p, 2 * h)] = l.re * scale;
+                        if 2 * h + 1 < nf {
+                            y[index(p, 2 * h + 1)] = l.im * scale;
+                        }
                     }
                 }
             }
@@ -599,48 +669,49 @@ impl<'a> FourierBanded<'a> {
         };
         let lm = &self.lm;
         self.spec2[..modes * nf]
-            .par_chunks_mut(nf)
-            .zip(self.spec[..modes * nf].par_chunks(nf))
+            .par_chunks_mut(SIDE_BY_SIDE * nf)
+            .zip(self.spec[..modes * nf].par_chunks(SIDE_BY_SIDE * nf))
             .enumerate()
-            .for_each(|(m, (y, x))| {
-                let l = &lm[m * nf * band..(m + 1) * nf * band];
-                // y = −L_m x.
-                let minus_laplacian = |y: &mut [Complex64]| {
-                    for f in 0..nf {
-                        let mut s = Complex64::default();
-                        for d in f.saturating_sub(w)..(f + w + 1).min(nf) {
-                            s -= x[d] * l[f * band + w + d - f];
+            .for_each(|(group, (ys, xs))| {
+                let first = group * SIDE_BY_SIDE;
+                for (j, (y, x)) in ys.chunks_mut(nf).zip(xs.chunks(nf)).enumerate() {
+                    let m = first + j;
+                    let l = &lm[m * nf * band..(m + 1) * nf * band];
+                    match multiplier {
+                        Multiplier::Solve => y.copy_from_slice(x),
+                        // y = −L_m x.
+                        Multiplier::MinusLaplacian | Multiplier::SolveMinusLaplacian => {
+                            for f in 0..nf {
+                                let mut s = Complex64::default();
+                                for d in f.saturating_sub(w)..(f + w + 1).min(nf) {
+                                    s -= x[d] * l[f * band + w + d - f];
+                                }
+                                y[f] = s;
+                            }
                         }
-                        y[f] = s;
-                    }
-                };
-                match multiplier {
-                    Multiplier::MinusLaplacian => minus_laplacian(y),
-                    Multiplier::Solve | Multiplier::SolveMinusLaplacian => {
-                        if multiplier == Multiplier::Solve {
+                        Multiplier::PseudoInverse => {
+                            let g = pinv.expect("checked above");
+                            let g = &g[m * nf * (w + 1)..(m + 1) * nf * (w + 1)];
                             y.copy_from_slice(x);
-                        } else {
-                            minus_laplacian(y);
-                        }
-                        let g = factor.expect("checked above");
-                        Self::substitute(&g[m * nf * (q + 1)..(m + 1) * nf * (q + 1)], q, y);
-                    }
-                    Multiplier::PseudoInverse => {
-                        let g = pinv.expect("checked above");
-                        let g = &g[m * nf * (w + 1)..(m + 1) * nf * (w + 1)];
-                        y.copy_from_slice(x);
-                        if m == 0 {
-                            // Drop the part outside the range (round-off for a mean-free rhs),
-                            // solve the pinned system, and return the mean-free solution.
-                            let mean = y.iter().sum::<Complex64>() / nf as f64;
-                            y.iter_mut().for_each(|v| *v -= mean);
-                            Self::substitute(g, w, y);
-                            let mean = y.iter().sum::<Complex64>() / nf as f64;
-                            y.iter_mut().for_each(|v| *v -= mean);
-                        } else {
-                            Self::substitute(g, w, y);
+                            if m == 0 {
+                                // Drop the part outside the range (round-off for a mean-free
+                                // rhs), solve the pinned system, and return the mean-free
+                                // solution.
+                                let mean = y.iter().sum::<Complex64>() / nf as f64;
+                                y.iter_mut().for_each(|v| *v -= mean);
+                                Self::substitute(g, w, nf, y);
+                                let mean = y.iter().sum::<Complex64>() / nf as f64;
+                                y.iter_mut().for_each(|v| *v -= mean);
+                            } else {
+                                Self::substitute(g, w, nf, y);
+                            }
                         }
                     }
+                }
+                if let Some(g) = factor {
+                    let row = nf * (q + 1);
+                    let count = ys.len() / nf;
+                    Self::substitute(&g[first * row..(first + count) * row], q, nf, ys);
                 }
             });
         true
