@@ -60,6 +60,7 @@ use crate::linsolve::LinearSolver;
 use crate::model::{Composition, Split};
 use crate::operators::{Laplacian, MobilityLaplacian};
 use crate::scene::TernaryScene;
+use rayon::prelude::*;
 
 // The Newton–GMRES constants of the binary variable-mobility solver; `LOGIT_STEP` caps the change
 // of each log-ratio per iteration.
@@ -156,6 +157,8 @@ pub(crate) struct TernaryNewton<'a> {
     sr: Vec<f64>,
     y: Vec<f64>,
     dy: Vec<f64>,
+    /// The per-task sums of the curved update's mass constraint (`in_tasks`).
+    partial: Vec<[f64; 6]>,
     /// Whether the operators run their rows in parallel: for a solve that has the machine to
     /// itself (fixed steps, an adaptive attempt's second half step). Bitwise the same either way.
     pub(crate) parallel: bool,
@@ -205,6 +208,7 @@ impl<'a> TernaryNewton<'a> {
             sr: z(2),
             y: z(2),
             dy: z(2),
+            partial: Vec::new(),
             parallel: false,
             settle: true,
         }
@@ -262,15 +266,25 @@ impl<'a> TernaryNewton<'a> {
         let (lx, t) = t;
         scene.laplacian.apply_rows(&x[..n], &mut lx[..n], par);
         scene.laplacian.apply_rows(&x[n..], &mut lx[n..], par);
-        for i in 0..n {
-            let v = split.vex_mu_at(&Composition::from_pn([x[i], x[n + i]]));
-            mu[i] = v[0] + g[i] - kappa[0] * lx[i];
-            mu[n + i] = v[1] + g[n + i] - kappa[1] * lx[n + i];
-        }
+        let lx = &*lx;
+        in_tasks(par, mu, &mut Vec::new(), |first, mu_p, mu_n| {
+            for (k, (mu_p, mu_n)) in mu_p.iter_mut().zip(mu_n).enumerate() {
+                let i = first + k;
+                let v = split.vex_mu_at(&Composition::from_pn([x[i], x[n + i]]));
+                *mu_p = v[0] + g[i] - kappa[0] * lx[i];
+                *mu_n = v[1] + g[n + i] - kappa[1] * lx[n + i];
+            }
+        });
         flux.apply(&scene.laplacian, mu, r, t, par);
-        for i in 0..2 * n {
-            r[i] = (x[i] - b[i]) / tau - r[i];
-        }
+        in_tasks(par, r, &mut Vec::new(), |first, r_p, r_n| {
+            let len = r_p.len();
+            for (first, r) in [(first, r_p), (n + first, r_n)] {
+                let (x, b) = (&x[first..first + len], &b[first..first + len]);
+                for ((r, x), b) in r.iter_mut().zip(x).zip(b) {
+                    *r = (x - b) / tau - *r;
+                }
+            }
+        });
     }
 
     /// One step of length `dt` into `out` (2N).
@@ -434,24 +448,36 @@ impl<'a> TernaryNewton<'a> {
             let apply = |z: &[f64], out: &mut [f64]| {
                 lap.apply_rows(&z[..n], &mut t1[..n], par);
                 lap.apply_rows(&z[n..], &mut t1[n..], par);
-                for i in 0..n {
-                    let (zp, zn) = (z[i], z[n + i]);
-                    t2[i] = h[i] * zp + h[n + i] * zn - kappa[0] * t1[i];
-                    t2[n + i] = h[n + i] * zp + h[2 * n + i] * zn - kappa[1] * t1[n + i];
-                }
+                let t1 = &*t1;
+                in_tasks(par, t2, &mut Vec::new(), |first, t2_p, t2_n| {
+                    for (k, (t2_p, t2_n)) in t2_p.iter_mut().zip(t2_n).enumerate() {
+                        let i = first + k;
+                        let (zp, zn) = (z[i], z[n + i]);
+                        *t2_p = h[i] * zp + h[n + i] * zn - kappa[0] * t1[i];
+                        *t2_n = h[n + i] * zp + h[2 * n + i] * zn - kappa[1] * t1[n + i];
+                    }
+                });
                 flux.apply(lap, t2, out, t3, par);
-                for i in 0..2 * n {
-                    out[i] = z[i] / tau - out[i];
-                }
+                in_tasks(par, out, &mut Vec::new(), |first, out_p, out_n| {
+                    let len = out_p.len();
+                    for (first, out) in [(first, out_p), (n + first, out_n)] {
+                        for (o, z) in out.iter_mut().zip(&z[first..first + len]) {
+                            *o = z / tau - *o;
+                        }
+                    }
+                });
                 Ok(())
             };
             let (jacobi, jinv, sr) = (&self.jacobi, &self.jinv, &mut self.sr);
             let precondition = |y: &[f64], out: &mut [f64]| {
-                for i in 0..n {
-                    let keep = !jacobi[i];
-                    sr[i] = if keep { y[i] } else { 0.0 };
-                    sr[n + i] = if keep { y[n + i] } else { 0.0 };
-                }
+                in_tasks(par, sr, &mut Vec::new(), |first, sr_p, sr_n| {
+                    for (k, (sr_p, sr_n)) in sr_p.iter_mut().zip(sr_n).enumerate() {
+                        let i = first + k;
+                        let keep = !jacobi[i];
+                        *sr_p = if keep { y[i] } else { 0.0 };
+                        *sr_n = if keep { y[n + i] } else { 0.0 };
+                    }
+                });
                 // From zero: an iterative solver starts from `out`, which holds an older vector.
                 out.iter_mut().for_each(|o| *o = 0.0);
                 if coupled {
@@ -768,25 +794,36 @@ impl<'a> TernaryNewton<'a> {
     /// `xt` = σ(y + θΔy + λ) with λ ∈ R² such that both masses are `m0` (Newton on λ).
     fn along_curve(&mut self, v: &[f64], theta: f64, m0: [f64; 2]) {
         let n = v.len();
-        let mut lam = [0.0; 2];
-        for _ in 0..50 {
-            let (mut m, mut dm) = ([0.0; 2], [[0.0; 2]; 2]);
-            for i in 0..n {
-                let c = Composition::from_log_ratios([
-                    self.y[i] + theta * self.dy[i] + lam[0],
-                    self.y[n + i] + theta * self.dy[n + i] + lam[1],
-                ]);
-                self.xt[i] = c.p;
-                self.xt[n + i] = c.n;
-                m[0] += v[i] * c.p;
-                m[1] += v[i] * c.n;
-                let j = c.jacobian_of_log_ratios();
-                for a in 0..2 {
-                    for b in 0..2 {
-                        dm[a][b] += v[i] * j[a][b];
+        let (y, dy, par) = (&self.y, &self.dy, self.parallel);
+        // xt at λ from particle `first` on, and those particles' masses and the masses'
+        // derivatives in λ: [m_P, m_N, ∂m_P/∂λ_P, ∂m_P/∂λ_N, ∂m_N/∂λ_P, ∂m_N/∂λ_N].
+        let pass = |lam: [f64; 2]| {
+            move |first: usize, xt_p: &mut [f64], xt_n: &mut [f64]| {
+                let mut sums = [0.0; 6];
+                for (k, (xt_p, xt_n)) in xt_p.iter_mut().zip(xt_n).enumerate() {
+                    let i = first + k;
+                    let c = Composition::from_log_ratios([
+                        y[i] + theta * dy[i] + lam[0],
+                        y[n + i] + theta * dy[n + i] + lam[1],
+                    ]);
+                    (*xt_p, *xt_n) = (c.p, c.n);
+                    let j = c.jacobian_of_log_ratios();
+                    let terms = [c.p, c.n, j[0][0], j[0][1], j[1][0], j[1][1]];
+                    for (sum, term) in sums.iter_mut().zip(terms) {
+                        *sum += v[i] * term;
                     }
                 }
+                sums
             }
+        };
+        let mut lam = [0.0; 2];
+        for _ in 0..50 {
+            in_tasks(par, &mut self.xt, &mut self.partial, pass(lam));
+            let s = self.partial.iter().fold([0.0; 6], |mut s, p| {
+                s.iter_mut().zip(p).for_each(|(s, p)| *s += p);
+                s
+            });
+            let (m, dm) = ([s[0], s[1]], [[s[2], s[3]], [s[4], s[5]]]);
             let (e0, e1) = (m0[0] - m[0], m0[1] - m[1]);
             let det = dm[0][0] * dm[1][1] - dm[0][1] * dm[1][0];
             let step = [
@@ -803,15 +840,39 @@ impl<'a> TernaryNewton<'a> {
                 break;
             }
         }
-        for i in 0..n {
-            let c = Composition::from_log_ratios([
-                self.y[i] + theta * self.dy[i] + lam[0],
-                self.y[n + i] + theta * self.dy[n + i] + lam[1],
-            ]);
-            self.xt[i] = c.p;
-            self.xt[n + i] = c.n;
-        }
+        in_tasks(par, &mut self.xt, &mut self.partial, pass(lam));
     }
+}
+
+/// Particles per task of `in_tasks`: fixed, so that sums over tasks do not depend on the threads.
+const TASK: usize = 4096;
+/// Scenes with fewer particles take one pass: a pass over 10⁴ particles takes microseconds,
+/// too little to hand to the thread pool. The choice depends on the scene, never on the threads.
+const TASKS_FROM: usize = 1 << 15;
+
+/// `pass(first, a, b)` over a 2N vector's halves a and b from particle `first` on, each pass's
+/// result in `results`, in order. On a large scene the passes are tasks of `TASK` particles, in
+/// parallel when `par`: so a sum over `results` is the same with and without `par`. On a small
+/// scene it is one pass over all particles, the plain loop.
+fn in_tasks<T: Send>(
+    par: bool,
+    out: &mut [f64],
+    results: &mut Vec<T>,
+    pass: impl Fn(usize, &mut [f64], &mut [f64]) -> T + Sync,
+) {
+    let n = out.len() / 2;
+    let (a, b) = out.split_at_mut(n);
+    if n < TASKS_FROM {
+        results.clear();
+        results.push(pass(0, a, b));
+        return;
+    }
+    a.par_chunks_mut(TASK)
+        .zip(b.par_chunks_mut(TASK))
+        .enumerate()
+        .with_min_len(if par { 1 } else { usize::MAX })
+        .map(|(k, (a, b))| pass(k * TASK, a, b))
+        .collect_into_vec(results);
 }
 
 /// One particle's residual as a function of its own composition c, its neighbours held:
@@ -1042,6 +1103,40 @@ mod tests {
         };
         ThermalNoise::new(&scene, noise).draw(&scene, &phi, 0, 16.0, &mut xi);
         (scene, phi, xi)
+    }
+
+    /// On a scene large enough for tasks, the passes of `in_tasks` give bitwise the same results
+    /// in parallel and not, and visit every particle once; a small scene takes one pass.
+    #[test]
+    fn task_results_do_not_depend_on_the_threads() {
+        let n = super::TASKS_FROM + 5 * super::TASK + 123;
+        let v: Vec<f64> = (0..n)
+            .map(|i| 1.0 + ((i * 7919) % 1013) as f64 / 1013.0)
+            .collect();
+        let run = |par: bool, n: usize| {
+            let (mut out, mut sums) = (vec![1.0; 2 * n], Vec::new());
+            super::in_tasks(par, &mut out, &mut sums, |first, a, b| {
+                let mut s = [0.0; 2];
+                for (k, (a, b)) in a.iter_mut().zip(b).enumerate() {
+                    let w = v[first + k];
+                    (*a, *b) = (*a + w, *b - w);
+                    s[0] += w;
+                    s[1] += w.sin();
+                }
+                s
+            });
+            (sums, out)
+        };
+        let ((serial, a), (parallel, b)) = (run(false, n), run(true, n));
+        assert_eq!(serial.len(), n.div_ceil(super::TASK));
+        let bits = |s: &[[f64; 2]]| s.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&serial), bits(&parallel));
+        assert_eq!(a, b);
+        let total: f64 = v.iter().sum();
+        let summed: f64 = serial.iter().map(|s| s[0]).sum();
+        assert!((summed - total).abs() < 1e-9 * total);
+        assert!((0..n).all(|i| a[i] == 1.0 + v[i] && a[n + i] == 1.0 - v[i]));
+        assert_eq!(run(true, 1000).0.len(), 1);
     }
 
     /// The noisy start changes where Newton begins, not where it ends: a noisy step of a small
