@@ -157,8 +157,11 @@ pub(crate) struct TernaryNewton<'a> {
     sr: Vec<f64>,
     y: Vec<f64>,
     dy: Vec<f64>,
-    /// The per-task sums of the curved update's mass constraint (`in_tasks`).
+    /// The per-task sums of the curved update's mass constraint, the per-task largest sizes of
+    /// an update, and whether a task settled a particle (`in_tasks`).
     partial: Vec<[f64; 6]>,
+    sizes: Vec<[f64; 2]>,
+    settled: Vec<bool>,
     /// Whether the operators run their rows in parallel: for a solve that has the machine to
     /// itself (fixed steps, an adaptive attempt's second half step). Bitwise the same either way.
     pub(crate) parallel: bool,
@@ -209,6 +212,8 @@ impl<'a> TernaryNewton<'a> {
             y: z(2),
             dy: z(2),
             partial: Vec::new(),
+            sizes: Vec::new(),
+            settled: Vec::new(),
             parallel: false,
             settle: true,
         }
@@ -319,32 +324,39 @@ impl<'a> TernaryNewton<'a> {
         };
         let kappa = [scene.kappa[0] + dd_t, scene.kappa[1] + dd_t];
         let pp = prev.map(|q| q.0).unwrap_or(phi);
+        let par = self.parallel;
         // M at φⁿ, or at the extrapolation where it stays well inside the simplex.
-        for i in 0..n {
-            let now = Composition::from_pn([phi[i], phi[n + i]]);
-            let ex = Composition::from_pn([
-                phi[i] + w * (phi[i] - pp[i]),
-                phi[n + i] + w * (phi[n + i] - pp[n + i]),
-            ]);
-            let c = if half_inside(&ex, &now) { ex } else { now };
-            self.xt[i] = c.p;
-            self.xt[n + i] = c.n;
-        }
+        in_tasks(par, &mut self.xt, &mut Vec::new(), |first, xp, xn| {
+            for (k, (xp, xn)) in xp.iter_mut().zip(xn).enumerate() {
+                let i = first + k;
+                let now = Composition::from_pn([phi[i], phi[n + i]]);
+                let ex = Composition::from_pn([
+                    phi[i] + w * (phi[i] - pp[i]),
+                    phi[n + i] + w * (phi[n + i] - pp[n + i]),
+                ]);
+                let c = if half_inside(&ex, &now) { ex } else { now };
+                (*xp, *xn) = (c.p, c.n);
+            }
+        });
         let m_at = std::mem::take(&mut self.xt);
         self.refresh_mobility(scene, &m_at);
         self.xt = m_at;
         // g = f_cave'(extrapolated φ) + Δt A M_ref L φⁿ.
-        lap.apply_serial(&phi[..n], &mut self.t1[..n]);
-        lap.apply_serial(&phi[n..], &mut self.t1[n..]);
-        for i in 0..n {
-            let ex = [
-                phi[i] + w * (phi[i] - pp[i]),
-                phi[n + i] + w * (phi[n + i] - pp[n + i]),
-            ];
-            let cave = split.cave_mu_at(&Composition::from_pn(ex));
-            self.g[i] = cave[0] + dd_t * self.t1[i];
-            self.g[n + i] = cave[1] + dd_t * self.t1[n + i];
-        }
+        lap.apply_rows(&phi[..n], &mut self.t1[..n], par);
+        lap.apply_rows(&phi[n..], &mut self.t1[n..], par);
+        let t1 = &self.t1;
+        in_tasks(par, &mut self.g, &mut Vec::new(), |first, gp, gn| {
+            for (k, (gp, gn)) in gp.iter_mut().zip(gn).enumerate() {
+                let i = first + k;
+                let ex = [
+                    phi[i] + w * (phi[i] - pp[i]),
+                    phi[n + i] + w * (phi[n + i] - pp[n + i]),
+                ];
+                let cave = split.cave_mu_at(&Composition::from_pn(ex));
+                *gp = cave[0] + dd_t * t1[i];
+                *gn = cave[1] + dd_t * t1[n + i];
+            }
+        });
         // b, and Newton's start: the guess, the extrapolation when it stays well inside, or φⁿ.
         let r = prev.map_or(0.0, |(_, dt_prev)| dt / dt_prev);
         let mut extrapolate = r > 0.0;
@@ -432,9 +444,20 @@ impl<'a> TernaryNewton<'a> {
                 (GMRES_FORCING * 0.1f64.powi(((cost.newton - 1) / 6) as i32)).max(1e-10)
             };
             self.jacobi_blocks(scene, tau, kappa, md, mm);
-            for i in 0..2 * n {
-                self.rhs[i] = -self.r[i];
-            }
+            let r = &self.r;
+            in_tasks(
+                self.parallel,
+                &mut self.rhs,
+                &mut Vec::new(),
+                |first, a, b| {
+                    for (first, out) in [(first, a), (n + first, b)] {
+                        let len = out.len();
+                        out.iter_mut()
+                            .zip(&r[first..first + len])
+                            .for_each(|(o, r)| *o = -r);
+                    }
+                },
+            );
             let rnorm = wnorm(&self.v2, &self.r);
             let any_jacobi = self.jacobi.iter().any(|&j| j);
             let (flux, h, t1, t2, t3, par) = (
@@ -479,7 +502,10 @@ impl<'a> TernaryNewton<'a> {
                     }
                 });
                 // From zero: an iterative solver starts from `out`, which holds an older vector.
-                out.iter_mut().for_each(|o| *o = 0.0);
+                in_tasks(par, out, &mut Vec::new(), |_, op, on| {
+                    op.fill(0.0);
+                    on.fill(0.0);
+                });
                 if coupled {
                     solvers[0].solve_coupled(sr, out)?;
                 } else {
@@ -488,16 +514,19 @@ impl<'a> TernaryNewton<'a> {
                     solvers[0].solve(sp, op)?;
                     solvers[1].solve(sn, on)?;
                 }
-                out.iter_mut().for_each(|o| *o *= tau);
-                if any_jacobi {
-                    for i in 0..n {
-                        if jacobi[i] {
+                in_tasks(par, out, &mut Vec::new(), |first, op, on| {
+                    for (k, (op, on)) in op.iter_mut().zip(on).enumerate() {
+                        let i = first + k;
+                        if any_jacobi && jacobi[i] {
                             let j = &jinv[4 * i..4 * i + 4];
-                            out[i] = j[0] * y[i] + j[1] * y[n + i];
-                            out[n + i] = j[2] * y[i] + j[3] * y[n + i];
+                            *op = j[0] * y[i] + j[1] * y[n + i];
+                            *on = j[2] * y[i] + j[3] * y[n + i];
+                        } else {
+                            *op *= tau;
+                            *on *= tau;
                         }
                     }
-                }
+                });
                 Ok(())
             };
             let st = self.gmres.solve(
@@ -514,18 +543,30 @@ impl<'a> TernaryNewton<'a> {
             project_mass(v, &self.x, &mut self.delta);
             // err: the convergence measure (changes within four ulps count as zero); big: whether
             // the whole step is safe.
-            let (mut err, mut big): (f64, f64) = (0.0, 0.0);
-            for i in 0..n {
-                let (xp, xn) = (self.x[i], self.x[n + i]);
-                let (dp, dn) = (self.delta[i], self.delta[n + i]);
-                // φ_S = 1 − φ_P − φ_N carries an absolute error of an ulp of 1, not of φ_S.
-                let xs = 1.0 - xp - xn;
-                for (x, d, ulps) in [(xp, dp, xp), (xn, dn, xn), (xs, -dp - dn, 1.0 - xs)] {
-                    let sx = x * (1.0 - x);
-                    err = err.max((d.abs() - 4.0 * f64::EPSILON * ulps).max(0.0) / sx);
-                    big = big.max(d.abs() / sx);
-                }
-            }
+            let x = &self.x;
+            in_tasks(
+                self.parallel,
+                &mut self.delta,
+                &mut self.sizes,
+                |first, dp, dn| {
+                    let (mut err, mut big): (f64, f64) = (0.0, 0.0);
+                    for (k, (&dp, &dn)) in dp.iter().zip(dn.iter()).enumerate() {
+                        let (xp, xn) = (x[first + k], x[n + first + k]);
+                        // φ_S = 1 − φ_P − φ_N carries an absolute error of an ulp of 1, not of φ_S.
+                        let xs = 1.0 - xp - xn;
+                        for (x, d, ulps) in [(xp, dp, xp), (xn, dn, xn), (xs, -dp - dn, 1.0 - xs)] {
+                            let sx = x * (1.0 - x);
+                            err = err.max((d.abs() - 4.0 * f64::EPSILON * ulps).max(0.0) / sx);
+                            big = big.max(d.abs() / sx);
+                        }
+                    }
+                    [err, big]
+                },
+            );
+            let [err, big] = self
+                .sizes
+                .iter()
+                .fold([0.0f64; 2], |a, b| [a[0].max(b[0]), a[1].max(b[1])]);
             if !err.is_finite() {
                 return Err("Newton produced a non-finite update".into());
             }
@@ -548,10 +589,22 @@ impl<'a> TernaryNewton<'a> {
                     st.relative
                 ));
             }
-            let mut applied: f64 = 0.0;
-            for i in 0..2 * n {
-                applied = applied.max((self.xt[i] - self.x[i]).abs());
-            }
+            let x = &self.x;
+            in_tasks(
+                self.parallel,
+                &mut self.xt,
+                &mut self.sizes,
+                |first, a, b| {
+                    let mut applied: f64 = 0.0;
+                    for (first, xt) in [(first, a), (n + first, b)] {
+                        for (xt, x) in xt.iter().zip(&x[first..]) {
+                            applied = applied.max((xt - x).abs());
+                        }
+                    }
+                    [applied, 0.0]
+                },
+            );
+            let applied = self.sizes.iter().fold(0.0f64, |a, b| a.max(b[0]));
             std::mem::swap(&mut self.x, &mut self.xt);
             std::mem::swap(&mut self.r, &mut self.rt);
             if !inside_simplex(&self.x) {
@@ -606,35 +659,54 @@ impl<'a> TernaryNewton<'a> {
     ) {
         let n = scene.len();
         let split = scene.free_energy.split();
-        for i in 0..n {
-            let hv = split.vex_hessian_at(&Composition::from_pn([self.x[i], self.x[n + i]]));
-            let h = [hv[0][0], hv[0][1], hv[1][1]];
-            for k in 0..3 {
-                self.h[k * n + i] = h[k];
-            }
-            // (K_M H)_ab + κ'_b (K_M K)_ab with K_M = [[PP, PN], [PN, NN]] row i's diagonals.
-            let km = [self.km[i], self.km[n + i], self.km[2 * n + i]];
-            let kmk = [self.kmk[i], self.kmk[n + i], self.kmk[2 * n + i]];
-            let kmat = [[km[0], km[1]], [km[1], km[2]]];
-            let kkmat = [[kmk[0], kmk[1]], [kmk[1], kmk[2]]];
-            let hm = [[h[0], h[1]], [h[1], h[2]]];
-            let mut j = [[0.0; 2]; 2];
-            for a in 0..2 {
-                for b in 0..2 {
-                    j[a][b] =
-                        kmat[a][0] * hm[0][b] + kmat[a][1] * hm[1][b] + kappa[b] * kkmat[a][b];
+        let (x, km, kmk, kd, kkd) = (&self.x, &self.km, &self.kmk, &self.kd, &self.kkd);
+        let (hpp, rest) = self.h.split_at_mut(n);
+        let (hpn, hnn) = rest.split_at_mut(n);
+        // Particles in tasks as `in_tasks`; each is computed alone, so the result is the same.
+        let task = if n < TASKS_FROM { n.max(1) } else { TASK };
+        let block =
+            |first: usize, (jacobi, jinv, h): (&mut [bool], &mut [f64], [&mut [f64]; 3])| {
+                let [hpp, hpn, hnn] = h;
+                for k in 0..jacobi.len() {
+                    let i = first + k;
+                    let hv = split.vex_hessian_at(&Composition::from_pn([x[i], x[n + i]]));
+                    let h = [hv[0][0], hv[0][1], hv[1][1]];
+                    (hpp[k], hpn[k], hnn[k]) = (h[0], h[1], h[2]);
+                    // (K_M H)_ab + κ'_b (K_M K)_ab with K_M = [[PP, PN], [PN, NN]] row i's diagonals.
+                    let kmat = [[km[i], km[n + i]], [km[n + i], km[2 * n + i]]];
+                    let kkmat = [[kmk[i], kmk[n + i]], [kmk[n + i], kmk[2 * n + i]]];
+                    let hm = [[h[0], h[1]], [h[1], h[2]]];
+                    let mut j = [[0.0; 2]; 2];
+                    for a in 0..2 {
+                        for b in 0..2 {
+                            j[a][b] = kmat[a][0] * hm[0][b]
+                                + kmat[a][1] * hm[1][b]
+                                + kappa[b] * kkmat[a][b];
+                        }
+                        j[a][a] += 1.0 / tau;
+                    }
+                    let pdiag = |a: usize| 1.0 / tau + md[a] * kd[i] + mm[a] * kappa[a] * kkd[i];
+                    let stiff =
+                        j[0][0] > JACOBI_FACTOR * pdiag(0) || j[1][1] > JACOBI_FACTOR * pdiag(1);
+                    let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
+                    jacobi[k] = stiff && det.is_finite() && det != 0.0;
+                    if jacobi[k] {
+                        let inv = [j[1][1] / det, -j[0][1] / det, -j[1][0] / det, j[0][0] / det];
+                        jinv[4 * k..4 * k + 4].copy_from_slice(&inv);
+                    }
                 }
-                j[a][a] += 1.0 / tau;
-            }
-            let pdiag = |a: usize| 1.0 / tau + md[a] * self.kd[i] + mm[a] * kappa[a] * self.kkd[i];
-            let stiff = j[0][0] > JACOBI_FACTOR * pdiag(0) || j[1][1] > JACOBI_FACTOR * pdiag(1);
-            let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
-            self.jacobi[i] = stiff && det.is_finite() && det != 0.0;
-            if self.jacobi[i] {
-                let inv = [j[1][1] / det, -j[0][1] / det, -j[1][0] / det, j[0][0] / det];
-                self.jinv[4 * i..4 * i + 4].copy_from_slice(&inv);
-            }
-        }
+            };
+        self.jacobi
+            .par_chunks_mut(task)
+            .zip(self.jinv.par_chunks_mut(4 * task))
+            .zip(hpp.par_chunks_mut(task))
+            .zip(hpn.par_chunks_mut(task))
+            .zip(hnn.par_chunks_mut(task))
+            .enumerate()
+            .with_min_len(if self.parallel { 1 } else { usize::MAX })
+            .for_each(|(t, ((((jacobi, jinv), hpp), hpn), hnn))| {
+                block(t * task, (jacobi, jinv, [hpp, hpn, hnn]))
+            });
     }
 
     /// From `x` along `delta` into `xt` (with its residual `rt`): whole when small (`big`), else
@@ -737,34 +809,49 @@ impl<'a> TernaryNewton<'a> {
         let n = scene.len();
         let v = &scene.volume[..];
         let split = scene.free_energy.split();
-        let mut moved = false;
-        for i in 0..n {
-            let (xp, xn) = (self.x[i], self.x[n + i]);
-            let (dp, dn) = (self.delta[i], self.delta[n + i]);
-            let far = [(xp, dp), (xn, dn), (1.0 - xp - xn, -dp - dn)]
-                .iter()
-                .any(|&(x, d)| d.abs() > STRAIGHT * x * (1.0 - x));
-            self.t3[i] = 0.0;
-            self.t3[n + i] = 0.0;
-            if !far {
-                continue;
-            }
-            let at = |k: &[f64]| [[k[i], k[n + i]], [k[n + i], k[2 * n + i]]];
-            let local = LocalEquation {
-                x: Composition::from_pn([self.xt[i], self.xt[n + i]]),
-                r: [self.rt[i], self.rt[n + i]],
-                km: at(&self.km),
-                kmk: at(&self.kmk),
-                tau,
-                kappa,
-            };
-            if let Some(c) = local.solve(&split) {
-                self.t3[i] = c.p - self.xt[i];
-                self.t3[n + i] = c.n - self.xt[n + i];
-                moved = true;
-            }
-        }
-        if !moved {
+        let (x, delta, xt, rt, km, kmk) = (
+            &self.x,
+            &self.delta,
+            &self.xt,
+            &self.rt,
+            &self.km,
+            &self.kmk,
+        );
+        in_tasks(
+            self.parallel,
+            &mut self.t3,
+            &mut self.settled,
+            |first, tp, tn| {
+                let mut moved = false;
+                for (k, (tp, tn)) in tp.iter_mut().zip(tn).enumerate() {
+                    let i = first + k;
+                    let (xp, xn) = (x[i], x[n + i]);
+                    let (dp, dn) = (delta[i], delta[n + i]);
+                    let far = [(xp, dp), (xn, dn), (1.0 - xp - xn, -dp - dn)]
+                        .iter()
+                        .any(|&(x, d)| d.abs() > STRAIGHT * x * (1.0 - x));
+                    (*tp, *tn) = (0.0, 0.0);
+                    if !far {
+                        continue;
+                    }
+                    let at = |k: &[f64]| [[k[i], k[n + i]], [k[n + i], k[2 * n + i]]];
+                    let local = LocalEquation {
+                        x: Composition::from_pn([xt[i], xt[n + i]]),
+                        r: [rt[i], rt[n + i]],
+                        km: at(km),
+                        kmk: at(kmk),
+                        tau,
+                        kappa,
+                    };
+                    if let Some(c) = local.solve(&split) {
+                        (*tp, *tn) = (c.p - xt[i], c.n - xt[n + i]);
+                        moved = true;
+                    }
+                }
+                moved
+            },
+        );
+        if !self.settled.iter().any(|&m| m) {
             return;
         }
         project_mass(v, &self.xt, &mut self.t3);
@@ -1012,7 +1099,10 @@ fn half_inside(ex: &Composition, now: &Composition) -> bool {
 /// φ_P > 0, φ_N > 0, φ_S > 0 at every particle of a 2N vector.
 pub(crate) fn inside_simplex(x: &[f64]) -> bool {
     let n = x.len() / 2;
-    (0..n).all(|i| x[i] > 0.0 && x[n + i] > 0.0 && 1.0 - x[i] - x[n + i] > 0.0)
+    (0..n)
+        .into_par_iter()
+        .with_min_len(TASKS_FROM)
+        .all(|i| x[i] > 0.0 && x[n + i] > 0.0 && 1.0 - x[i] - x[n + i] > 0.0)
 }
 
 /// Make Σ V δ_a = 0 for each field, in proportion to φ_a φ_S: a uniform shift of round-off size

@@ -63,6 +63,12 @@ pub(crate) struct ThermalNoise {
     alpha: Vec<f64>,
     /// Each pair's fluxes of φ_P and φ_N in the current draw.
     fluxes: Vec<[f64; 2]>,
+    /// The pairs at each particle, in the order of `pairs` (2k for pair k's first particle,
+    /// 2k + 1 for its second): particle p's from `incident_offsets[p]`. Sums over them in this
+    /// order add what a loop over the pairs would add at p, in its order, so the per-particle
+    /// sums run in parallel with the sequential loop's round-off.
+    incident_offsets: Vec<u32>,
+    incident: Vec<u32>,
 }
 
 /// Pairs per task of the normal draws. Each pair takes four 32-bit words of its step's stream
@@ -85,7 +91,26 @@ impl ThermalNoise {
             }
         }
         let n = m.nrows();
+        let mut incident_offsets = vec![0u32; n + 1];
+        for &(i, j, _) in &pairs {
+            incident_offsets[i as usize + 1] += 1;
+            incident_offsets[j as usize + 1] += 1;
+        }
+        for p in 0..n {
+            incident_offsets[p + 1] += incident_offsets[p];
+        }
+        let mut fill = incident_offsets.clone();
+        let mut incident = vec![0u32; 2 * pairs.len()];
+        for (k, &(i, j, _)) in pairs.iter().enumerate() {
+            for (p, end) in [(i, 0), (j, 1)] {
+                let at = &mut fill[p as usize];
+                incident[*at as usize] = 2 * k as u32 + end;
+                *at += 1;
+            }
+        }
         ThermalNoise {
+            incident_offsets,
+            incident,
             params,
             inv_volume: v.iter().map(|v| 1.0 / v).collect(),
             mobility: vec![[0.0; 3]; n],
@@ -106,18 +131,17 @@ impl ThermalNoise {
         xi: &mut [f64],
     ) {
         let n = scene.len();
-        for (i, m) in self.mobility.iter_mut().enumerate() {
+        self.mobility.par_iter_mut().enumerate().for_each(|(i, m)| {
             let mm = scene
                 .mobility
                 .at(&Composition::from_pn([phi[i], phi[n + i]]));
             *m = [mm[0][0], mm[0][1], mm[1][1]];
-        }
+        });
         let scale = 2.0 * self.params.strength * dt;
         if self.params.cap > 0.0 {
             self.cap_factors(phi, scale);
         }
-        // Each pair's ζ and fluxes in parallel tasks; only their sums into ξ, four adds a pair,
-        // run in sequence.
+        // Each pair's ζ and fluxes in parallel tasks, then their sums into ξ at each particle.
         let seed = self.params.seed;
         let mut fluxes = std::mem::take(&mut self.fluxes);
         let this = &*self;
@@ -138,16 +162,33 @@ impl ThermalNoise {
             .zip(self.pairs.par_chunks(DRAW_CHUNK))
             .enumerate()
             .for_each(draw_task);
-        xi.iter_mut().for_each(|x| *x = 0.0);
-        for (&(i, j, _), &[fp, fn_]) in self.pairs.iter().zip(&fluxes) {
-            let (i, j) = (i as usize, j as usize);
-            let (wi, wj) = (self.inv_volume[i], self.inv_volume[j]);
-            xi[i] += fp * wi;
-            xi[j] -= fp * wj;
-            xi[n + i] += fn_ * wi;
-            xi[n + j] -= fn_ * wj;
-        }
+        let (xi_p, xi_n) = xi.split_at_mut(n);
+        xi_p.par_iter_mut()
+            .zip(xi_n)
+            .enumerate()
+            .with_min_len(1 << 12)
+            .for_each(|(p, (xp, xn))| {
+                let w = self.inv_volume[p];
+                let (mut sp, mut sn) = (0.0, 0.0);
+                for &e in self.incident_at(p) {
+                    let [fp, fn_] = fluxes[e as usize / 2];
+                    if e % 2 == 0 {
+                        sp += fp * w;
+                        sn += fn_ * w;
+                    } else {
+                        sp -= fp * w;
+                        sn -= fn_ * w;
+                    }
+                }
+                (*xp, *xn) = (sp, sn);
+            });
         self.fluxes = fluxes;
+    }
+
+    /// The pairs at particle p (`incident`).
+    fn incident_at(&self, p: usize) -> &[u32] {
+        let (a, b) = (self.incident_offsets[p], self.incident_offsets[p + 1]);
+        &self.incident[a as usize..b as usize]
     }
 
     /// The pair mean of M_PP, M_PN, M_NN.
@@ -160,29 +201,41 @@ impl ThermalNoise {
     /// pair adds scale·a_ij·(its variance in M̄_ij)/V² at both its particles).
     fn cap_factors(&mut self, phi: &[f64], scale: f64) {
         let n = self.mobility.len();
-        self.variance.iter_mut().for_each(|v| *v = [0.0; 3]);
-        for &(i, j, a) in &self.pairs {
-            let (i, j) = (i as usize, j as usize);
-            let m = self.pair_mobility(i, j);
-            let var = [m[0], m[2], m[0] + 2.0 * m[1] + m[2]].map(|x| scale * a * x);
-            for p in [i, j] {
-                let w = self.inv_volume[p] * self.inv_volume[p];
-                for (sum, v) in self.variance[p].iter_mut().zip(var) {
-                    *sum += v * w;
+        let mut variance = std::mem::take(&mut self.variance);
+        let this = &*self;
+        variance
+            .par_iter_mut()
+            .enumerate()
+            .with_min_len(1 << 12)
+            .for_each(|(p, sum)| {
+                let w = this.inv_volume[p] * this.inv_volume[p];
+                *sum = [0.0; 3];
+                for &e in this.incident_at(p) {
+                    let (i, j, a) = this.pairs[e as usize / 2];
+                    let m = this.pair_mobility(i as usize, j as usize);
+                    let var = [m[0], m[2], m[0] + 2.0 * m[1] + m[2]].map(|x| scale * a * x);
+                    for (sum, v) in sum.iter_mut().zip(var) {
+                        *sum += v * w;
+                    }
                 }
-            }
-        }
+            });
         let k = self.params.cap;
-        for (i, (alpha, var)) in self.alpha.iter_mut().zip(&self.variance).enumerate() {
-            let fractions = [phi[i], phi[n + i], 1.0 - phi[i] - phi[n + i]];
-            *alpha = 1.0;
-            for (v, f) in var.iter().zip(fractions) {
-                let sd = k * v.sqrt();
-                if sd > f {
-                    *alpha = alpha.min(f.max(0.0) / sd);
+        self.alpha
+            .par_iter_mut()
+            .zip(&variance)
+            .enumerate()
+            .with_min_len(1 << 12)
+            .for_each(|(i, (alpha, var))| {
+                let fractions = [phi[i], phi[n + i], 1.0 - phi[i] - phi[n + i]];
+                *alpha = 1.0;
+                for (v, f) in var.iter().zip(fractions) {
+                    let sd = k * v.sqrt();
+                    if sd > f {
+                        *alpha = alpha.min(f.max(0.0) / sd);
+                    }
                 }
-            }
-        }
+            });
+        self.variance = variance;
     }
 }
 
@@ -454,6 +507,45 @@ mod tests {
 
     /// The draws in parallel tasks are the step's sequential stream: every pair's fluxes are those
     /// of the ζ drawn in order from (seed, stream = step), across several tasks.
+    /// The per-particle sums over `incident` are the loop over the pairs, bit for bit: ξ from
+    /// the fluxes, and the cap's variances (with a cap that binds at some particles).
+    #[test]
+    fn particle_sums_are_the_pair_loop() {
+        let s = scene(&["domain.particles=[40,40]"]);
+        let (n, phi) = (s.len(), field(s.len()));
+        let (scale, dt) = (2.0 * 1e-3 * 2.0, 2.0);
+        let mut noise = ThermalNoise::new(&s, params(1e-3, 3, 3.0));
+        let mut xi = vec![0.0; 2 * n];
+        noise.draw(&s, &phi, 2, dt, &mut xi);
+        let (mut expected, mut variance) = (vec![0.0; 2 * n], vec![[0.0; 3]; n]);
+        for (&(i, j, a), &[fp, fn_]) in noise.pairs.iter().zip(&noise.fluxes) {
+            let (i, j) = (i as usize, j as usize);
+            let (wi, wj) = (noise.inv_volume[i], noise.inv_volume[j]);
+            expected[i] += fp * wi;
+            expected[j] -= fp * wj;
+            expected[n + i] += fn_ * wi;
+            expected[n + j] -= fn_ * wj;
+            let m = noise.pair_mobility(i, j);
+            let var = [m[0], m[2], m[0] + 2.0 * m[1] + m[2]].map(|x| scale * a * x);
+            for p in [i, j] {
+                let w = noise.inv_volume[p] * noise.inv_volume[p];
+                for (sum, v) in variance[p].iter_mut().zip(var) {
+                    *sum += v * w;
+                }
+            }
+        }
+        let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&xi), bits(&expected));
+        assert_eq!(
+            bits(noise.variance.as_flattened()),
+            bits(variance.as_flattened())
+        );
+        assert!(
+            noise.alpha.iter().any(|&a| a < 1.0),
+            "the cap must bind somewhere"
+        );
+    }
+
     #[test]
     fn parallel_draws_are_the_sequential_stream() {
         use rand::SeedableRng;

@@ -336,9 +336,9 @@ impl LayerStencils {
             dst.copy_within(nx..nx + reach, 0);
             dst.copy_within(reach..2 * reach, reach + nx);
         };
-        // In parallel only where the copy is long (the NIPS scene's four fields are 4 MB); each
-        // task copies at least 64 rows.
-        if parallel && pad.len() >= 1 << 18 {
+        // In parallel only where the copy is long (the NIPS scene's one field is 1 MB, its four
+        // 4 MB; a 100 × 100 scene's one 80 kB); each task copies at least 64 rows.
+        if parallel && pad.len() >= 1 << 17 {
             pad.par_chunks_exact_mut(stride)
                 .enumerate()
                 .with_min_len(64)
