@@ -379,16 +379,18 @@ impl<'a> FourierBanded<'a> {
         Self::cholesky(nf, q, entry, g).map_err(|e| format!("mode system {e}"))
     }
 
-    /// Solve `G_j G_jᵀ x_j = r_j` in place for complex right-hand sides and real banded factors
-    /// (laid out as `cholesky`'s), for the modes side by side in `x` (`nf` values each) and `g`.
+    /// Solve `G_j G_jᵀ x_j = r_j` for complex right-hand sides and real banded factors (laid out
+    /// as `cholesky`'s), for the modes side by side in `x` (`nf` values each) and `g`: in place,
+    /// or with r read from `from` (laid out as `x`), which saves copying it in.
     /// A row needs the row before it, and that dependence, not the arithmetic, bounds one mode's
     /// loop; so each row is taken in every mode in turn (independent work to overlap), and each
     /// row's sum takes the older unknowns first and the one just found last.
-    fn substitute(g: &[f64], q: usize, nf: usize, x: &mut [Complex64]) {
+    fn substitute(g: &[f64], q: usize, nf: usize, from: Option<&[Complex64]>, x: &mut [Complex64]) {
         let row = q + 1;
         let modes = x.len() / nf;
         for i in 0..nf {
             for j in 0..modes {
+                let r = from.map_or(x[j * nf + i], |f| f[j * nf + i]);
                 let x = &mut x[j * nf..(j + 1) * nf];
                 let gi = &g[(j * nf + i) * row..(j * nf + i + 1) * row];
                 let mut older = Complex64::default();
@@ -400,7 +402,7 @@ impl<'a> FourierBanded<'a> {
                 } else {
                     Complex64::default()
                 };
-                x[i] = (x[i] - older - newest) * gi[0];
+                x[i] = (r - older - newest) * gi[0];
             }
         }
         for i in (0..nf).rev() {
@@ -678,7 +680,8 @@ impl<'a> FourierBanded<'a> {
                     let m = first + j;
                     let l = &lm[m * nf * band..(m + 1) * nf * band];
                     match multiplier {
-                        Multiplier::Solve => y.copy_from_slice(x),
+                        // Read by the substitution below.
+                        Multiplier::Solve => {}
                         // y = −L_m x.
                         Multiplier::MinusLaplacian | Multiplier::SolveMinusLaplacian => {
                             for f in 0..nf {
@@ -699,11 +702,11 @@ impl<'a> FourierBanded<'a> {
                                 // solution.
                                 let mean = y.iter().sum::<Complex64>() / nf as f64;
                                 y.iter_mut().for_each(|v| *v -= mean);
-                                Self::substitute(g, w, nf, y);
+                                Self::substitute(g, w, nf, None, y);
                                 let mean = y.iter().sum::<Complex64>() / nf as f64;
                                 y.iter_mut().for_each(|v| *v -= mean);
                             } else {
-                                Self::substitute(g, w, nf, y);
+                                Self::substitute(g, w, nf, None, y);
                             }
                         }
                     }
@@ -711,7 +714,8 @@ impl<'a> FourierBanded<'a> {
                 if let Some(g) = factor {
                     let row = nf * (q + 1);
                     let count = ys.len() / nf;
-                    Self::substitute(&g[first * row..(first + count) * row], q, nf, ys);
+                    let from = (multiplier == Multiplier::Solve).then_some(xs);
+                    Self::substitute(&g[first * row..(first + count) * row], q, nf, from, ys);
                 }
             });
         true
