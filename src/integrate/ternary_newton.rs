@@ -1044,19 +1044,26 @@ impl LocalEquation {
     }
 }
 
+/// The largest update (in the convergence measure) after which `converged` trusts the
+/// contraction: half of every fraction's φ (1 − φ).
+const LOCAL: f64 = 0.5;
+
 /// Whether the update of size `err` (the convergence measure) ends Newton: within `tol` itself,
 /// or, after a whole step of size `last`, the error it leaves within `tol`. Inexact Newton with
 /// GMRES stopped at a relative residual η converges linearly at about η per iteration (1e-2:
 /// updates 8e-4, 5e-6, 3e-8, 1e-11 on `configs/ternary-periodic.toml`), so the error after this
 /// update is about ρ err with ρ = err/last; ρ err/(1 − ρ) bounds the rest of the series, and
 /// later updates contract at least as fast (the forcing only tightens). This saves the last
-/// iteration, which only confirmed an error already far below `tol`.
+/// iteration, which only confirmed an error already far below `tol`. Only from a `last` below
+/// `LOCAL`: before that Newton is not yet in its local regime, and the contraction out of it
+/// says nothing of the next (on a noisy film's first step, updates 1.27, 1.0e-2, 2.4e-4: the
+/// ratio 0.008 predicts 8e-5 where 2.4e-4 was left).
 fn converged(err: f64, last: Option<f64>, tol: f64) -> bool {
     if err <= tol {
         return true;
     }
     match last {
-        Some(last) if err < 0.5 * last => {
+        Some(last) if last < LOCAL && err < 0.5 * last => {
             let rho = err / last;
             rho * err / (1.0 - rho) <= tol
         }
@@ -1162,6 +1169,21 @@ mod tests {
             .solve_step(scene, &mut solvers, &params, start, dt, &mut out)
             .unwrap();
         (out, cost.newton)
+    }
+
+    /// The largest difference of the three fractions of x from those of `reference` (2N), in
+    /// Newton's convergence measure (over φ (1 − φ) of the reference).
+    fn distance(x: &[f64], reference: &[f64]) -> f64 {
+        let n = x.len() / 2;
+        let mut worst: f64 = 0.0;
+        for i in 0..n {
+            let (a, b) = ([x[i], x[n + i]], [reference[i], reference[n + i]]);
+            let (sa, sb) = (1.0 - a[0] - a[1], 1.0 - b[0] - b[1]);
+            for (x, y) in [(a[0], b[0]), (a[1], b[1]), (sa, sb)] {
+                worst = worst.max((x - y).abs() / (y * (1.0 - y)));
+            }
+        }
+        worst
     }
 
     /// Two solutions of a step at Newton tolerance 1e-10 agree to 1e-9 of each φ_a's distance to
@@ -1282,7 +1304,6 @@ mod tests {
         let sets = ["domain.particles=[40,40]".to_string()];
         let cfg = crate::config::load(Some(&path), &sets).unwrap().scene;
         let scene = TernaryScene::build(cfg).unwrap();
-        let n = scene.len();
         let phi = scene.initial_field().unwrap();
         let step = |tol: f64| {
             let start = StepStart {
@@ -1298,18 +1319,35 @@ mod tests {
             k_loose >= 2 && k_loose < k_tight,
             "{k_loose} and {k_tight} iterations"
         );
-        let mut worst: f64 = 0.0;
-        for i in 0..n {
-            let (a, b) = ([loose[i], loose[n + i]], [tight[i], tight[n + i]]);
-            let (sa, sb) = (1.0 - a[0] - a[1], 1.0 - b[0] - b[1]);
-            for (x, y) in [(a[0], b[0]), (a[1], b[1]), (sa, sb)] {
-                worst = worst.max((x - y).abs() / (y * (1.0 - y)));
-            }
-        }
+        let worst = distance(&loose, &tight);
         assert!(
             worst <= 1e-11,
             "the step at 1e-11 is {worst:e} from the converged one"
         );
+    }
+
+    /// Far from the solution the contraction of two updates says nothing of the next. The noisy
+    /// film's first step has updates 6.7, 2.8, 1.27, 1.0e-2, 2.4e-4, 3.9e-6, …: trusting the
+    /// ratio 0.008 after 1.27 would stop at 1e-4 with 2.4e-4 left. At each loose tolerance the
+    /// step is within it of the converged step, in fewer iterations.
+    #[test]
+    fn early_contraction_does_not_stop_newton() {
+        let (scene, phi, xi) = noisy_film();
+        let start = StepStart {
+            phi: &phi,
+            prev: None,
+            guess: None,
+            noise: Some(&xi),
+        };
+        let (tight, k_tight) = solve_one(&scene, start, 1e-12, 16.0);
+        for tol in [1e-4, 1e-3] {
+            let (loose, k) = solve_one(&scene, start, tol, 16.0);
+            let worst = distance(&loose, &tight);
+            assert!(
+                worst <= tol && k < k_tight,
+                "tol {tol:e}: {k} iterations (against {k_tight}), {worst:e} from the converged step"
+            );
+        }
     }
 
     /// Settling the dilute particles changes the path, not the end: the noisy film's step with

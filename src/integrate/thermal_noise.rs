@@ -255,17 +255,61 @@ fn cholesky([m11, m12, m22]: [f64; 3]) -> [f64; 3] {
 fn standard_normal_pair(rng: &mut ChaCha8Rng) -> [f64; 2] {
     // 1 − U lies in (0, 1], so the logarithm is finite.
     let r = (-2.0 * (1.0 - rng.gen::<f64>()).ln()).sqrt();
-    let (s, c) = (std::f64::consts::TAU * rng.gen::<f64>()).sin_cos();
+    let (s, c) = sin_cos_turns(rng.gen::<f64>());
     [r * c, r * s]
+}
+
+/// Taylor coefficients of sin x / x and cos x in x², to x¹⁴/15! and x¹⁶/16!: for |x| ≤ π/4
+/// the first terms left out, x¹⁶/17! and x¹⁸/18!, are below 6e-17 of the value.
+const SIN_TAYLOR: [f64; 8] = [
+    1.0,
+    -1.0 / 6.0,
+    1.0 / 120.0,
+    -1.0 / 5040.0,
+    1.0 / 362880.0,
+    -1.0 / 39916800.0,
+    1.0 / 6227020800.0,
+    -1.0 / 1307674368000.0,
+];
+const COS_TAYLOR: [f64; 9] = [
+    1.0,
+    -0.5,
+    1.0 / 24.0,
+    -1.0 / 720.0,
+    1.0 / 40320.0,
+    -1.0 / 3628800.0,
+    1.0 / 479001600.0,
+    -1.0 / 87178291200.0,
+    1.0 / 20922789888000.0,
+];
+
+/// (sin 2πu, cos 2πu) for u in [0, 1], without branches: 2πu = qπ/2 + x with q the nearest
+/// quarter turn, 4u − q exact (u a multiple of 2⁻⁵³, as the generator's are), so only |x| ≤ π/4
+/// reaches the polynomials, and q picks the quadrant by swapping and signs. The library's
+/// `sin_cos` was 6.5 % of a noisy NIPS run's CPU time; this agrees with it to its rounding.
+fn sin_cos_turns(u: f64) -> (f64, f64) {
+    let t = 4.0 * u;
+    let q = t.round();
+    let x = (t - q) * std::f64::consts::FRAC_PI_2;
+    let x2 = x * x;
+    let horner = |c: &[f64]| c.iter().rev().fold(0.0, |acc, &k| acc * x2 + k);
+    let (s, c) = (x * horner(&SIN_TAYLOR), horner(&COS_TAYLOR));
+    let q = q as u64;
+    let (a, b) = if q & 1 == 0 { (s, c) } else { (c, s) };
+    // sin is negative in quadrants 2 and 3, cos in 1 and 2: the sign bit from q's second bit.
+    let sign = |v: f64, k: u64| f64::from_bits(v.to_bits() ^ ((k & 2) << 62));
+    (sign(a, q), sign(b, q + 1))
 }
 
 #[cfg(test)]
 mod tests {
-    use super::{cholesky, ThermalNoise};
+    use super::{cholesky, sin_cos_turns, ThermalNoise};
     use crate::config::ThermalNoiseConfig;
     use crate::model::Composition;
     use crate::operators::MobilityLaplacian;
     use crate::scene::TernaryScene;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
 
     /// configs/ternary-periodic.toml with `sets`, and the composition-dependent mobility of a
     /// slow polymer (`--set` cannot remove the file's constant one).
@@ -486,6 +530,33 @@ mod tests {
             assert!((ratio - 1.0).abs() < 0.06, "{p:?}: σ/(φ/k) = {ratio}");
             let mean = sum[j] / d;
             assert!(mean.abs() < 4.0 * sd / d.sqrt(), "{p:?}: mean {mean:e}");
+        }
+    }
+
+    /// The quadrant-reduced sine and cosine against the library's on 10⁵ uniforms and the
+    /// quarter turns: within 1e-15 (the library's own argument 2πu is rounded).
+    #[test]
+    fn sin_cos_turns_is_the_library_sin_cos() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let edges = [
+            0.0,
+            0.125,
+            0.25,
+            0.375,
+            0.5,
+            0.625,
+            0.75,
+            0.875,
+            1.0 - f64::EPSILON / 2.0,
+        ];
+        let uniforms = (0..100_000).map(|_| rng.gen::<f64>());
+        for u in edges.into_iter().chain(uniforms) {
+            let (s, c) = sin_cos_turns(u);
+            let (ls, lc) = (std::f64::consts::TAU * u).sin_cos();
+            assert!(
+                (s - ls).abs() <= 1e-15 && (c - lc).abs() <= 1e-15,
+                "u = {u}: ({s}, {c}) against ({ls}, {lc})"
+            );
         }
     }
 
