@@ -283,9 +283,9 @@ const COS_TAYLOR: [f64; 9] = [
     1.0 / 20922789888000.0,
 ];
 
-/// (sin 2πu, cos 2πu) for u in [0, 1], without branches: 2πu = qπ/2 + x with q the nearest
-/// quarter turn, 4u − q exact (u a multiple of 2⁻⁵³, as the generator's are), so only |x| ≤ π/4
-/// reaches the polynomials, and q picks the quadrant by swapping and signs. The library's
+/// (sin 2πu, cos 2πu) for u in [0, 1]: 2πu = qπ/2 + x with q the nearest quarter turn, 4u − q
+/// exact (u a multiple of 2⁻⁵³, as the generator's are), so only |x| ≤ π/4 reaches the
+/// polynomials, and q picks the quadrant by a swap and the signs' bits. The library's
 /// `sin_cos` was 6.5 % of a noisy NIPS run's CPU time; this agrees with it to its rounding.
 fn sin_cos_turns(u: f64) -> (f64, f64) {
     let t = 4.0 * u;
