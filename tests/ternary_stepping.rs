@@ -163,7 +163,9 @@ fn hash01(i: usize) -> f64 {
 
 /// φ_N = 1e-8 everywhere, N a copy of S (n_n = n_s, χ_PN = χ_PS, χ_SN = 0): φ_P follows the
 /// binary Flory–Huggins run (the binary scheme's own solver, the H⁻¹ form with CG) to 1e-6, through
-/// spinodal decomposition.
+/// spinodal decomposition. Both at `newton_tol` 1e-10: the growth from amplitude 1e-3 to 0.3
+/// magnifies each step's solver error (9e-9 apart at the end; 1.5e-6 at the default 1e-8, whose
+/// steps leave up to 1e-8 of φ (1 − φ) each).
 #[test]
 fn binary_limit_follows_the_binary_flory_huggins_run() {
     let dir = tempfile::tempdir().unwrap();
@@ -188,6 +190,7 @@ fn binary_limit_follows_the_binary_flory_huggins_run() {
             "initial.kind=file".into(),
             format!("initial.path=\"{}\"", path.display()),
             format!("time.t_end={t_end:?}"),
+            "solver.newton_tol=1e-10".into(),
         ];
         v.extend(fixed(1, dt));
         v

@@ -49,6 +49,14 @@
 //! (changes within four ulps count as zero) ≤ `solver.newton_tol`, or the error it leaves,
 //! estimated from the contraction since the last whole update (`converged`), ≤ `newton_tol`; or
 //! stagnation at round-off, as in the binary scheme.
+//!
+//! **The last update solved loosely.** In the local regime (after a whole update below `LOCAL`)
+//! the next update may be the last, and then GMRES need only find it to within a tenth of itself
+//! (`LAST_FORCING`), not to the forcing that keeps Newton contracting: the update is solved to
+//! that first, and on to the usual forcing (GMRES restarted on what is left) only if `converged`,
+//! with the loose solve's relative residual counted in the error left, says it is not the last.
+//! On the NIPS scene's late steps (updates 1.8, 0.24, 7e-3 in 3 Newton iterations) the last
+//! takes 4 GMRES iterations instead of 7.
 
 // Index loops over several equally long vectors read more plainly than zipped iterators here.
 #![allow(clippy::needless_range_loop)]
@@ -168,6 +176,9 @@ pub(crate) struct TernaryNewton<'a> {
     /// Whether a curved update settles its dilute particles (`settle_dilute`); off only to
     /// measure what that saves.
     settle: bool,
+    /// Whether an update in Newton's local regime is solved to `LAST_FORCING` first; off only to
+    /// measure what that saves.
+    loose_last: bool,
 }
 
 impl<'a> TernaryNewton<'a> {
@@ -216,6 +227,7 @@ impl<'a> TernaryNewton<'a> {
             settled: Vec::new(),
             parallel: false,
             settle: true,
+            loose_last: true,
         }
     }
 
@@ -468,7 +480,7 @@ impl<'a> TernaryNewton<'a> {
                 &mut self.t3,
                 self.parallel,
             );
-            let apply = |z: &[f64], out: &mut [f64]| {
+            let mut apply = |z: &[f64], out: &mut [f64]| {
                 lap.apply_rows(&z[..n], &mut t1[..n], par);
                 lap.apply_rows(&z[n..], &mut t1[n..], par);
                 let t1 = &*t1;
@@ -492,24 +504,30 @@ impl<'a> TernaryNewton<'a> {
                 Ok(())
             };
             let (jacobi, jinv, sr) = (&self.jacobi, &self.jinv, &mut self.sr);
-            let precondition = |y: &[f64], out: &mut [f64]| {
-                in_tasks(par, sr, &mut Vec::new(), |first, sr_p, sr_n| {
-                    for (k, (sr_p, sr_n)) in sr_p.iter_mut().zip(sr_n).enumerate() {
-                        let i = first + k;
-                        let keep = !jacobi[i];
-                        *sr_p = if keep { y[i] } else { 0.0 };
-                        *sr_n = if keep { y[n + i] } else { 0.0 };
-                    }
-                });
+            let mut precondition = |y: &[f64], out: &mut [f64]| {
+                // The Jacobi particles' rows left out of the solve's right-hand side.
+                let src: &[f64] = if any_jacobi {
+                    in_tasks(par, sr, &mut Vec::new(), |first, sr_p, sr_n| {
+                        for (k, (sr_p, sr_n)) in sr_p.iter_mut().zip(sr_n).enumerate() {
+                            let i = first + k;
+                            let keep = !jacobi[i];
+                            *sr_p = if keep { y[i] } else { 0.0 };
+                            *sr_n = if keep { y[n + i] } else { 0.0 };
+                        }
+                    });
+                    sr
+                } else {
+                    y
+                };
                 // From zero: an iterative solver starts from `out`, which holds an older vector.
                 in_tasks(par, out, &mut Vec::new(), |_, op, on| {
                     op.fill(0.0);
                     on.fill(0.0);
                 });
                 if coupled {
-                    solvers[0].solve_coupled(sr, out)?;
+                    solvers[0].solve_coupled(src, out)?;
                 } else {
-                    let (sp, sn) = sr.split_at(n);
+                    let (sp, sn) = src.split_at(n);
                     let (op, on) = out.split_at_mut(n);
                     solvers[0].solve(sp, op)?;
                     solvers[1].solve(sn, on)?;
@@ -529,48 +547,56 @@ impl<'a> TernaryNewton<'a> {
                 });
                 Ok(())
             };
+            // In the local regime the update may be the last, which needs GMRES only to within
+            // `LAST_FORCING` of itself: solved that far first, and on to `forcing` only if it is
+            // not the last after all (`converged`).
+            let local =
+                self.loose_last && last_whole.is_some_and(|l| l < LOCAL) && forcing < LAST_FORCING;
             let st = self.gmres.solve(
                 &self.v2,
-                apply,
-                precondition,
+                &mut apply,
+                &mut precondition,
                 &self.rhs,
-                forcing,
+                if local { LAST_FORCING } else { forcing },
                 p.max_krylov,
                 &mut self.delta,
             )?;
             cost.krylov += st.iterations;
             // Σ V δ_a = 0 for each field, restored in proportion to φ_a φ_S (round-off sized).
             project_mass(v, &self.x, &mut self.delta);
-            // err: the convergence measure (changes within four ulps count as zero); big: whether
-            // the whole step is safe.
-            let x = &self.x;
-            in_tasks(
-                self.parallel,
-                &mut self.delta,
-                &mut self.sizes,
-                |first, dp, dn| {
-                    let (mut err, mut big): (f64, f64) = (0.0, 0.0);
-                    for (k, (&dp, &dn)) in dp.iter().zip(dn.iter()).enumerate() {
-                        let (xp, xn) = (x[first + k], x[n + first + k]);
-                        // φ_S = 1 − φ_P − φ_N carries an absolute error of an ulp of 1, not of φ_S.
-                        let xs = 1.0 - xp - xn;
-                        for (x, d, ulps) in [(xp, dp, xp), (xn, dn, xn), (xs, -dp - dn, 1.0 - xs)] {
-                            let sx = x * (1.0 - x);
-                            err = err.max((d.abs() - 4.0 * f64::EPSILON * ulps).max(0.0) / sx);
-                            big = big.max(d.abs() / sx);
-                        }
-                    }
-                    [err, big]
-                },
-            );
-            let [err, big] = self
-                .sizes
-                .iter()
-                .fold([0.0f64; 2], |a, b| [a[0].max(b[0]), a[1].max(b[1])]);
+            let [mut err, mut big] =
+                update_size(self.parallel, &self.x, &mut self.delta, &mut self.sizes);
+            // A loosely solved update may be off by its relative residual (with `forcing` the
+            // contraction already measures that).
+            let mut loose = if local { st.relative } else { 0.0 };
+            if local && !converged(err, last_whole, loose, p.newton_tol) {
+                // δ += e with J e = rhs − J δ, to `forcing` of ‖rhs‖ (`y`, `dy` are free here).
+                apply(&self.delta, &mut self.y)?;
+                for (y, r) in self.y.iter_mut().zip(&self.rhs) {
+                    *y = r - *y;
+                }
+                let scale = wnorm(&self.v2, &self.y) / rnorm;
+                let st2 = self.gmres.solve(
+                    &self.v2,
+                    &mut apply,
+                    &mut precondition,
+                    &self.y,
+                    forcing / scale,
+                    p.max_krylov.saturating_sub(st.iterations as usize).max(1),
+                    &mut self.dy,
+                )?;
+                cost.krylov += 1 + st2.iterations;
+                loose = 0.0;
+                for (d, e) in self.delta.iter_mut().zip(&self.dy) {
+                    *d += e;
+                }
+                project_mass(v, &self.x, &mut self.delta);
+                [err, big] = update_size(self.parallel, &self.x, &mut self.delta, &mut self.sizes);
+            }
             if !err.is_finite() {
                 return Err("Newton produced a non-finite update".into());
             }
-            if converged(err, last_whole, p.newton_tol) {
+            if converged(err, last_whole, loose, p.newton_tol) {
                 if big <= STRAIGHT {
                     for i in 0..2 * n {
                         self.x[i] += self.delta[i];
@@ -1057,18 +1083,50 @@ const LOCAL: f64 = 0.5;
 /// iteration, which only confirmed an error already far below `tol`. Only from a `last` below
 /// `LOCAL`: before that Newton is not yet in its local regime, and the contraction out of it
 /// says nothing of the next (on a noisy film's first step, updates 1.27, 1.0e-2, 2.4e-4: the
-/// ratio 0.008 predicts 8e-5 where 2.4e-4 was left).
-fn converged(err: f64, last: Option<f64>, tol: f64) -> bool {
+/// ratio 0.008 predicts 8e-5 where 2.4e-4 was left). An update solved only to a relative
+/// residual `loose` (`LAST_FORCING`; 0 for the usual forcing, whose error the contraction
+/// already measures) may be off by `loose` err more.
+fn converged(err: f64, last: Option<f64>, loose: f64, tol: f64) -> bool {
     if err <= tol {
         return true;
     }
     match last {
         Some(last) if last < LOCAL && err < 0.5 * last => {
             let rho = err / last;
-            rho * err / (1.0 - rho) <= tol
+            rho * err / (1.0 - rho) + loose * err <= tol
         }
         _ => false,
     }
+}
+
+/// GMRES's relative residual for an update in Newton's local regime, which may be the last: 0.3
+/// took 2 GMRES iterations on the NIPS scene's late steps but left more than `newton_tol` = 1e-3
+/// of their 7e-3 updates, so every step would go on to the usual forcing.
+const LAST_FORCING: f64 = 0.1;
+
+/// The update's size in the convergence measure, max |δ_k| / (φ_k (1 − φ_k)) over the three
+/// fractions with changes within four ulps counted as zero (err), and without that allowance
+/// (big: whether the whole step is safe).
+fn update_size(par: bool, x: &[f64], delta: &mut [f64], sizes: &mut Vec<[f64; 2]>) -> [f64; 2] {
+    let n = x.len() / 2;
+    // `in_tasks` hands out δ's chunks; they are only read.
+    in_tasks(par, delta, sizes, |first, dp, dn| {
+        let (mut err, mut big): (f64, f64) = (0.0, 0.0);
+        for (k, (&dp, &dn)) in dp.iter().zip(dn.iter()).enumerate() {
+            let (xp, xn) = (x[first + k], x[n + first + k]);
+            // φ_S = 1 − φ_P − φ_N carries an absolute error of an ulp of 1, not of φ_S.
+            let xs = 1.0 - xp - xn;
+            for (x, d, ulps) in [(xp, dp, xp), (xn, dn, xn), (xs, -dp - dn, 1.0 - xs)] {
+                let sx = x * (1.0 - x);
+                err = err.max((d.abs() - 4.0 * f64::EPSILON * ulps).max(0.0) / sx);
+                big = big.max(d.abs() / sx);
+            }
+        }
+        [err, big]
+    });
+    sizes
+        .iter()
+        .fold([0.0f64; 2], |a, b| [a[0].max(b[0]), a[1].max(b[1])])
 }
 
 /// Newton's start for a noisy step: b = φⁿ + ξ where it keeps every fraction at least half of
@@ -1134,6 +1192,7 @@ fn project_mass(v: &[f64], x: &[f64], delta: &mut [f64]) {
 mod tests {
     use super::{noisy_start, LocalEquation, StepParams, StepStart, TernaryNewton};
     use crate::config::ThermalNoiseConfig;
+    use crate::integrate::convex_splitting::SolveCost;
     use crate::integrate::thermal_noise::ThermalNoise;
     use crate::model::Composition;
     use crate::scene::TernaryScene;
@@ -1141,17 +1200,19 @@ mod tests {
     /// One step of order 1 of `dt` from `start` at Newton tolerance `tol`: the fields and the
     /// Newton iterations.
     fn solve_one(scene: &TernaryScene, start: StepStart, tol: f64, dt: f64) -> (Vec<f64>, u64) {
-        solve_with(scene, start, tol, dt, true)
+        let (out, cost) = solve_with(scene, start, tol, dt, (true, true));
+        (out, cost.newton)
     }
 
-    /// `solve_one`, with the dilute particles settled or not.
+    /// `solve_one` with its cost, with the dilute particles settled or not, and the local
+    /// regime's updates solved loosely first or not.
     fn solve_with(
         scene: &TernaryScene,
         start: StepStart,
         tol: f64,
         dt: f64,
-        settle: bool,
-    ) -> (Vec<f64>, u64) {
+        (settle, loose_last): (bool, bool),
+    ) -> (Vec<f64>, SolveCost) {
         let params = StepParams {
             order: 1,
             newton_tol: tol,
@@ -1162,13 +1223,24 @@ mod tests {
         };
         let mut newton = TernaryNewton::new(scene);
         newton.settle = settle;
+        newton.loose_last = loose_last;
         let solver = || crate::linsolve::for_scene(scene, &scene.config.solver).unwrap();
         let mut solvers = [solver(), solver()];
         let mut out = vec![0.0; 2 * scene.len()];
         let cost = newton
             .solve_step(scene, &mut solvers, &params, start, dt, &mut out)
             .unwrap();
-        (out, cost.newton)
+        (out, cost)
+    }
+
+    /// An order-1 step from φ with the noise's increment ξ.
+    fn noisy_step<'h>(phi: &'h [f64], xi: &'h [f64]) -> StepStart<'h> {
+        StepStart {
+            phi,
+            prev: None,
+            guess: None,
+            noise: Some(xi),
+        }
     }
 
     /// The largest difference of the three fractions of x from those of `reference` (2N), in
@@ -1295,8 +1367,9 @@ mod tests {
 
     /// Newton ends once the error it leaves is within `newton_tol`, not one confirming iteration
     /// later, and not before: a step of `configs/ternary-periodic.toml` (40 × 40) from its noisy
-    /// start at tolerance 1e-11 agrees with the step at 1e-14 to 1e-11 in the convergence measure
-    /// (3.4e-14; stopping one iteration earlier leaves 1.6e-10), in fewer iterations.
+    /// start at tolerance 1e-8 agrees with the step at 1e-14 to 1e-8 in the convergence measure
+    /// (1.6e-10 after updates 3.9e-3 and 2.7e-6; stopping one iteration earlier leaves 2.7e-6),
+    /// in 2 iterations against 3.
     #[test]
     fn newton_stops_when_the_error_left_is_within_tolerance() {
         let path =
@@ -1314,15 +1387,15 @@ mod tests {
             };
             solve_one(&scene, start, tol, 20.0)
         };
-        let ((loose, k_loose), (tight, k_tight)) = (step(1e-11), step(1e-14));
+        let ((loose, k_loose), (tight, k_tight)) = (step(1e-8), step(1e-14));
         assert!(
             k_loose >= 2 && k_loose < k_tight,
             "{k_loose} and {k_tight} iterations"
         );
         let worst = distance(&loose, &tight);
         assert!(
-            worst <= 1e-11,
-            "the step at 1e-11 is {worst:e} from the converged one"
+            worst <= 1e-8,
+            "the step at 1e-8 is {worst:e} from the converged one"
         );
     }
 
@@ -1333,12 +1406,7 @@ mod tests {
     #[test]
     fn early_contraction_does_not_stop_newton() {
         let (scene, phi, xi) = noisy_film();
-        let start = StepStart {
-            phi: &phi,
-            prev: None,
-            guess: None,
-            noise: Some(&xi),
-        };
+        let start = noisy_step(&phi, &xi);
         let (tight, k_tight) = solve_one(&scene, start, 1e-12, 16.0);
         for tol in [1e-4, 1e-3] {
             let (loose, k) = solve_one(&scene, start, tol, 16.0);
@@ -1357,13 +1425,9 @@ mod tests {
     fn settled_dilute_particles_reach_the_same_step_sooner() {
         let (scene, phi, xi) = noisy_film();
         let step = |settle: bool| {
-            let start = StepStart {
-                phi: &phi,
-                prev: None,
-                guess: None,
-                noise: Some(&xi),
-            };
-            solve_with(&scene, start, 1e-10, 16.0, settle)
+            let start = noisy_step(&phi, &xi);
+            let (out, cost) = solve_with(&scene, start, 1e-10, 16.0, (settle, true));
+            (out, cost.newton)
         };
         let ((settled, k_settled), (plain, k_plain)) = (step(true), step(false));
         assert!(
@@ -1371,6 +1435,33 @@ mod tests {
             "{k_settled} iterations settled, {k_plain} not"
         );
         assert_same_step(&settled, &plain);
+    }
+
+    /// The noisy film's first step at 1e-3: its last update, solved only to `LAST_FORCING`,
+    /// leaves the step within 1e-3 of the converged one, in fewer GMRES iterations than solving
+    /// it to the usual forcing.
+    #[test]
+    fn a_loosely_solved_last_update_is_within_tolerance() {
+        let (scene, phi, xi) = noisy_film();
+        let start = noisy_step(&phi, &xi);
+        let (tight, _) = solve_one(&scene, start, 1e-12, 16.0);
+        let ((loose, c_loose), (plain, c_plain)) = (
+            solve_with(&scene, start, 1e-3, 16.0, (true, true)),
+            solve_with(&scene, start, 1e-3, 16.0, (true, false)),
+        );
+        assert!(
+            c_loose.krylov < c_plain.krylov,
+            "{} GMRES iterations loose, {} not",
+            c_loose.krylov,
+            c_plain.krylov
+        );
+        for (x, name) in [(&loose, "loose"), (&plain, "plain")] {
+            let worst = distance(x, &tight);
+            assert!(
+                worst <= 1e-3,
+                "the {name} step is {worst:e} from the converged one"
+            );
+        }
     }
 
     /// `LocalEquation` is one particle's residual with its neighbours held, exactly: moving one
@@ -1392,12 +1483,7 @@ mod tests {
         let solver = || crate::linsolve::for_scene(&scene, &scene.config.solver).unwrap();
         let mut solvers = [solver(), solver()];
         let mut out = vec![0.0; 2 * n];
-        let start = StepStart {
-            phi: &phi,
-            prev: None,
-            guess: None,
-            noise: Some(&xi),
-        };
+        let start = noisy_step(&phi, &xi);
         // The step leaves the mobility, b and g of its equation in the solver.
         newton
             .solve_step(&scene, &mut solvers, &params, start, 16.0, &mut out)

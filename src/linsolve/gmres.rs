@@ -106,6 +106,32 @@ fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
     }
 }
 
+/// `y += α x`, then Σ w_i y_i z_i (z = y where `None`) over `tree_dot`'s tree: modified
+/// Gram–Schmidt's update and its next projection in one pass over y, with the bits of `axpy`
+/// then `tree_dot`.
+fn axpy_dot(alpha: f64, x: &[f64], y: &mut [f64], w: &[f64], z: Option<&[f64]>, par: bool) -> f64 {
+    let n = y.len();
+    if n <= LEAF {
+        y.iter_mut().zip(x).for_each(|(y, x)| *y += alpha * x);
+        return leaf_dot(w, y, z.unwrap_or(y));
+    }
+    let mid = (n / 2).div_ceil(LEAF) * LEAF;
+    let ((yl, yr), (xl, xr), (wl, wr)) = (y.split_at_mut(mid), x.split_at(mid), w.split_at(mid));
+    let (zl, zr) = z.map(|z| z.split_at(mid)).unzip();
+    let (l, r) = if par {
+        rayon::join(
+            || axpy_dot(alpha, xl, yl, wl, zl, par),
+            || axpy_dot(alpha, xr, yr, wr, zr, par),
+        )
+    } else {
+        (
+            axpy_dot(alpha, xl, yl, wl, zl, par),
+            axpy_dot(alpha, xr, yr, wr, zr, par),
+        )
+    };
+    l + r
+}
+
 /// y *= α, as `axpy`.
 fn scale(alpha: f64, y: &mut [f64]) {
     let update = |y: &mut [f64]| y.iter_mut().for_each(|y| *y *= alpha);
@@ -200,12 +226,15 @@ impl Gmres {
                 apply(&self.z[j], w)?;
                 stats.iterations += 1;
                 let col = &mut self.h[j * (m + 1)..(j + 1) * (m + 1)];
+                // Modified Gram–Schmidt, each update fused with the next projection (the last
+                // with the norm).
+                let mut dot = wdot(weights, w, &head[0]);
                 for i in 0..=j {
-                    let hij = wdot(weights, w, &head[i]);
-                    col[i] = hij;
-                    axpy(-hij, &head[i], w);
+                    col[i] = dot;
+                    let next = head.get(i + 1).map(|v| &v[..]);
+                    dot = axpy_dot(-col[i], &head[i], w, weights, next, n >= PARALLEL_FROM);
                 }
-                let hn = wdot(weights, w, w).sqrt();
+                let hn = dot.sqrt();
                 col[j + 1] = hn;
                 if !hn.is_finite() {
                     return Err("GMRES: non-finite Krylov vector".into());
