@@ -118,12 +118,18 @@ pub fn output_schedule(cfg: &SceneConfig) -> Vec<(f64, bool, bool)> {
 pub fn stepper<'a>(scene: &'a Scene, c: &[f64]) -> Result<Box<dyn TimeStepper + 'a>> {
     Ok(match &scene.config.time.scheme {
         Scheme::Explicit(e) => Box::new(Explicit::new(scene, e.dt)),
-        Scheme::SemiImplicit(s) => Box::new(SemiImplicit::new(scene, s, c)?),
-        Scheme::ConvexSplitting(s) => Box::new(ConvexSplitting::new(scene, s)?),
+        Scheme::SemiImplicit(s) => Box::new(SemiImplicit::new(scene, s, &scene.config.solver, c)?),
+        Scheme::ConvexSplitting(s) => {
+            Box::new(ConvexSplitting::new(scene, s, &scene.config.solver)?)
+        }
         Scheme::Auto(a) => {
             match auto::AutoChoice::of(&*scene.free_energy, &scene.mobility_law).picked {
-                auto::Picked::SemiImplicit => Box::new(SemiImplicit::new(scene, a, c)?),
-                auto::Picked::ConvexSplitting => Box::new(ConvexSplitting::new(scene, &a.step)?),
+                auto::Picked::SemiImplicit => {
+                    Box::new(SemiImplicit::new(scene, a, &scene.config.solver, c)?)
+                }
+                auto::Picked::ConvexSplitting => {
+                    Box::new(ConvexSplitting::new(scene, &a.step, &scene.config.solver)?)
+                }
             }
         }
     })
@@ -191,7 +197,11 @@ impl Model for TernaryScene {
     }
 
     fn stepper(&self, _c: &[f64]) -> Result<Box<dyn TimeStepper + '_>> {
-        Ok(Box::new(TernaryConvexSplitting::for_scene(self)?))
+        Ok(Box::new(TernaryConvexSplitting::for_scene(
+            self,
+            &self.config.time.scheme,
+            &self.config.solver,
+        )?))
     }
 
     fn columns(&self) -> &'static [&'static str] {

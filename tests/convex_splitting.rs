@@ -17,7 +17,7 @@ use sphch::scene::Scene;
 /// The convex-splitting stepper of a scene that asks for it.
 fn convex(s: &Scene) -> Result<ConvexSplitting<'_>, sphch::error::Error> {
     match &s.config.time.scheme {
-        Scheme::ConvexSplitting(step) => ConvexSplitting::new(s, step),
+        Scheme::ConvexSplitting(step) => ConvexSplitting::new(s, step, &s.config.solver),
         other => panic!("not a convex-splitting scene: {other:?}"),
     }
 }

@@ -1,5 +1,5 @@
 //! Convex splitting with a degenerate mobility M(c) = m0 c(1−c) (`src/integrate/
-//! convex_splitting_mobility.rs`) against its guarantees and independent predictions: exact mass,
+//! newton/mobility.rs`) against its guarantees and independent predictions: exact mass,
 //! c strictly inside (0, 1), a free energy that never rises at order 1 for any step, the linear
 //! growth rate at M(c0) from the operator's symbol, GMRES against a dense elimination of the same
 //! Newton system, a deep quench through the binary, and free-surface scenes with the banded and
@@ -22,7 +22,7 @@ const DEGENERATE: &str = "model.mobility={ kind = \"degenerate\", m0 = 4.0 }";
 
 fn convex(s: &Scene) -> ConvexSplitting<'_> {
     match &s.config.time.scheme {
-        Scheme::ConvexSplitting(step) => ConvexSplitting::new(s, step).unwrap(),
+        Scheme::ConvexSplitting(step) => ConvexSplitting::new(s, step, &s.config.solver).unwrap(),
         other => panic!("not a convex-splitting scene: {other:?}"),
     }
 }
@@ -142,7 +142,7 @@ fn order_one_is_conservative_positive_and_energy_stable_at_any_step() {
 /// Order 2 at fixed Δt = 10 and 100 to t = 3000, kBT = 0.21: bounded, positive, conservative,
 /// separated, F lower at the end than at the start (the second-order energy proof does not cover
 /// a variable M). In deeper quenches (kBT ≤ 0.1) order 2 at these fixed steps stops with a
-/// Newton failure: see the module doc of `convex_splitting_mobility`.
+/// Newton failure: see the module doc of `integrate::newton::mobility`.
 #[test]
 fn order_two_runs_at_large_fixed_steps() {
     for (dt, t_end) in [(10.0, 3000.0), (100.0, 3000.0)] {

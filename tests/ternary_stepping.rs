@@ -57,7 +57,8 @@ fn inside(phi: &[f64]) -> bool {
 
 /// Step `phi` to `t_end`, calling `each(phi)` after every accepted step.
 fn advance(s: &TernaryScene, phi: &mut [f64], t_end: f64, mut each: impl FnMut(&[f64])) -> u64 {
-    let mut st = TernaryConvexSplitting::for_scene(s).expect("stepper");
+    let mut st = TernaryConvexSplitting::for_scene(s, &s.config.time.scheme, &s.config.solver)
+        .expect("stepper");
     while st.time() < t_end {
         st.step(phi, t_end).expect("step");
         each(phi);
@@ -321,7 +322,8 @@ fn flat_stripes_relax_to_the_tie_line() {
     let mut scratch = vec![0.0; phi.len()];
     let mut e = ternary_energy(&s, &phi, &mut scratch);
     let n = s.len();
-    let mut st = TernaryConvexSplitting::for_scene(&s).unwrap();
+    let mut st =
+        TernaryConvexSplitting::for_scene(&s, &s.config.time.scheme, &s.config.solver).unwrap();
     for t in [50.0, 100.0, 200.0, 400.0, 800.0, 1600.0] {
         while st.time() < t {
             st.step(&mut phi, t).unwrap();
@@ -443,7 +445,8 @@ fn matrix_mobility_on_the_per_field_solvers() {
         let m0 = masses(&s, &phi);
         let mut scratch = vec![0.0; phi.len()];
         let mut e = ternary_energy(&s, &phi, &mut scratch);
-        let mut st = TernaryConvexSplitting::for_scene(&s).unwrap();
+        let mut st =
+            TernaryConvexSplitting::for_scene(&s, &s.config.time.scheme, &s.config.solver).unwrap();
         for t in (1..=7).map(|k| 100.0 * k as f64) {
             while st.time() < t {
                 st.step(&mut phi, t).unwrap();
@@ -554,7 +557,8 @@ fn thermal_noise_has_the_stationary_variance_of_the_scheme() {
     // spatial (co)variances over t = 2000.
     let mut phi = s.initial_field().unwrap();
     let m0 = masses(&s, &phi);
-    let mut st = TernaryConvexSplitting::for_scene(&s).expect("stepper");
+    let mut st = TernaryConvexSplitting::for_scene(&s, &s.config.time.scheme, &s.config.solver)
+        .expect("stepper");
     let mut measured = [[0.0; 2]; 2];
     let mut samples = 0;
     while st.time() < 2200.0 - 1e-9 {

@@ -363,7 +363,7 @@ fn ternary(r: &mut String, quick: bool) -> Result<()> {
     let s = TernaryScene::build(cfg)?;
     let mut phi = s.initial_field()?;
     let t0 = Instant::now();
-    let mut st = TernaryConvexSplitting::for_scene(&s)?;
+    let mut st = TernaryConvexSplitting::for_scene(&s, &s.config.time.scheme, &s.config.solver)?;
     let (mut newton, mut krylov) = (0, 0);
     while st.time() < t_end {
         let rep = st.step(&mut phi, t_end)?;

@@ -40,7 +40,7 @@
 //! t = 1000, 592 s (459 s with the fused FFT passes). The threshold stands.
 //!
 //! **A degenerate mobility** (M = m0 c(1−c), convex splitting by Newton–GMRES,
-//! `convex_splitting_mobility`) has its own threshold, `q > 70`. Measured with m0 = 4 (M_ref = 1)
+//! `newton::mobility`) has its own threshold, `q > 70`. Measured with m0 = 4 (M_ref = 1)
 //! on the validation scene, adaptive order 2, tol 5e-6, one run each, whole process, on a quiet
 //! machine (load ≈ 1):
 //!

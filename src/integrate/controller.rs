@@ -1,5 +1,5 @@
-//! Adaptive step control for the implicit schemes, and the step loop (`StepClock`) that both
-//! convex-splitting steppers (binary and ternary) run around their own attempts.
+//! Adaptive step control for the implicit schemes, and the step loop (`StepClock::step`) that
+//! every implicit stepper runs around its own attempts (`Attempt`).
 //!
 //! The error that matters is the error of the pattern, not of c itself: the initial noise is
 //! 5e-4, so an absolute test would step straight over the linear instability.
@@ -14,7 +14,8 @@
 //! Steps are kept on a ladder of values 2^(k/8) so that a direct solver can reuse cached
 //! factorisations; the step ratio is limited to 2 (variable-step BDF2 is zero-stable below 1+√2).
 
-use super::ConvexSplittingState;
+use super::newton::SolveCost;
+use super::{ConvexSplittingState, StepFailure, StepReport};
 use crate::config::StepControl;
 use crate::error::{Error, Result};
 
@@ -232,13 +233,13 @@ impl StepClock {
     /// retries smaller; an error when a fixed step fails.
     pub fn settle<T>(
         &mut self,
-        outcome: std::result::Result<T, String>,
+        outcome: std::result::Result<T, StepFailure>,
         dt: f64,
     ) -> Result<Option<T>> {
         match (outcome, &mut self.controller) {
             (Ok(v), _) => Ok(Some(v)),
             (Err(e), Some(ctl)) => {
-                ctl.reject_failure(e);
+                ctl.reject_failure(e.to_string());
                 Ok(None)
             }
             (Err(e), None) => Err(self.fail(format!("with fixed dt = {dt}: {e}"))),
@@ -300,11 +301,22 @@ impl StepClock {
     }
 
     pub fn restore(&mut self, s: &ConvexSplittingState) -> Result<()> {
-        restore_controller(&mut self.controller, &s.controller)?;
-        self.t = s.t;
-        self.steps = s.steps;
-        self.now_dt = s.now_dt;
-        self.last_dt = s.last_dt;
+        self.restore_parts(s.t, s.steps, (s.now_dt, s.last_dt), &s.controller)
+    }
+
+    /// The clock as a checkpoint of any scheme holds it.
+    pub fn restore_parts(
+        &mut self,
+        t: f64,
+        steps: u64,
+        (now_dt, last_dt): (Option<f64>, Option<f64>),
+        controller: &Option<ControllerState>,
+    ) -> Result<()> {
+        restore_controller(&mut self.controller, controller)?;
+        self.t = t;
+        self.steps = steps;
+        self.now_dt = now_dt;
+        self.last_dt = last_dt;
         Ok(())
     }
 
@@ -312,6 +324,54 @@ impl StepClock {
         match &self.controller {
             Some(c) => format!("adaptive, tol = {}", c.tol()),
             None => format!("dt = {}", self.fixed_dt),
+        }
+    }
+}
+
+/// A stepper's attempts, as `StepClock::step` drives them.
+pub(crate) trait Attempt {
+    /// Solve a step of `dt` from `x` (adaptive: the step and its two halves) and check the
+    /// result; a failure's cause (the step is then retried smaller, or the run fails).
+    fn attempt(
+        &mut self,
+        x: &[f64],
+        dt: f64,
+        clock: &StepClock,
+    ) -> std::result::Result<SolveCost, StepFailure>;
+    /// Whether a solved attempt from `x` must be redone at the same step (it changed what the
+    /// step depends on).
+    fn redo(&mut self, _x: &[f64], _clock: &StepClock) -> bool {
+        false
+    }
+    /// The single step's result and the two half steps' (step doubling's estimate).
+    fn results(&self) -> (&[f64], &[f64]);
+    /// Take the solved attempt: shift the history, write the new state into `x`.
+    fn take(&mut self, x: &mut [f64], adaptive: bool);
+}
+
+impl StepClock {
+    /// One accepted step towards `t_stop`: attempts until one is solved and, when adaptive,
+    /// within tolerance.
+    pub fn step(&mut self, a: &mut impl Attempt, x: &mut [f64], t_stop: f64) -> Result<StepReport> {
+        let mut report = StepReport::default();
+        loop {
+            let dt = self.propose(t_stop, report.rejected)?;
+            let outcome = a.attempt(x, dt, self);
+            let Some(cost) = self.settle(outcome, dt)? else {
+                report.rejected += 1;
+                continue;
+            };
+            report.newton_iterations += cost.newton;
+            report.solver_iterations += cost.krylov;
+            report.stalled_solves += cost.stalled;
+            if a.redo(x, self) || !self.accept(a.results(), dt) {
+                report.rejected += 1;
+                continue;
+            }
+            a.take(x, self.adaptive());
+            self.advance(dt, t_stop);
+            report.dt = dt;
+            return Ok(report);
         }
     }
 }

@@ -4,15 +4,15 @@
 pub mod auto;
 pub mod controller;
 pub mod convex_splitting;
-mod convex_splitting_mobility;
 pub mod explicit;
+pub mod newton;
 pub mod semi_implicit;
 pub mod ternary;
-mod ternary_newton;
 mod thermal_noise;
 
 use crate::error::{Error, Result};
 use crate::scene::Scene;
+pub use newton::NewtonError;
 use rayon::prelude::*;
 
 /// What one accepted step did.
@@ -26,6 +26,26 @@ pub struct StepReport {
     pub newton_iterations: u64,
     /// Nonlinear solves that ended at round-off stagnation rather than at `solver.newton_tol`.
     pub stalled_solves: u64,
+}
+
+/// Why an attempted step failed: the step control retries it smaller (adaptive steps) or ends
+/// the run with the step, the time and this cause (fixed steps).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum StepFailure {
+    #[error(transparent)]
+    Newton(#[from] NewtonError),
+    /// A linear scheme's solve.
+    #[error("linear solve failed: {0}")]
+    Linear(String),
+    /// The result is not admissible (not finite, c outside (0, 1), outside the simplex).
+    #[error("{0}")]
+    Field(String),
+}
+
+impl From<Error> for StepFailure {
+    fn from(e: Error) -> Self {
+        StepFailure::Field(e.to_string())
+    }
 }
 
 pub trait TimeStepper {

@@ -24,10 +24,11 @@
 //! own error — with S Δt |λ| ≫ 1 the scheme follows a smooth but slowed-down path that every
 //! same-step comparison finds accurate — whereas that error depends on Δt, so doubling sees it.
 
-use super::controller::{fixed_step, restore_controller, Controller};
-use super::{check_field, SemiImplicitState, StepReport, StepperState, TimeStepper};
-use crate::config::SemiImplicitConfig;
-use crate::error::{Error, Result};
+use super::controller::{Attempt, StepClock};
+use super::newton::SolveCost;
+use super::{check_field, SemiImplicitState, StepFailure, StepReport, StepperState, TimeStepper};
+use crate::config::{SemiImplicitConfig, SolverConfig};
+use crate::error::Result;
 use crate::linsolve::{self, LinearSolver, Multiplier};
 use crate::model::PhaseDiagram;
 use crate::operators::MobilityLaplacian;
@@ -58,6 +59,12 @@ struct Variable<'a> {
 }
 
 pub struct SemiImplicit<'a> {
+    clock: StepClock,
+    levels: Levels<'a>,
+}
+
+/// The scheme's levels, solver and stabilisation: what an attempt uses besides the clock.
+struct Levels<'a> {
     scene: &'a Scene,
     solver: Box<dyn LinearSolver + 'a>,
     order: u8,
@@ -65,15 +72,10 @@ pub struct SemiImplicit<'a> {
     stabilization: f64,
     s_range: (f64, f64),
     s_fixed: bool,
-    controller: Option<Controller>,
-    fixed_dt: f64,
-    t: f64,
-    steps: u64,
-    /// The current state's L g and the step that reached it (its c is the caller's).
+    /// The current state's L g (its c is the caller's).
     now_lg: Vec<f64>,
-    now_dt: Option<f64>,
-    /// The last accepted step (two half steps when adaptive): the controller limits the ratio to it.
-    last_dt: Option<f64>,
+    /// The range of c the last solved attempt reached.
+    range: (f64, f64),
     /// The state before, for SBDF2.
     prev: Level,
     // Scratch, allocated once: the full step, the half step, the two half steps.
@@ -86,9 +88,14 @@ pub struct SemiImplicit<'a> {
 }
 
 impl<'a> SemiImplicit<'a> {
-    pub fn new(scene: &'a Scene, params: &SemiImplicitConfig, c0: &[f64]) -> Result<Self> {
+    pub fn new(
+        scene: &'a Scene,
+        params: &SemiImplicitConfig,
+        solver: &SolverConfig,
+        c0: &[f64],
+    ) -> Result<Self> {
         let t = &params.step;
-        let solver = linsolve::for_scene(scene, &scene.config.solver)?;
+        let solver = linsolve::for_scene(scene, solver)?;
         let range = c0
             .iter()
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
@@ -99,43 +106,36 @@ impl<'a> SemiImplicit<'a> {
             None => phase_stabilization(scene, range),
         };
         refuse_frozen(scene, stabilization, params)?;
-        let controller = t.adaptive.then(|| {
-            Controller::new(
-                t.tol,
-                t.dt_min,
-                t.dt_max,
-                t.dt_initial.or(t.dt).unwrap_or(1e-3),
-            )
-        });
         let n = scene.len();
         Ok(SemiImplicit {
-            scene,
-            solver,
-            order: t.order,
-            stabilization,
-            s_range,
-            s_fixed: params.stabilization.is_some(),
-            controller,
-            fixed_dt: t.dt.unwrap_or(f64::NAN),
-            t: 0.0,
-            steps: 0,
-            now_lg: vec![0.0; n],
-            now_dt: None,
-            last_dt: None,
-            prev: Level::new(n),
-            full: vec![0.0; n],
-            half: Level::new(n),
-            double: vec![0.0; n],
-            g: vec![0.0; n],
-            rhs: vec![0.0; n],
-            variable: scene.mobility_operator().map(|op| Variable {
-                op,
-                lc: vec![0.0; n],
-                mu: vec![0.0; n],
-                lm: vec![0.0; n],
-            }),
+            clock: StepClock::new(t, 1),
+            levels: Levels {
+                scene,
+                solver,
+                order: t.order,
+                stabilization,
+                s_range,
+                s_fixed: params.stabilization.is_some(),
+                now_lg: vec![0.0; n],
+                range,
+                prev: Level::new(n),
+                full: vec![0.0; n],
+                half: Level::new(n),
+                double: vec![0.0; n],
+                g: vec![0.0; n],
+                rhs: vec![0.0; n],
+                variable: scene.mobility_operator().map(|op| Variable {
+                    op,
+                    lc: vec![0.0; n],
+                    mu: vec![0.0; n],
+                    lm: vec![0.0; n],
+                }),
+            },
         })
     }
+}
+
+impl Levels<'_> {
     /// One step of length `dt` from `c` (with `L g(c)` = `lg`, reached by a step `dt_c`) into `out`,
     /// SBDF2 when order 2 and a previous state exist, first order otherwise.
     #[allow(clippy::too_many_arguments)]
@@ -251,7 +251,7 @@ impl<'a> SemiImplicit<'a> {
 
     /// Raise S when c reaches compositions where f0'' exceeds 2S (the energy-stability
     /// condition). Returns whether S changed, so the step that got there is redone.
-    fn update_stabilization(&mut self, c: &[f64], range: (f64, f64)) -> bool {
+    fn update_stabilization(&mut self, c: &[f64], range: (f64, f64), has_prev: bool) -> bool {
         if self.s_fixed || (range.0 >= self.s_range.0 && range.1 <= self.s_range.1) {
             return false;
         }
@@ -261,15 +261,22 @@ impl<'a> SemiImplicit<'a> {
         );
         self.s_range = r;
         if s > self.stabilization {
-            self.set_stabilization(s, c);
+            self.set_stabilization(s, c, has_prev);
             return true;
         }
         false
     }
 
-    fn set_stabilization(&mut self, s: f64, c: &[f64]) {
+    /// S, and the history's explicit parts made consistent with it (the previous level's when
+    /// `has_prev`).
+    fn set_stabilization(&mut self, s: f64, c: &[f64], has_prev: bool) {
         self.stabilization = s;
-        // Keep the history's explicit parts consistent with the new S.
+        self.explicit_parts(c, has_prev);
+    }
+
+    /// L g of the current level `c` and, when `has_prev`, of the previous one, at today's S.
+    fn explicit_parts(&mut self, c: &[f64], has_prev: bool) {
+        let s = self.stabilization;
         Self::explicit_part(
             self.scene,
             &mut *self.solver,
@@ -279,7 +286,7 @@ impl<'a> SemiImplicit<'a> {
             &mut self.now_lg,
             &mut self.variable,
         );
-        if self.now_dt.is_some() {
+        if has_prev {
             Self::explicit_part(
                 self.scene,
                 &mut *self.solver,
@@ -292,20 +299,12 @@ impl<'a> SemiImplicit<'a> {
         }
     }
 
-    fn fail(&self, cause: String) -> Error {
-        Error::Numerical {
-            step: self.steps,
-            t: self.t,
-            cause,
-        }
-    }
-
-    /// Compute the step's result into `self.double` (adaptive: two half steps, with `self.full`
-    /// the single step) or `self.full` (fixed step).
-    fn attempt(&mut self, c: &[f64], dt: f64) -> std::result::Result<u64, String> {
+    /// The step's result into `self.double` (adaptive: two half steps, with `self.full` the
+    /// single step) or `self.full` (fixed step).
+    fn solve(&mut self, c: &[f64], dt: f64, clock: &StepClock) -> std::result::Result<u64, String> {
         let (sc, order, s) = (self.scene, self.order, self.stabilization);
         let solver = &mut *self.solver;
-        let now = (c, &self.now_lg[..], self.now_dt);
+        let now = (c, &self.now_lg[..], clock.now_dt);
         let prev = (&self.prev.c[..], &self.prev.lg[..]);
         let mut iters = Self::single_step(
             solver,
@@ -318,7 +317,7 @@ impl<'a> SemiImplicit<'a> {
             dt,
             &mut self.full,
         )?;
-        if self.controller.is_some() {
+        if clock.adaptive() {
             iters += Self::single_step(
                 solver,
                 sc,
@@ -353,6 +352,60 @@ impl<'a> SemiImplicit<'a> {
             )?;
         }
         Ok(iters)
+    }
+}
+
+impl Attempt for Levels<'_> {
+    fn attempt(
+        &mut self,
+        c: &[f64],
+        dt: f64,
+        clock: &StepClock,
+    ) -> std::result::Result<SolveCost, StepFailure> {
+        let iterations = self.solve(c, dt, clock).map_err(StepFailure::Linear)?;
+        let result = if clock.adaptive() {
+            &self.double
+        } else {
+            &self.full
+        };
+        let log = self.scene.free_energy.is_logarithmic();
+        self.range = check_field(result, log, clock.steps + 1, clock.t + dt)?;
+        Ok(SolveCost {
+            krylov: iterations,
+            ..SolveCost::default()
+        })
+    }
+
+    /// The step reached compositions the old S did not cover: redo it with the new S.
+    fn redo(&mut self, c: &[f64], clock: &StepClock) -> bool {
+        self.update_stabilization(c, self.range, clock.now_dt.is_some())
+    }
+
+    fn results(&self) -> (&[f64], &[f64]) {
+        (&self.full, &self.double)
+    }
+
+    /// Shift the history (adaptive steps end on the second half step), then the new level's
+    /// explicit part and S for the range it reached.
+    fn take(&mut self, c: &mut [f64], adaptive: bool) {
+        if adaptive {
+            std::mem::swap(&mut self.prev, &mut self.half);
+            c.copy_from_slice(&self.double);
+        } else {
+            self.prev.c.copy_from_slice(c);
+            std::mem::swap(&mut self.prev.lg, &mut self.now_lg);
+            c.copy_from_slice(&self.full);
+        }
+        Self::explicit_part(
+            self.scene,
+            &mut *self.solver,
+            self.stabilization,
+            &mut self.g,
+            c,
+            &mut self.now_lg,
+            &mut self.variable,
+        );
+        self.update_stabilization(c, self.range, true);
     }
 }
 
@@ -445,129 +498,32 @@ fn refuse_frozen(scene: &Scene, s: f64, params: &SemiImplicitConfig) -> Result<(
 
 impl TimeStepper for SemiImplicit<'_> {
     fn time(&self) -> f64 {
-        self.t
+        self.clock.t
     }
 
     fn steps(&self) -> u64 {
-        self.steps
+        self.clock.steps
     }
 
     fn step(&mut self, c: &mut [f64], t_stop: f64) -> Result<StepReport> {
-        let log = self.scene.free_energy.is_logarithmic();
-        if self.steps == 0 {
-            Self::explicit_part(
-                self.scene,
-                &mut *self.solver,
-                self.stabilization,
-                &mut self.g,
-                c,
-                &mut self.now_lg,
-                &mut self.variable,
-            );
+        if self.clock.steps == 0 {
+            self.levels.explicit_parts(c, false);
         }
-        let mut report = StepReport::default();
-        loop {
-            let remaining = t_stop - self.t;
-            let dt = match &mut self.controller {
-                Some(ctl) => ctl.propose(remaining, self.last_dt),
-                None => fixed_step(self.fixed_dt, remaining, self.order, self.last_dt),
-            };
-            if let Some(ctl) = &self.controller {
-                if dt < ctl.dt_min() {
-                    return Err(self.fail(format!(
-                        "the adaptive step fell to {dt:.3e}, below time.dt_min = {:.3e}, after {} rejections; last cause: {}",
-                        ctl.dt_min(),
-                        report.rejected,
-                        ctl.last_reason()
-                    )));
-                }
-            }
-            let attempt = self.attempt(c, dt);
-            let adaptive = self.controller.is_some();
-            let result = if adaptive { &self.double } else { &self.full };
-            let outcome = attempt
-                .map_err(|e| format!("linear solve failed: {e}"))
-                .and_then(|iters| {
-                    check_field(result, log, self.steps + 1, self.t + dt)
-                        .map(|r| (iters, r))
-                        .map_err(|e| e.to_string())
-                });
-            let (iters, range) = match (outcome, &mut self.controller) {
-                (Ok(v), _) => v,
-                (Err(e), Some(ctl)) => {
-                    ctl.reject_failure(e);
-                    report.rejected += 1;
-                    continue;
-                }
-                (Err(e), None) => return Err(self.fail(format!("with fixed dt = {dt}: {e}"))),
-            };
-            report.solver_iterations += iters;
-            if self.update_stabilization(c, range) {
-                // The step reached compositions the old S did not cover: redo it with the new S.
-                report.rejected += 1;
-                continue;
-            }
-            if let Some(ctl) = &mut self.controller {
-                // Richardson: the two half steps are off by (full − double)/(2^p − 1).
-                let p = if self.order == 2 && self.now_dt.is_some() {
-                    2
-                } else {
-                    1
-                };
-                if !ctl.accept(
-                    &self.full,
-                    &self.double,
-                    1.0 / ((1 << p) - 1) as f64,
-                    (p + 1) as f64,
-                    dt,
-                ) {
-                    report.rejected += 1;
-                    continue;
-                }
-            }
-            // Accept: shift the history. Adaptive steps end on the second half step.
-            if adaptive {
-                std::mem::swap(&mut self.prev, &mut self.half);
-                c.copy_from_slice(&self.double);
-            } else {
-                self.prev.c.copy_from_slice(c);
-                std::mem::swap(&mut self.prev.lg, &mut self.now_lg);
-                c.copy_from_slice(&self.full);
-            }
-            self.now_dt = Some(if adaptive { 0.5 * dt } else { dt });
-            self.last_dt = Some(dt);
-            self.t = if (t_stop - (self.t + dt)).abs() <= 1e-12 * t_stop.abs().max(1.0) {
-                t_stop
-            } else {
-                self.t + dt
-            };
-            self.steps += 1;
-            Self::explicit_part(
-                self.scene,
-                &mut *self.solver,
-                self.stabilization,
-                &mut self.g,
-                c,
-                &mut self.now_lg,
-                &mut self.variable,
-            );
-            self.update_stabilization(c, range);
-            report.dt = dt;
-            return Ok(report);
-        }
+        self.clock.step(&mut self.levels, c, t_stop)
     }
 
     fn save_state(&self) -> StepperState {
+        let (k, l) = (&self.clock, &self.levels);
         StepperState::SemiImplicit(SemiImplicitState {
-            t: self.t,
-            steps: self.steps,
-            stabilization: self.stabilization,
-            s_range: self.s_range,
-            s_fixed: self.s_fixed,
-            now_dt: self.now_dt,
-            last_dt: self.last_dt,
-            prev_c: self.prev.c.clone(),
-            controller: self.controller.as_ref().map(Controller::save_state),
+            t: k.t,
+            steps: k.steps,
+            stabilization: l.stabilization,
+            s_range: l.s_range,
+            s_fixed: l.s_fixed,
+            now_dt: k.now_dt,
+            last_dt: k.last_dt,
+            prev_c: l.prev.c.clone(),
+            controller: k.controller.as_ref().map(|c| c.save_state()),
         })
     }
 
@@ -583,62 +539,38 @@ impl TimeStepper for SemiImplicit<'_> {
                 ))
             }
         };
-        let n = self.scene.len();
+        let n = self.levels.scene.len();
         if s.prev_c.len() != n || c.len() != n {
             return Err(crate::bad_input!(
                 "the checkpoint holds {} particles, the scene {n}",
                 s.prev_c.len()
             ));
         }
-        restore_controller(&mut self.controller, &s.controller)?;
-        self.t = s.t;
-        self.steps = s.steps;
-        self.stabilization = s.stabilization;
-        self.s_range = s.s_range;
-        self.s_fixed = s.s_fixed;
-        self.now_dt = s.now_dt;
-        self.last_dt = s.last_dt;
-        self.prev.c.copy_from_slice(&s.prev_c);
-        Self::explicit_part(
-            self.scene,
-            &mut *self.solver,
-            s.stabilization,
-            &mut self.g,
-            c,
-            &mut self.now_lg,
-            &mut self.variable,
-        );
-        if self.now_dt.is_some() {
-            Self::explicit_part(
-                self.scene,
-                &mut *self.solver,
-                s.stabilization,
-                &mut self.g,
-                &self.prev.c,
-                &mut self.prev.lg,
-                &mut self.variable,
-            );
-        }
+        self.clock
+            .restore_parts(s.t, s.steps, (s.now_dt, s.last_dt), &s.controller)?;
+        let l = &mut self.levels;
+        l.s_range = s.s_range;
+        l.s_fixed = s.s_fixed;
+        l.prev.c.copy_from_slice(&s.prev_c);
+        l.set_stabilization(s.stabilization, c, s.now_dt.is_some());
         Ok(())
     }
 
     fn describe(&self) -> String {
-        let mode = match &self.controller {
-            Some(c) => format!("adaptive, tol = {}", c.tol()),
-            None => format!("dt = {}", self.fixed_dt),
-        };
-        let mobility = match self.variable {
+        let mode = self.clock.describe();
+        let l = &self.levels;
+        let mobility = match l.variable {
             Some(_) => format!(
                 ", variable mobility (implicit part at M_ref = {})",
-                self.scene.mobility
+                l.scene.mobility
             ),
             None => String::new(),
         };
         format!(
             "semi-implicit order {} ({mode}), stabilisation S = {:.4}, {} solver{mobility}",
-            self.order,
-            self.stabilization,
-            self.solver.name()
+            l.order,
+            l.stabilization,
+            l.solver.name()
         )
     }
 }
@@ -674,16 +606,16 @@ mod state_tests {
                 panic!("the validation scene is semi-implicit")
             };
             let mut c = scene.initial_field().unwrap();
-            let mut a = SemiImplicit::new(&scene, params, &c).unwrap();
+            let mut a = SemiImplicit::new(&scene, params, &scene.config.solver, &c).unwrap();
             for _ in 0..12 {
                 a.step(&mut c, 20.0).unwrap();
             }
             let state = a.save_state();
-            let mut b = SemiImplicit::new(&scene, params, &c).unwrap();
+            let mut b = SemiImplicit::new(&scene, params, &scene.config.solver, &c).unwrap();
             b.restore_state(&state, &c).unwrap();
             assert_eq!(b.save_state(), state);
-            assert_eq!(a.now_lg, b.now_lg, "{extra}: now_lg");
-            assert_eq!(a.prev.lg, b.prev.lg, "{extra}: prev.lg");
+            assert_eq!(a.levels.now_lg, b.levels.now_lg, "{extra}: now_lg");
+            assert_eq!(a.levels.prev.lg, b.levels.prev.lg, "{extra}: prev.lg");
             let mut c2 = c.clone();
             for _ in 0..5 {
                 let ra = a.step(&mut c, 20.0).unwrap();

@@ -1,5 +1,5 @@
 //! Convex splitting for the ternary model (issue #11): the time stepper of a `TernaryScene`, on the
-//! 2N vector (φ_P at every particle, then φ_N). Each step is solved by `ternary_newton`; orders
+//! 2N vector (φ_P at every particle, then φ_N). Each step is solved by `newton::ternary`; orders
 //! 1 and 2, fixed or adaptive steps (step doubling, as the binary scheme, whose measurements chose
 //! it), the variable-step BDF2 ratio limit of the controller, steps landing on output times.
 //!
@@ -9,13 +9,12 @@
 //! scenes (as a fixed step). Each row and each inner product is summed in the same order either
 //! way, so the result does not depend on the number of threads.
 
-use super::controller::StepClock;
-use super::convex_splitting::SolveCost;
-use super::convex_splitting_mobility::RESTART;
-use super::ternary_newton::{inside_simplex, StepParams, StepStart, TernaryNewton};
+use super::controller::{Attempt, StepClock};
+use super::newton::ternary::{inside_simplex, StepParams, StepStart, TernaryNewton};
+use super::newton::{NewtonError, NewtonOptions, SolveCost, RESTART};
 use super::thermal_noise::ThermalNoise;
-use super::{StepReport, StepperState, TimeStepper};
-use crate::config::{StepControl, TernaryMobility};
+use super::{StepFailure, StepReport, StepperState, TimeStepper};
+use crate::config::{SolverConfig, StepControl, TernaryMobility};
 use crate::error::Result;
 use crate::linsolve::LinearSolver;
 use crate::model::symmetric_eigenvalues;
@@ -28,8 +27,8 @@ struct Worker<'a> {
 }
 
 impl<'a> Worker<'a> {
-    fn new(scene: &'a TernaryScene) -> Result<Self> {
-        let solver = || crate::linsolve::for_scene(scene, &scene.config.solver);
+    fn new(scene: &'a TernaryScene, solver: &SolverConfig) -> Result<Self> {
+        let solver = || crate::linsolve::for_scene(scene, solver);
         Ok(Worker {
             newton: TernaryNewton::new(scene),
             solvers: [solver()?, solver()?],
@@ -43,20 +42,25 @@ impl<'a> Worker<'a> {
         start: StepStart,
         dt: f64,
         out: &mut [f64],
-    ) -> std::result::Result<SolveCost, String> {
+    ) -> std::result::Result<SolveCost, NewtonError> {
         self.newton
             .solve_step(scene, &mut self.solvers, p, start, dt, out)
     }
 }
 
 pub struct TernaryConvexSplitting<'a> {
+    clock: StepClock,
+    levels: Levels<'a>,
+}
+
+/// The scheme's levels, solvers and noise: what an attempt uses besides the clock.
+struct Levels<'a> {
     scene: &'a TernaryScene,
     /// The full step's (and the second half step's) solver, and the first half step's when
     /// adaptive.
     main: Worker<'a>,
     side: Option<Worker<'a>>,
     params: StepParams,
-    clock: StepClock,
     prev: Vec<f64>,
     /// Results of an attempt: the full step, the first half step, the two half steps.
     full: Vec<f64>,
@@ -72,16 +76,20 @@ pub struct TernaryConvexSplitting<'a> {
 impl<'a> TernaryConvexSplitting<'a> {
     /// The stepper `time.scheme` asks for: convex splitting (or `auto`, which picks it: the
     /// stabilised schemes do not hold φ inside the simplex).
-    pub fn for_scene(scene: &'a TernaryScene) -> Result<Self> {
-        match scene.config.time.scheme.convex_splitting_control() {
-            Some(t) => Self::new(scene, t),
+    pub fn for_scene(
+        scene: &'a TernaryScene,
+        scheme: &crate::config::Scheme,
+        solver: &SolverConfig,
+    ) -> Result<Self> {
+        match scheme.convex_splitting_control() {
+            Some(t) => Self::new(scene, t, solver),
             None => Err(crate::bad_input!(
                 "key `time.scheme`: a ternary scene is stepped by \"convex_splitting\" (or \"auto\", which picks it), the only scheme here that keeps every fraction inside the simplex"
             )),
         }
     }
 
-    pub fn new(scene: &'a TernaryScene, t: &StepControl) -> Result<Self> {
+    pub fn new(scene: &'a TernaryScene, t: &StepControl, solver: &SolverConfig) -> Result<Self> {
         let n = 2 * scene.len();
         // The scene's checks allow noise only with fixed steps of order 1.
         let noise = scene.noise;
@@ -97,41 +105,49 @@ impl<'a> TernaryConvexSplitting<'a> {
         };
         let z = || vec![0.0; n];
         Ok(TernaryConvexSplitting {
-            scene,
-            main: Worker::new(scene)?,
-            side: if t.adaptive {
-                Some(Worker::new(scene)?)
-            } else {
-                None
-            },
-            params: StepParams {
-                order: t.order,
-                newton_tol: scene.config.solver.newton_tol,
-                max_krylov: scene.config.solver.max_iterations,
-                dd: ell * ell / 16.0,
-                m_ref,
-                total_volume: scene.volume.iter().sum(),
-            },
             clock: StepClock::new(t, 2),
-            prev: z(),
-            full: z(),
-            half: z(),
-            double: z(),
-            noise: (noise.strength > 0.0).then(|| ThermalNoise::new(scene, noise)),
-            xi: if noise.strength > 0.0 {
-                z()
-            } else {
-                Vec::new()
+            levels: Levels {
+                scene,
+                main: Worker::new(scene, solver)?,
+                side: if t.adaptive {
+                    Some(Worker::new(scene, solver)?)
+                } else {
+                    None
+                },
+                params: StepParams {
+                    order: t.order,
+                    newton: NewtonOptions::for_ternary(solver.newton_tol, solver.max_iterations),
+                    dd: ell * ell / 16.0,
+                    m_ref,
+                    total_volume: scene.volume.iter().sum(),
+                },
+                prev: z(),
+                full: z(),
+                half: z(),
+                double: z(),
+                noise: (noise.strength > 0.0).then(|| ThermalNoise::new(scene, noise)),
+                xi: if noise.strength > 0.0 {
+                    z()
+                } else {
+                    Vec::new()
+                },
+                rows_in_parallel: scene.len() >= PARALLEL_FROM,
             },
-            rows_in_parallel: scene.len() >= PARALLEL_FROM,
         })
     }
+}
 
+impl Levels<'_> {
     /// One attempt of `dt` from `phi`: into `full`, and when adaptive also the two half steps
     /// into `half` and `double` (the second starting from what the full step found).
-    fn attempt(&mut self, phi: &[f64], dt: f64) -> std::result::Result<SolveCost, String> {
+    fn solve(
+        &mut self,
+        phi: &[f64],
+        dt: f64,
+        clock: &StepClock,
+    ) -> std::result::Result<SolveCost, NewtonError> {
         let (scene, p) = (self.scene, &self.params);
-        let prev = self.clock.now_dt.map(|d| (&self.prev[..], d));
+        let prev = clock.now_dt.map(|d| (&self.prev[..], d));
         let start = StepStart {
             phi,
             prev,
@@ -160,6 +176,43 @@ impl<'a> TernaryConvexSplitting<'a> {
             .main
             .solve(scene, p, second, 0.5 * dt, &mut self.double)?;
         Ok(c0 + c1 + c2)
+    }
+}
+
+impl Attempt for Levels<'_> {
+    fn attempt(
+        &mut self,
+        phi: &[f64],
+        dt: f64,
+        clock: &StepClock,
+    ) -> std::result::Result<SolveCost, StepFailure> {
+        if let Some(noise) = self.noise.as_mut() {
+            noise.draw(self.scene, phi, clock.steps, dt, &mut self.xi);
+        }
+        let cost = self.solve(phi, dt, clock)?;
+        // Adaptive: the half step becomes the next step's previous level, so it is checked too.
+        if clock.adaptive() {
+            check_simplex(&self.half).map_err(StepFailure::Field)?;
+            check_simplex(&self.double).map_err(StepFailure::Field)?;
+        } else {
+            check_simplex(&self.full).map_err(StepFailure::Field)?;
+        }
+        Ok(cost)
+    }
+
+    fn results(&self) -> (&[f64], &[f64]) {
+        (&self.full, &self.double)
+    }
+
+    /// Shift the history. Adaptive steps end on the second half step.
+    fn take(&mut self, phi: &mut [f64], adaptive: bool) {
+        if adaptive {
+            std::mem::swap(&mut self.prev, &mut self.half);
+            phi.copy_from_slice(&self.double);
+        } else {
+            self.prev.copy_from_slice(phi);
+            phi.copy_from_slice(&self.full);
+        }
     }
 }
 
@@ -223,50 +276,11 @@ impl TimeStepper for TernaryConvexSplitting<'_> {
     }
 
     fn step(&mut self, phi: &mut [f64], t_stop: f64) -> Result<StepReport> {
-        let mut report = StepReport::default();
-        let adaptive = self.clock.adaptive();
-        loop {
-            let dt = self.clock.propose(t_stop, report.rejected)?;
-            if let Some(noise) = self.noise.as_mut() {
-                noise.draw(self.scene, phi, self.clock.steps, dt, &mut self.xi);
-            }
-            // Adaptive: the half step becomes the next step's previous level, so it is checked too.
-            let outcome = self.attempt(phi, dt).and_then(|cost| {
-                if adaptive {
-                    check_simplex(&self.half)?;
-                    check_simplex(&self.double)?;
-                } else {
-                    check_simplex(&self.full)?;
-                }
-                Ok(cost)
-            });
-            let Some(cost) = self.clock.settle(outcome, dt)? else {
-                report.rejected += 1;
-                continue;
-            };
-            report.newton_iterations += cost.newton;
-            report.solver_iterations += cost.krylov;
-            report.stalled_solves += cost.stalled;
-            if !self.clock.accept((&self.full, &self.double), dt) {
-                report.rejected += 1;
-                continue;
-            }
-            // Accept: shift the history. Adaptive steps end on the second half step.
-            if adaptive {
-                std::mem::swap(&mut self.prev, &mut self.half);
-                phi.copy_from_slice(&self.double);
-            } else {
-                self.prev.copy_from_slice(phi);
-                phi.copy_from_slice(&self.full);
-            }
-            self.clock.advance(dt, t_stop);
-            report.dt = dt;
-            return Ok(report);
-        }
+        self.clock.step(&mut self.levels, phi, t_stop)
     }
 
     fn save_state(&self) -> StepperState {
-        StepperState::ConvexSplitting(self.clock.save(self.prev.clone(), Vec::new()))
+        StepperState::ConvexSplitting(self.clock.save(self.levels.prev.clone(), Vec::new()))
     }
 
     fn restore_state(&mut self, state: &StepperState, phi: &[f64]) -> Result<()> {
@@ -275,7 +289,7 @@ impl TimeStepper for TernaryConvexSplitting<'_> {
                 "the checkpoint is of another scheme, but a ternary scene is stepped by convex splitting"
             ));
         };
-        let n = self.prev.len();
+        let n = self.levels.prev.len();
         if s.prev_c.len() != n || phi.len() != n {
             return Err(crate::bad_input!(
                 "the checkpoint holds {} values, the ternary scene {n} (two fields)",
@@ -283,12 +297,12 @@ impl TimeStepper for TernaryConvexSplitting<'_> {
             ));
         }
         self.clock.restore(s)?;
-        self.prev.copy_from_slice(&s.prev_c);
+        self.levels.prev.copy_from_slice(&s.prev_c);
         Ok(())
     }
 
     fn describe(&self) -> String {
-        let n = self.scene.noise;
+        let n = self.levels.scene.noise;
         let cap = if n.cap > 0.0 {
             format!(", cap {}", n.cap)
         } else {
@@ -304,10 +318,10 @@ impl TimeStepper for TernaryConvexSplitting<'_> {
         };
         format!(
             "ternary convex splitting order {} ({}), Newton tol = {:e}, GMRES with the {} solver as preconditioner{noise}",
-            self.params.order,
+            self.levels.params.order,
             self.clock.describe(),
-            self.params.newton_tol,
-            self.main.solvers[0].name()
+            self.levels.params.newton.tol,
+            self.levels.main.solvers[0].name()
         )
     }
 }
@@ -336,8 +350,13 @@ mod tests {
         let cfg = crate::config::load(Some(&path), &sets).unwrap().scene;
         let scene = TernaryScene::build(cfg).unwrap();
         let fields = |parallel: bool| {
-            let mut stepper = TernaryConvexSplitting::for_scene(&scene).unwrap();
-            stepper.rows_in_parallel = parallel;
+            let mut stepper = TernaryConvexSplitting::for_scene(
+                &scene,
+                &scene.config.time.scheme,
+                &scene.config.solver,
+            )
+            .unwrap();
+            stepper.levels.rows_in_parallel = parallel;
             let mut phi = scene.initial_field().unwrap();
             for _ in 0..3 {
                 stepper.step(&mut phi, 1e9).unwrap();

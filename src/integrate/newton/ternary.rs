@@ -1,14 +1,13 @@
-//! The Newton–GMRES solve of one convex-splitting step of the ternary model (issue #11): the two
-//! fields (φ_P, φ_N) of `model::FloryHugginsTernary`, one vector of 2N values (φ_P at every
-//! particle, then φ_N).
+//! The ternary convex-splitting step (`model::FloryHugginsTernary`), in the primal form: the two
+//! fields (φ_P, φ_N) as one vector of 2N values (φ_P at every particle, then φ_N).
 //!
 //! **The step.** With the exchange potentials μ_a = f_vex,a(φ) + g_a − κ'_a L φ_a (a = P, N) and
 //! the fluxes' operator (L_M μ)_a = Σ_b L_{M_ab} μ_b (the seed's Eq. 17 per pair of fields, with
 //! the pair mean of M):
 //!
 //! - order 1: `(φ − φⁿ)/Δt = L_M μ(φ)`, g = f_cave'(φⁿ), M at φⁿ;
-//! - order 2: variable-step BDF2 as the binary scheme (`convex_splitting_mobility`), the concave
-//!   part at the extrapolation (1+ω)φⁿ − ωφⁿ⁻¹, the Douglas–Dupont term A Δt M_ref L(φ − φⁿ) with
+//! - order 2: variable-step BDF2 as the binary scheme (`super::mobility`), the concave part at
+//!   the extrapolation (1+ω)φⁿ − ωφⁿ⁻¹, the Douglas–Dupont term A Δt M_ref L(φ − φⁿ) with
 //!   A = ℓ²/16, ℓ the largest |eigenvalue| of f_cave's constant Hessian.
 //!
 //! f_vex is the entropy plus A_χ|φ|² (`FloryHugginsTernary::stabilization`, zero when the χ part is
@@ -42,40 +41,27 @@
 //! both masses: its tangent at θ = 0 is δ where no cap binds, and every φ stays inside the
 //! simplex. Armijo backtracking on the residual's V-norm; where it fails, the straight step cut to
 //! 0.99 of the distance to the simplex's edges. After a curved update, the particles it moved
-//! that far have their own equations solved with their neighbours held (`settle_dilute`): on
-//! the NIPS scene's noisy bath, 4 Newton iterations a step instead of 6.
+//! that far have their own equations solved with their neighbours held (`settle_dilute`).
 //!
-//! **Converged**: the update's measure err = max |δ_k| / (φ_k (1 − φ_k)) over the three fractions
-//! (changes within four ulps count as zero) ≤ `solver.newton_tol`, or the error it leaves,
-//! estimated from the contraction since the last whole update (`converged`), ≤ `newton_tol`; or
-//! stagnation at round-off, as in the binary scheme.
-//!
-//! **The last update solved loosely.** In the local regime (after a whole update below `LOCAL`)
-//! the next update may be the last, and then GMRES need only find it to within a tenth of itself
-//! (`LAST_FORCING`), not to the forcing that keeps Newton contracting: the update is solved to
-//! that first, and on to the usual forcing (GMRES restarted on what is left) only if `converged`,
-//! with the loose solve's relative residual counted in the error left, says it is not the last.
-//! On the NIPS scene's late steps (updates 1.8, 0.24, 7e-3 in 3 Newton iterations) the last
-//! takes 4 GMRES iterations instead of 7.
+//! The convergence test measures the Newton update over the three fractions (`Test::Proposed`),
+//! with the engine's contraction estimate and the loose last update on
+//! (`NewtonOptions::for_ternary`).
 
 // Index loops over several equally long vectors read more plainly than zipped iterators here.
 #![allow(clippy::needless_range_loop)]
 
-use super::convex_splitting::SolveCost;
+use super::{
+    backtrack, ladder, Bdf, Krylov, NewtonError, NewtonOptions, NewtonProblem, Size, SolveCost,
+    Taken, Test, JACOBI_FACTOR, LOGIT_STEP as LOG_RATIO_STEP, RESTART, TO_BOUNDARY,
+};
 use crate::config::TernaryMobility;
-use crate::linsolve::gmres::{wnorm, Gmres};
+use crate::integrate::newton;
+use crate::linsolve::gmres::{wnorm, Gmres, GmresStats};
 use crate::linsolve::LinearSolver;
 use crate::model::{Composition, Split};
 use crate::operators::{Laplacian, MobilityLaplacian};
 use crate::scene::TernaryScene;
 use rayon::prelude::*;
-
-// The Newton–GMRES constants of the binary variable-mobility solver; `LOGIT_STEP` caps the change
-// of each log-ratio per iteration.
-use super::convex_splitting_mobility::{
-    GMRES_FORCING, JACOBI_FACTOR, LADDER, LOGIT_STEP as LOG_RATIO_STEP, MAX_NEWTON, RESTART,
-    STRAIGHT, TO_BOUNDARY, VERIFY_FORCING,
-};
 
 /// The fluxes' operator (L_M μ)_a = Σ_b L_{M_ab} μ_b.
 enum Flux<'a> {
@@ -112,8 +98,7 @@ impl Flux<'_> {
 /// The step's constants.
 pub(crate) struct StepParams {
     pub order: u8,
-    pub newton_tol: f64,
-    pub max_krylov: usize,
+    pub newton: NewtonOptions,
     /// Douglas–Dupont A (order 2) and the reference mobility it is scaled by.
     pub dd: f64,
     pub m_ref: f64,
@@ -173,12 +158,6 @@ pub(crate) struct TernaryNewton<'a> {
     /// Whether the operators run their rows in parallel: for a solve that has the machine to
     /// itself (fixed steps, an adaptive attempt's second half step). Bitwise the same either way.
     pub(crate) parallel: bool,
-    /// Whether a curved update settles its dilute particles (`settle_dilute`); off only to
-    /// measure what that saves.
-    settle: bool,
-    /// Whether an update in Newton's local regime is solved to `LAST_FORCING` first; off only to
-    /// measure what that saves.
-    loose_last: bool,
 }
 
 impl<'a> TernaryNewton<'a> {
@@ -226,8 +205,6 @@ impl<'a> TernaryNewton<'a> {
             sizes: Vec::new(),
             settled: Vec::new(),
             parallel: false,
-            settle: true,
-            loose_last: true,
         }
     }
 
@@ -313,7 +290,7 @@ impl<'a> TernaryNewton<'a> {
         from: StepStart,
         dt: f64,
         out: &mut [f64],
-    ) -> std::result::Result<SolveCost, String> {
+    ) -> Result<SolveCost, NewtonError> {
         let StepStart {
             phi,
             prev,
@@ -325,15 +302,9 @@ impl<'a> TernaryNewton<'a> {
         let v = &scene.volume[..];
         let lap = &scene.laplacian;
         let prev = prev.filter(|_| p.order == 2);
-        // τ, k (b − φⁿ = k (φⁿ − φⁿ⁻¹)), the extrapolation weight ω, the Douglas–Dupont Δt A M_ref.
-        let (tau, k, w, dd_t) = match prev {
-            None => (dt, 0.0, 0.0, 0.0),
-            Some((_, dt_prev)) => {
-                let r = dt / dt_prev;
-                let g0 = (1.0 + 2.0 * r) / (1.0 + r);
-                (dt / g0, r * r / ((1.0 + r) * g0), r, p.dd * dt * p.m_ref)
-            }
-        };
+        let bdf = Bdf::new(dt, prev.map(|q| q.1));
+        let (tau, k, w) = (dt / bdf.g0, bdf.k, bdf.omega);
+        let dd_t = if bdf.second { p.dd * dt * p.m_ref } else { 0.0 };
         let kappa = [scene.kappa[0] + dd_t, scene.kappa[1] + dd_t];
         let pp = prev.map(|q| q.0).unwrap_or(phi);
         let par = self.parallel;
@@ -370,7 +341,7 @@ impl<'a> TernaryNewton<'a> {
             }
         });
         // b, and Newton's start: the guess, the extrapolation when it stays well inside, or φⁿ.
-        let r = prev.map_or(0.0, |(_, dt_prev)| dt / dt_prev);
+        let r = w;
         let mut extrapolate = r > 0.0;
         for i in 0..2 * n {
             self.b[i] = phi[i] + k * (phi[i] - pp[i]);
@@ -389,8 +360,38 @@ impl<'a> TernaryNewton<'a> {
             None if !extrapolate => self.x.copy_from_slice(phi),
             None => {}
         }
-        // The preconditioner's constants: the V-means of M H (H of f_vex at φⁿ) and of M. The
-        // coupled system where the solver has one (the FFT), else one solve per field.
+        let (md, mm, coupled) =
+            self.prepare_preconditioner(scene, solvers, phi, p.total_volume, (tau, kappa))?;
+        let mut problem = Problem {
+            scene,
+            solvers,
+            w: &mut *self,
+            tau,
+            kappa,
+            md,
+            mm,
+            coupled,
+            rnorm: 0.0,
+            options: &p.newton,
+        };
+        problem.residual_at_x();
+        let cost = newton::solve(&mut problem, &p.newton)?;
+        self.restore_masses(v, phi, out);
+        Ok(cost)
+    }
+
+    /// The preconditioner's constants: the V-means of M H (H of f_vex at φⁿ) and of M; the
+    /// coupled system where the solver has one (the FFT), else one solve per field. Returns the
+    /// per-field constants M_aa H_aa and M_aa (for the Jacobi test) and whether it is coupled.
+    fn prepare_preconditioner(
+        &self,
+        scene: &TernaryScene,
+        solvers: &mut [Box<dyn LinearSolver + 'a>; 2],
+        phi: &[f64],
+        total: f64,
+        (tau, kappa): (f64, [f64; 2]),
+    ) -> Result<([f64; 2], [f64; 2], bool), NewtonError> {
+        let (n, v, split) = (scene.len(), &scene.volume[..], scene.free_energy.split());
         let (mut mh, mut mbar, mut diag) = ([[0.0; 2]; 2], [[0.0; 2]; 2], [0.0; 2]);
         for i in 0..n {
             let hv = split.vex_hessian_at(&Composition::from_pn([phi[i], phi[n + i]]));
@@ -406,8 +407,6 @@ impl<'a> TernaryNewton<'a> {
                 diag[a] += v[i] * m[a][a] * hv[a][a];
             }
         }
-        let total = p.total_volume;
-        let ladder = |x: f64| 2f64.powf((x.log2() * LADDER).round() / LADDER);
         // Per field M_aa H_aa, never negative (M_aa ≥ 0, H_aa > 0), where (M H)_aa can be: a
         // constant M = [[1, −2], [−2, 5]] at (0.2, 0.4) has (M H)_PP = −2.25.
         let md = diag.map(|x| ladder(x / total));
@@ -424,234 +423,13 @@ impl<'a> TernaryNewton<'a> {
                 solvers[f].prepare(tau * md[f], tau * mm[f] * kappa[f])?;
             }
         }
+        Ok((md, mm, coupled))
+    }
 
-        let mut cost = SolveCost::default();
-        let params = (tau, kappa);
-        Self::residual(
-            scene,
-            (&self.flux, self.parallel),
-            params,
-            &self.x,
-            &self.b,
-            &self.g,
-            &mut self.mu,
-            &mut self.r,
-            (&mut self.t1, &mut self.t2),
-        );
-        let mut stalls = 0;
-        let mut last_err = f64::INFINITY;
-        // The last update's size when it was taken whole (for the contraction rate).
-        let mut last_whole = None;
-        loop {
-            if cost.newton >= MAX_NEWTON as u64 {
-                return Err(format!(
-                    "Newton did not converge in {MAX_NEWTON} iterations (solver.newton_tol = {:e})",
-                    p.newton_tol
-                ));
-            }
-            cost.newton += 1;
-            let forcing = if last_err * last_err <= p.newton_tol {
-                VERIFY_FORCING
-            } else {
-                (GMRES_FORCING * 0.1f64.powi(((cost.newton - 1) / 6) as i32)).max(1e-10)
-            };
-            self.jacobi_blocks(scene, tau, kappa, md, mm);
-            let r = &self.r;
-            in_tasks(
-                self.parallel,
-                &mut self.rhs,
-                &mut Vec::new(),
-                |first, a, b| {
-                    for (first, out) in [(first, a), (n + first, b)] {
-                        let len = out.len();
-                        out.iter_mut()
-                            .zip(&r[first..first + len])
-                            .for_each(|(o, r)| *o = -r);
-                    }
-                },
-            );
-            let rnorm = wnorm(&self.v2, &self.r);
-            let any_jacobi = self.jacobi.iter().any(|&j| j);
-            let (flux, h, t1, t2, t3, par) = (
-                &self.flux,
-                &self.h,
-                &mut self.t1,
-                &mut self.t2,
-                &mut self.t3,
-                self.parallel,
-            );
-            let mut apply = |z: &[f64], out: &mut [f64]| {
-                lap.apply_rows(&z[..n], &mut t1[..n], par);
-                lap.apply_rows(&z[n..], &mut t1[n..], par);
-                let t1 = &*t1;
-                in_tasks(par, t2, &mut Vec::new(), |first, t2_p, t2_n| {
-                    for (k, (t2_p, t2_n)) in t2_p.iter_mut().zip(t2_n).enumerate() {
-                        let i = first + k;
-                        let (zp, zn) = (z[i], z[n + i]);
-                        *t2_p = h[i] * zp + h[n + i] * zn - kappa[0] * t1[i];
-                        *t2_n = h[n + i] * zp + h[2 * n + i] * zn - kappa[1] * t1[n + i];
-                    }
-                });
-                flux.apply(lap, t2, out, t3, par);
-                in_tasks(par, out, &mut Vec::new(), |first, out_p, out_n| {
-                    let len = out_p.len();
-                    for (first, out) in [(first, out_p), (n + first, out_n)] {
-                        for (o, z) in out.iter_mut().zip(&z[first..first + len]) {
-                            *o = z / tau - *o;
-                        }
-                    }
-                });
-                Ok(())
-            };
-            let (jacobi, jinv, sr) = (&self.jacobi, &self.jinv, &mut self.sr);
-            let mut precondition = |y: &[f64], out: &mut [f64]| {
-                // The Jacobi particles' rows left out of the solve's right-hand side.
-                let src: &[f64] = if any_jacobi {
-                    in_tasks(par, sr, &mut Vec::new(), |first, sr_p, sr_n| {
-                        for (k, (sr_p, sr_n)) in sr_p.iter_mut().zip(sr_n).enumerate() {
-                            let i = first + k;
-                            let keep = !jacobi[i];
-                            *sr_p = if keep { y[i] } else { 0.0 };
-                            *sr_n = if keep { y[n + i] } else { 0.0 };
-                        }
-                    });
-                    sr
-                } else {
-                    y
-                };
-                // From zero: an iterative solver starts from `out`, which holds an older vector.
-                in_tasks(par, out, &mut Vec::new(), |_, op, on| {
-                    op.fill(0.0);
-                    on.fill(0.0);
-                });
-                if coupled {
-                    solvers[0].solve_coupled(src, out)?;
-                } else {
-                    let (sp, sn) = src.split_at(n);
-                    let (op, on) = out.split_at_mut(n);
-                    solvers[0].solve(sp, op)?;
-                    solvers[1].solve(sn, on)?;
-                }
-                in_tasks(par, out, &mut Vec::new(), |first, op, on| {
-                    for (k, (op, on)) in op.iter_mut().zip(on).enumerate() {
-                        let i = first + k;
-                        if any_jacobi && jacobi[i] {
-                            let j = &jinv[4 * i..4 * i + 4];
-                            *op = j[0] * y[i] + j[1] * y[n + i];
-                            *on = j[2] * y[i] + j[3] * y[n + i];
-                        } else {
-                            *op *= tau;
-                            *on *= tau;
-                        }
-                    }
-                });
-                Ok(())
-            };
-            // In the local regime the update may be the last, which needs GMRES only to within
-            // `LAST_FORCING` of itself: solved that far first, and on to `forcing` only if it is
-            // not the last after all (`converged`).
-            let local =
-                self.loose_last && last_whole.is_some_and(|l| l < LOCAL) && forcing < LAST_FORCING;
-            let st = self.gmres.solve(
-                &self.v2,
-                &mut apply,
-                &mut precondition,
-                &self.rhs,
-                if local { LAST_FORCING } else { forcing },
-                p.max_krylov,
-                &mut self.delta,
-            )?;
-            cost.krylov += st.iterations;
-            // Σ V δ_a = 0 for each field, restored in proportion to φ_a φ_S (round-off sized).
-            project_mass(v, &self.x, &mut self.delta);
-            let [mut err, mut big] =
-                update_size(self.parallel, &self.x, &mut self.delta, &mut self.sizes);
-            // A loosely solved update may be off by its relative residual (with `forcing` the
-            // contraction already measures that).
-            let mut loose = if local { st.relative } else { 0.0 };
-            if local && !converged(err, last_whole, loose, p.newton_tol) {
-                // δ += e with J e = rhs − J δ, to `forcing` of ‖rhs‖ (`y`, `dy` are free here).
-                apply(&self.delta, &mut self.y)?;
-                for (y, r) in self.y.iter_mut().zip(&self.rhs) {
-                    *y = r - *y;
-                }
-                let scale = wnorm(&self.v2, &self.y) / rnorm;
-                let st2 = self.gmres.solve(
-                    &self.v2,
-                    &mut apply,
-                    &mut precondition,
-                    &self.y,
-                    forcing / scale,
-                    p.max_krylov.saturating_sub(st.iterations as usize).max(1),
-                    &mut self.dy,
-                )?;
-                cost.krylov += 1 + st2.iterations;
-                loose = 0.0;
-                for (d, e) in self.delta.iter_mut().zip(&self.dy) {
-                    *d += e;
-                }
-                project_mass(v, &self.x, &mut self.delta);
-                [err, big] = update_size(self.parallel, &self.x, &mut self.delta, &mut self.sizes);
-            }
-            if !err.is_finite() {
-                return Err("Newton produced a non-finite update".into());
-            }
-            if converged(err, last_whole, loose, p.newton_tol) {
-                if big <= STRAIGHT {
-                    for i in 0..2 * n {
-                        self.x[i] += self.delta[i];
-                    }
-                }
-                break;
-            }
-            let (theta, accepted) = self.damped_update(scene, params, rnorm, big);
-            if !accepted {
-                if err * err <= p.newton_tol {
-                    cost.stalled = 1;
-                    break;
-                }
-                return Err(format!(
-                    "the line search on the Newton residual failed (GMRES relative residual {:.2e})",
-                    st.relative
-                ));
-            }
-            let x = &self.x;
-            in_tasks(
-                self.parallel,
-                &mut self.xt,
-                &mut self.sizes,
-                |first, a, b| {
-                    let mut applied: f64 = 0.0;
-                    for (first, xt) in [(first, a), (n + first, b)] {
-                        for (xt, x) in xt.iter().zip(&x[first..]) {
-                            applied = applied.max((xt - x).abs());
-                        }
-                    }
-                    [applied, 0.0]
-                },
-            );
-            let applied = self.sizes.iter().fold(0.0f64, |a, b| a.max(b[0]));
-            std::mem::swap(&mut self.x, &mut self.xt);
-            std::mem::swap(&mut self.r, &mut self.rt);
-            if !inside_simplex(&self.x) {
-                return Err("Newton left the simplex despite damping".into());
-            }
-            last_err = err;
-            last_whole = (theta == 1.0).then_some(err);
-            // Stagnation at round-off, as in the binary scheme.
-            let rn_new = wnorm(&self.v2, &self.r);
-            let flat = theta == 1.0 && rn_new > 0.9 * rnorm && err * err <= p.newton_tol;
-            if (theta == 1.0 && applied <= 16.0 * f64::EPSILON) || flat {
-                stalls += 1;
-                if stalls >= 2 {
-                    cost.stalled = 1;
-                    break;
-                }
-            } else {
-                stalls = 0;
-            }
-        }
-        // Exact mass: remove the updates' round-off.
+    /// `out` = x with both masses restored to φⁿ's, in proportion to φ_a φ_S (the updates'
+    /// round-off).
+    fn restore_masses(&mut self, v: &[f64], phi: &[f64], out: &mut [f64]) {
+        let n = v.len();
         for i in 0..2 * n {
             self.delta[i] = phi[i] - self.x[i];
         }
@@ -670,7 +448,127 @@ impl<'a> TernaryNewton<'a> {
                 out[j] = self.x[j] + missing[a] / weight[a] * self.x[j] * s;
             }
         }
-        Ok(cost)
+    }
+
+    /// GMRES on `J δ = rhs` into `delta`; or, with `correct`, on `J e = rhs − J δ` to
+    /// `tol` of ‖rhs‖ (`rnorm`) with δ += e (`y`, `dy` are free here). Returns its stats, with the
+    /// correction's product counted in its iterations.
+    #[allow(clippy::too_many_arguments)]
+    fn krylov(
+        &mut self,
+        lap: &Laplacian,
+        solvers: &mut [Box<dyn LinearSolver + 'a>; 2],
+        (tau, kappa, coupled): (f64, [f64; 2], bool),
+        (tol, max): (f64, usize),
+        correct: Option<f64>,
+    ) -> Result<GmresStats, String> {
+        let n = self.x.len() / 2;
+        let any_jacobi = self.jacobi.iter().any(|&j| j);
+        let (flux, h, t1, t2, t3, par) = (
+            &self.flux,
+            &self.h,
+            &mut self.t1,
+            &mut self.t2,
+            &mut self.t3,
+            self.parallel,
+        );
+        let mut apply = |z: &[f64], out: &mut [f64]| {
+            lap.apply_rows(&z[..n], &mut t1[..n], par);
+            lap.apply_rows(&z[n..], &mut t1[n..], par);
+            let t1 = &*t1;
+            in_tasks(par, t2, &mut Vec::new(), |first, t2_p, t2_n| {
+                for (k, (t2_p, t2_n)) in t2_p.iter_mut().zip(t2_n).enumerate() {
+                    let i = first + k;
+                    let (zp, zn) = (z[i], z[n + i]);
+                    *t2_p = h[i] * zp + h[n + i] * zn - kappa[0] * t1[i];
+                    *t2_n = h[n + i] * zp + h[2 * n + i] * zn - kappa[1] * t1[n + i];
+                }
+            });
+            flux.apply(lap, t2, out, t3, par);
+            in_tasks(par, out, &mut Vec::new(), |first, out_p, out_n| {
+                let len = out_p.len();
+                for (first, out) in [(first, out_p), (n + first, out_n)] {
+                    for (o, z) in out.iter_mut().zip(&z[first..first + len]) {
+                        *o = z / tau - *o;
+                    }
+                }
+            });
+            Ok(())
+        };
+        let (jacobi, jinv, sr) = (&self.jacobi, &self.jinv, &mut self.sr);
+        let mut precondition = |y: &[f64], out: &mut [f64]| {
+            // The Jacobi particles' rows left out of the solve's right-hand side.
+            let src: &[f64] = if any_jacobi {
+                in_tasks(par, sr, &mut Vec::new(), |first, sr_p, sr_n| {
+                    for (k, (sr_p, sr_n)) in sr_p.iter_mut().zip(sr_n).enumerate() {
+                        let i = first + k;
+                        let keep = !jacobi[i];
+                        *sr_p = if keep { y[i] } else { 0.0 };
+                        *sr_n = if keep { y[n + i] } else { 0.0 };
+                    }
+                });
+                sr
+            } else {
+                y
+            };
+            // From zero: an iterative solver starts from `out`, which holds an older vector.
+            in_tasks(par, out, &mut Vec::new(), |_, op, on| {
+                op.fill(0.0);
+                on.fill(0.0);
+            });
+            if coupled {
+                solvers[0].solve_coupled(src, out)?;
+            } else {
+                let (sp, sn) = src.split_at(n);
+                let (op, on) = out.split_at_mut(n);
+                solvers[0].solve(sp, op)?;
+                solvers[1].solve(sn, on)?;
+            }
+            in_tasks(par, out, &mut Vec::new(), |first, op, on| {
+                for (k, (op, on)) in op.iter_mut().zip(on).enumerate() {
+                    let i = first + k;
+                    if any_jacobi && jacobi[i] {
+                        let j = &jinv[4 * i..4 * i + 4];
+                        *op = j[0] * y[i] + j[1] * y[n + i];
+                        *on = j[2] * y[i] + j[3] * y[n + i];
+                    } else {
+                        *op *= tau;
+                        *on *= tau;
+                    }
+                }
+            });
+            Ok(())
+        };
+        let Some(rnorm) = correct else {
+            return self.gmres.solve(
+                &self.v2,
+                &mut apply,
+                &mut precondition,
+                &self.rhs,
+                tol,
+                max,
+                &mut self.delta,
+            );
+        };
+        apply(&self.delta, &mut self.y)?;
+        for (y, r) in self.y.iter_mut().zip(&self.rhs) {
+            *y = r - *y;
+        }
+        let scale = wnorm(&self.v2, &self.y) / rnorm;
+        let mut st = self.gmres.solve(
+            &self.v2,
+            &mut apply,
+            &mut precondition,
+            &self.y,
+            tol / scale,
+            max,
+            &mut self.dy,
+        )?;
+        st.iterations += 1;
+        for (d, e) in self.delta.iter_mut().zip(&self.dy) {
+            *d += e;
+        }
+        Ok(st)
     }
 
     /// H of f_vex at the iterate, and the Jacobi particles: where a diagonal of J's 2×2 block
@@ -737,14 +635,14 @@ impl<'a> TernaryNewton<'a> {
 
     /// From `x` along `delta` into `xt` (with its residual `rt`): whole when small (`big`), else
     /// the curved update in log-ratios with Armijo backtracking, else the straight step cut to
-    /// the edges. Returns θ and whether the residual fell.
+    /// the edges. Returns θ, or `None` when the residual did not fall.
     fn damped_update(
         &mut self,
         scene: &TernaryScene,
         params: (f64, [f64; 2]),
-        rnorm: f64,
-        big: f64,
-    ) -> (f64, bool) {
+        (rnorm, big): (f64, f64),
+        o: &NewtonOptions,
+    ) -> Option<f64> {
         let n = scene.len();
         let v = &scene.volume[..];
         let residual_at_xt = |s: &mut Self| {
@@ -761,12 +659,12 @@ impl<'a> TernaryNewton<'a> {
             );
             wnorm(&s.v2, &s.rt)
         };
-        if big <= STRAIGHT {
+        if big <= o.straight {
             for i in 0..2 * n {
                 self.xt[i] = self.x[i] + self.delta[i];
             }
             residual_at_xt(self);
-            return (1.0, true);
+            return Some(1.0);
         }
         // The curved update: y, Δy = (dφ/dy)⁻¹ δ capped, and both masses.
         let mut m0 = [0.0; 2];
@@ -789,20 +687,20 @@ impl<'a> TernaryNewton<'a> {
             m0[0] += v[i] * c.p;
             m0[1] += v[i] * c.n;
         }
-        let mut theta: f64 = 1.0;
-        for _ in 0..30 {
+        let curved = backtrack(1.0, 30, |theta| {
             self.along_curve(v, theta, m0);
             let rn = residual_at_xt(self);
-            if rn <= (1.0 - 1e-4 * theta) * rnorm {
-                if self.settle {
-                    self.settle_dilute(scene, params, rn);
-                }
-                return (theta, true);
+            let accepted = rn <= (1.0 - 1e-4 * theta) * rnorm;
+            if accepted && o.settle {
+                self.settle_dilute(scene, params, rn, o.straight);
             }
-            theta *= 0.5;
+            accepted
+        });
+        if curved.is_some() {
+            return curved;
         }
         // The straight step cut to 0.99 of the distance to the edges.
-        theta = 1.0;
+        let mut theta: f64 = 1.0;
         for i in 0..n {
             let (xp, xn) = (self.x[i], self.x[n + i]);
             let (dp, dn) = (self.delta[i], self.delta[n + i]);
@@ -812,26 +710,27 @@ impl<'a> TernaryNewton<'a> {
                 }
             }
         }
-        for _ in 0..40 {
+        backtrack(theta, 40, |theta| {
             for i in 0..2 * n {
                 self.xt[i] = self.x[i] + theta * self.delta[i];
             }
-            let rn = residual_at_xt(self);
-            if rn <= (1.0 - 1e-4 * theta) * rnorm {
-                return (theta, true);
-            }
-            theta *= 0.5;
-        }
-        (theta, false)
+            residual_at_xt(self) <= (1.0 - 1e-4 * theta) * rnorm
+        })
     }
 
-    /// Where the update moved a fraction by more than `STRAIGHT` of itself, Newton's linear model
+    /// Where the update moved a fraction by more than `straight` of itself, Newton's linear model
     /// is poor: a dilute particle whose right-hand side the noise pushed over an edge creeps
     /// towards its solution by about a factor e per iteration (its log barrier against the
     /// linear terms). There each particle's own equation, its neighbours held, is solved
     /// (`LocalEquation`), the masses are restored in proportion to φ_a φ_S, and `xt`, `rt`
     /// keep the result if the residual's norm did not rise above `rn`.
-    fn settle_dilute(&mut self, scene: &TernaryScene, (tau, kappa): (f64, [f64; 2]), rn: f64) {
+    fn settle_dilute(
+        &mut self,
+        scene: &TernaryScene,
+        (tau, kappa): (f64, [f64; 2]),
+        rn: f64,
+        straight: f64,
+    ) {
         let n = scene.len();
         let v = &scene.volume[..];
         let split = scene.free_energy.split();
@@ -855,7 +754,7 @@ impl<'a> TernaryNewton<'a> {
                     let (dp, dn) = (delta[i], delta[n + i]);
                     let far = [(xp, dp), (xn, dn), (1.0 - xp - xn, -dp - dn)]
                         .iter()
-                        .any(|&(x, d)| d.abs() > STRAIGHT * x * (1.0 - x));
+                        .any(|&(x, d)| d.abs() > straight * x * (1.0 - x));
                     (*tp, *tn) = (0.0, 0.0);
                     if !far {
                         continue;
@@ -1070,39 +969,135 @@ impl LocalEquation {
     }
 }
 
-/// The largest update (in the convergence measure) after which `converged` trusts the
-/// contraction: half of every fraction's φ (1 − φ).
-const LOCAL: f64 = 0.5;
+/// One step's equation at the current iterate `w.x`, with its residual `w.r`.
+struct Problem<'s, 'w, 'a> {
+    scene: &'s TernaryScene,
+    solvers: &'s mut [Box<dyn LinearSolver + 'a>; 2],
+    w: &'w mut TernaryNewton<'a>,
+    tau: f64,
+    kappa: [f64; 2],
+    /// The preconditioner's per-field constants, and whether it couples the fields.
+    md: [f64; 2],
+    mm: [f64; 2],
+    coupled: bool,
+    /// ‖r‖ at the iterate.
+    rnorm: f64,
+    options: &'s NewtonOptions,
+}
 
-/// Whether the update of size `err` (the convergence measure) ends Newton: within `tol` itself,
-/// or, after a whole step of size `last`, the error it leaves within `tol`. Inexact Newton with
-/// GMRES stopped at a relative residual η converges linearly at about η per iteration (1e-2:
-/// updates 8e-4, 5e-6, 3e-8, 1e-11 on `configs/ternary-periodic.toml`), so the error after this
-/// update is about ρ err with ρ = err/last; ρ err/(1 − ρ) bounds the rest of the series, and
-/// later updates contract at least as fast (the forcing only tightens). This saves the last
-/// iteration, which only confirmed an error already far below `tol`. Only from a `last` below
-/// `LOCAL`: before that Newton is not yet in its local regime, and the contraction out of it
-/// says nothing of the next (on a noisy film's first step, updates 1.27, 1.0e-2, 2.4e-4: the
-/// ratio 0.008 predicts 8e-5 where 2.4e-4 was left). An update solved only to a relative
-/// residual `loose` (`LAST_FORCING`; 0 for the usual forcing, whose error the contraction
-/// already measures) may be off by `loose` err more.
-fn converged(err: f64, last: Option<f64>, loose: f64, tol: f64) -> bool {
-    if err <= tol {
-        return true;
-    }
-    match last {
-        Some(last) if last < LOCAL && err < 0.5 * last => {
-            let rho = err / last;
-            rho * err / (1.0 - rho) + loose * err <= tol
-        }
-        _ => false,
+impl Problem<'_, '_, '_> {
+    /// The residual at `x` into `r`.
+    fn residual_at_x(&mut self) {
+        let w = &mut *self.w;
+        TernaryNewton::residual(
+            self.scene,
+            (&w.flux, w.parallel),
+            (self.tau, self.kappa),
+            &w.x,
+            &w.b,
+            &w.g,
+            &mut w.mu,
+            &mut w.r,
+            (&mut w.t1, &mut w.t2),
+        );
     }
 }
 
-/// GMRES's relative residual for an update in Newton's local regime, which may be the last: 0.3
-/// took 2 GMRES iterations on the NIPS scene's late steps but left more than `newton_tol` = 1e-3
-/// of their 7e-3 updates, so every step would go on to the usual forcing.
-const LAST_FORCING: f64 = 0.1;
+impl NewtonProblem for Problem<'_, '_, '_> {
+    const TEST: Test = Test::Proposed;
+    const DOMAIN: &'static str = "the simplex";
+
+    /// H of f_vex, the Jacobi blocks and −r.
+    fn linearise(&mut self) -> Result<(), NewtonError> {
+        let (scene, w) = (self.scene, &mut *self.w);
+        w.jacobi_blocks(scene, self.tau, self.kappa, self.md, self.mm);
+        let (n, r) = (scene.len(), &w.r);
+        in_tasks(w.parallel, &mut w.rhs, &mut Vec::new(), |first, a, b| {
+            for (first, out) in [(first, a), (n + first, b)] {
+                let len = out.len();
+                out.iter_mut()
+                    .zip(&r[first..first + len])
+                    .for_each(|(o, r)| *o = -r);
+            }
+        });
+        self.rnorm = wnorm(&w.v2, &w.r);
+        Ok(())
+    }
+
+    fn solve(&mut self, forcing: f64, max: usize) -> Result<Krylov, NewtonError> {
+        let system = (self.tau, self.kappa, self.coupled);
+        let lap = &self.scene.laplacian;
+        let st = self
+            .w
+            .krylov(lap, self.solvers, system, (forcing, max), None)?;
+        // Σ V δ_a = 0 for each field, restored in proportion to φ_a φ_S (round-off sized).
+        project_mass(&self.scene.volume, &self.w.x, &mut self.w.delta);
+        Ok(Krylov {
+            iterations: st.iterations,
+            relative: st.relative,
+        })
+    }
+
+    /// δ += e with J e = rhs − J δ, GMRES restarted on what the loose solve left.
+    fn refine(&mut self, forcing: f64, max: usize) -> Result<Krylov, NewtonError> {
+        let system = (self.tau, self.kappa, self.coupled);
+        let lap = &self.scene.laplacian;
+        let rnorm = Some(self.rnorm);
+        let st = self
+            .w
+            .krylov(lap, self.solvers, system, (forcing, max), rnorm)?;
+        project_mass(&self.scene.volume, &self.w.x, &mut self.w.delta);
+        Ok(Krylov {
+            iterations: st.iterations,
+            relative: st.relative,
+        })
+    }
+
+    fn size(&mut self) -> Size {
+        let w = &mut *self.w;
+        let [err, big] = update_size(w.parallel, &w.x, &mut w.delta, &mut w.sizes);
+        Size { err, big }
+    }
+
+    fn take_whole(&mut self) {
+        let w = &mut *self.w;
+        for i in 0..w.x.len() {
+            w.x[i] += w.delta[i];
+        }
+    }
+
+    fn damp(&mut self, size: Size) -> Result<Option<Taken>, NewtonError> {
+        let params = (self.tau, self.kappa);
+        let w = &mut *self.w;
+        let Some(theta) = w.damped_update(self.scene, params, (self.rnorm, size.big), self.options)
+        else {
+            return Ok(None);
+        };
+        let (n, x) = (self.scene.len(), &w.x);
+        in_tasks(w.parallel, &mut w.xt, &mut w.sizes, |first, a, b| {
+            let mut applied: f64 = 0.0;
+            for (first, xt) in [(first, a), (n + first, b)] {
+                for (xt, x) in xt.iter().zip(&x[first..]) {
+                    applied = applied.max((xt - x).abs());
+                }
+            }
+            [applied, 0.0]
+        });
+        let applied = w.sizes.iter().fold(0.0f64, |a, b| a.max(b[0]));
+        std::mem::swap(&mut w.x, &mut w.xt);
+        std::mem::swap(&mut w.r, &mut w.rt);
+        Ok(Some(Taken {
+            theta,
+            applied,
+            err: size.err,
+            residual: Some((self.rnorm, wnorm(&w.v2, &w.r))),
+        }))
+    }
+
+    fn inside(&self) -> bool {
+        inside_simplex(&self.w.x)
+    }
+}
 
 /// The update's size in the convergence measure, max |δ_k| / (φ_k (1 − φ_k)) over the three
 /// fractions with changes within four ulps counted as zero (err), and without that allowance
@@ -1192,7 +1187,7 @@ fn project_mass(v: &[f64], x: &[f64], delta: &mut [f64]) {
 mod tests {
     use super::{noisy_start, LocalEquation, StepParams, StepStart, TernaryNewton};
     use crate::config::ThermalNoiseConfig;
-    use crate::integrate::convex_splitting::SolveCost;
+    use crate::integrate::newton::{NewtonOptions, SolveCost};
     use crate::integrate::thermal_noise::ThermalNoise;
     use crate::model::Composition;
     use crate::scene::TernaryScene;
@@ -1213,17 +1208,19 @@ mod tests {
         dt: f64,
         (settle, loose_last): (bool, bool),
     ) -> (Vec<f64>, SolveCost) {
+        let defaults = NewtonOptions::for_ternary(tol, 2000);
         let params = StepParams {
             order: 1,
-            newton_tol: tol,
-            max_krylov: 2000,
+            newton: NewtonOptions {
+                settle,
+                last_forcing: defaults.last_forcing.filter(|_| loose_last),
+                ..defaults
+            },
             dd: 0.0,
             m_ref: 1.0,
             total_volume: scene.volume.iter().sum(),
         };
         let mut newton = TernaryNewton::new(scene);
-        newton.settle = settle;
-        newton.loose_last = loose_last;
         let solver = || crate::linsolve::for_scene(scene, &scene.config.solver).unwrap();
         let mut solvers = [solver(), solver()];
         let mut out = vec![0.0; 2 * scene.len()];
@@ -1437,7 +1434,7 @@ mod tests {
         assert_same_step(&settled, &plain);
     }
 
-    /// The noisy film's first step at 1e-3: its last update, solved only to `LAST_FORCING`,
+    /// The noisy film's first step at 1e-3: its last update, solved only to `NewtonOptions::last_forcing`,
     /// leaves the step within 1e-3 of the converged one, in fewer GMRES iterations than solving
     /// it to the usual forcing.
     #[test]
@@ -1473,8 +1470,7 @@ mod tests {
         let n = scene.len();
         let params = StepParams {
             order: 1,
-            newton_tol: 1e-8,
-            max_krylov: 2000,
+            newton: NewtonOptions::for_ternary(1e-8, 2000),
             dd: 0.0,
             m_ref: 1.0,
             total_volume: scene.volume.iter().sum(),
