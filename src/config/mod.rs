@@ -119,6 +119,70 @@ pub fn parse_in(
     Ok(Loaded { scene, notes })
 }
 
+/// Every key a scene accepts, as `(key, variant)` pairs, for the keys reference
+/// (`docs/keys.md`, checked by `tests/keys.rs`). The keys are those the parser's own layouts
+/// offer ([`sections::sort`] records them while a binary scene, a ternary scene and both table
+/// forms of `model.mobility` are parsed), plus the keys of an `initial.layers` band, written
+/// `initial.layers[k].KEY`. `variant` is `"all"` for a key every variant of its section takes
+/// (and for a section's tag), else the condition `SECTION.TAG = "VALUE"`, one pair per variant
+/// that takes the key. Nested tables are dotted: `model.mobility.m0`.
+#[doc(hidden)]
+pub fn accepted_keys() -> Vec<(String, String)> {
+    let layouts = sections::recording(|| {
+        let mobility = [
+            "model.mobility={ kind = \"constant\", value = 1.0 }",
+            "model.mobility={ kind = \"degenerate\", m0 = 1.0 }",
+        ];
+        for (text, set) in [
+            (VALIDATION_SCENE, None),
+            (TERNARY_SCENE, None),
+            (VALIDATION_SCENE, Some(mobility[0])),
+            (VALIDATION_SCENE, Some(mobility[1])),
+        ] {
+            let set: Vec<String> = set.into_iter().map(str::to_string).collect();
+            // Only the layouts matter here; the shipped scenes' tests check that they parse.
+            let _ = parse(text, "keys", &set);
+        }
+    });
+    let mut keys = Vec::new();
+    for l in &layouts {
+        let dotted = |k: &str| {
+            if l.section.is_empty() {
+                k.to_string()
+            } else {
+                format!("{}.{k}", l.section)
+            }
+        };
+        let all = |k: &str| (dotted(k), "all".to_string());
+        keys.extend(l.tag.as_deref().map(all));
+        keys.extend(l.common.iter().map(|k| all(k)));
+        for (tag, own) in &l.variants {
+            for k in own {
+                // The top level's keys are `name` and the sections.
+                if l.section.is_empty() && SECTIONS.iter().any(|s| s.0 == k) {
+                    continue;
+                }
+                keys.push(match &l.tag {
+                    Some(t) => (dotted(k), format!("{} = \"{tag}\"", dotted(t))),
+                    None => all(k),
+                });
+            }
+        }
+    }
+    for k in sections::fields_of::<Layer>()
+        .iter()
+        .chain(sections::fields_of::<TernaryLayer>())
+    {
+        keys.push((
+            format!("initial.layers[k].{k}"),
+            "initial.kind = \"layers\"".to_string(),
+        ));
+    }
+    keys.sort();
+    keys.dedup();
+    keys
+}
+
 /// A relative `initial.path` written in a scene file is relative to that file.
 fn rebase_initial_path(doc: &mut Table, base: &Path) {
     let path = doc

@@ -7,6 +7,7 @@
 use crate::bad_input;
 use crate::error::Result;
 use serde::de::{DeserializeOwned, Visitor};
+use std::cell::RefCell;
 use toml::{Table, Value};
 
 /// Where the scene text came from, to point at a key in messages.
@@ -96,6 +97,7 @@ pub(crate) fn sort(
     src: &Source,
     notes: &mut Vec<String>,
 ) -> Result<Sorted> {
+    record(layout);
     let s = layout.section;
     let dotted = |k: &str| {
         if s.is_empty() {
@@ -188,6 +190,50 @@ pub(crate) fn sort(
         variant,
         table: kept,
     })
+}
+
+/// A layout as [`sort`] was given it, owned: what [`recording`] returns.
+pub(crate) struct RecordedLayout {
+    pub section: String,
+    pub tag: Option<String>,
+    pub common: Vec<String>,
+    /// Each variant's tag and keys.
+    pub variants: Vec<(String, Vec<String>)>,
+}
+
+thread_local! {
+    /// While [`recording`] runs on this thread: the layouts [`sort`] has been given.
+    static RECORDED: RefCell<Option<Vec<RecordedLayout>>> = const { RefCell::new(None) };
+}
+
+fn record(layout: &Layout) {
+    RECORDED.with(|r| {
+        if let Some(list) = r.borrow_mut().as_mut() {
+            list.push(RecordedLayout {
+                section: layout.section.to_string(),
+                tag: layout.tag.map(str::to_string),
+                common: layout.common.iter().map(|k| k.to_string()).collect(),
+                variants: layout
+                    .variants
+                    .iter()
+                    .map(|v| {
+                        (
+                            v.tag.to_string(),
+                            v.keys.iter().map(|k| k.to_string()).collect(),
+                        )
+                    })
+                    .collect(),
+            });
+        }
+    });
+}
+
+/// Runs `f` and returns every layout [`sort`] was given meanwhile (on this thread): the keys the
+/// parser accepts, as the parser itself sorts them (`config::accepted_keys`).
+pub(crate) fn recording(f: impl FnOnce()) -> Vec<RecordedLayout> {
+    RECORDED.with(|r| *r.borrow_mut() = Some(Vec::new()));
+    f();
+    RECORDED.with(|r| r.borrow_mut().take().unwrap_or_default())
 }
 
 /// Deserialise `table` (keys already sorted out) into `T`; errors name the key and its line.
