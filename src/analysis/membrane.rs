@@ -2,7 +2,7 @@
 //! lattice image of the polymer fraction φ_P of a film lying on the bottom wall (row 0) under a
 //! bath (the rows above it).
 //!
-//! Definitions (the README's `membrane.csv` section states the same):
+//! Definitions (docs/analysis.md, "The membrane of a ternary run", states the same):
 //!
 //! * A site is **polymer-rich** when φ_P > `rich_above`, otherwise **polymer-lean** (the pore
 //!   phase). `sphch analyze` sets `rich_above` to the midpoint in φ_P of a tie-line.

@@ -317,7 +317,7 @@ struct LocalJson {
     t_and_exponent: Vec<[f64; 2]>,
 }
 
-/// `coarsening.json`. Keys are documented in the README; serde_json writes a non-finite number
+/// `coarsening.json`. Keys are documented in docs/analysis.md; serde_json writes a non-finite number
 /// as `null`.
 #[derive(Serialize)]
 struct Report {
