@@ -161,26 +161,23 @@ fn the_keys_reference_lists_exactly_the_accepted_keys() {
 /// each by its key.
 #[test]
 fn a_wrong_reference_is_caught() {
-    let text = reference();
-    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
-    let row = |key: &str| {
+    fn row(lines: &[String], key: &str) -> usize {
         lines
             .iter()
             .position(|l| l.starts_with(&format!("| `{key}` |")))
             .unwrap_or_else(|| panic!("no row for {key}"))
-    };
-    let scheme = row("time.scheme");
+    }
+    let text = reference();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let scheme = row(&lines, "time.scheme");
     lines.remove(scheme);
-    let order = row("time.order");
+    let order = row(&lines, "time.order");
     let bogus = lines[order].replace("`time.order`", "`time.bogus`");
     lines.insert(order, bogus);
-    let kappa = row("model.kappa");
+    let kappa = row(&lines, "model.kappa");
     lines[kappa] = lines[kappa].replace("\"double_well\"", "\"no_such_energy\"");
     let p = problems(&lines.join("\n")).join("\n");
-    assert!(
-        p.contains("`time.scheme` is accepted by the parser"),
-        "{p}"
-    );
+    assert!(p.contains("`time.scheme` is accepted by the parser"), "{p}");
     assert!(p.contains("lists `time.bogus`"), "{p}");
     assert!(p.contains("`model.kappa`: docs/keys.md says"), "{p}");
 }

@@ -159,7 +159,7 @@ pub fn accepted_keys() -> Vec<(String, String)> {
         for (tag, own) in &l.variants {
             for k in own {
                 // The top level's keys are `name` and the sections.
-                if l.section.is_empty() && SECTIONS.iter().any(|s| s.0 == k) {
+                if l.section.is_empty() && SECTIONS.iter().any(|s| s.0 == k.as_str()) {
                     continue;
                 }
                 keys.push(match &l.tag {
