@@ -7,7 +7,8 @@
 //! `interrupt` turns SIGINT/SIGTERM into a clean stop).
 //! `stability` holds the operator's stability limits and growth rates; `analysis` measures
 //! patterns; `plot` draws charts and field images. `commands` holds the other subcommands:
-//! check, analyze, figures, compare, accuracy and bench.
+//! check, analyze, figures, compare, accuracy and bench; `numbers` formats the quantities they
+//! report.
 
 pub mod analysis;
 pub mod checkpoint;
@@ -23,6 +24,7 @@ pub mod kernel;
 pub mod linsolve;
 pub mod model;
 pub mod neighbors;
+pub mod numbers;
 pub mod operators;
 mod plot;
 pub mod run;

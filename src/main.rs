@@ -104,14 +104,23 @@ fn finished(progress: &mut Progress, s: &run::RunSummary, quiet: bool) {
 }
 
 /// A scene with its overrides; the notes its reading left go to stderr, and what
-/// `time.scheme = "auto"` picks.
-fn load(path: Option<&Path>, set: &[String]) -> Result<config::SceneConfig, sphch::error::Error> {
+/// `time.scheme = "auto"` picks; with `warn`, its warnings too (`check` prints them itself).
+fn load(
+    path: Option<&Path>,
+    set: &[String],
+    warn: bool,
+) -> Result<config::SceneConfig, sphch::error::Error> {
     config::load(path, set).map(|loaded| {
         for note in &loaded.notes {
             eprintln!("sphch: note: {note}");
         }
         if let Some((_, note)) = sphch::integrate::auto::for_scene(&loaded.scene) {
             eprintln!("sphch: note: {note}");
+        }
+        if warn {
+            for w in loaded.scene.warnings() {
+                eprintln!("sphch: warning: {w}");
+            }
         }
         loaded.scene
     })
@@ -136,22 +145,22 @@ fn main() -> ExitCode {
             quiet,
         } => {
             let mut progress = Progress::new(quiet);
-            load(config.as_deref(), &set)
+            load(config.as_deref(), &set, true)
                 .and_then(|cfg| run::run(cfg, &run::RunOptions { out, force }, &mut progress))
                 .map(|s| finished(&mut progress, &s, quiet))
         }
         Command::Resume { dir, t_end, quiet } => {
             // The notes an old config.toml leaves (keys this version ignores) and what auto
             // picks; resume reports any error itself.
-            let _ = load(Some(&dir.join("config.toml")), &[]);
+            let _ = load(Some(&dir.join("config.toml")), &[], true);
             let mut progress = Progress::new(quiet);
             run::resume(&dir, &run::ResumeOptions { t_end }, &mut progress)
                 .map(|s| finished(&mut progress, &s, quiet))
         }
-        Command::Check { config, set } => load(config.as_deref(), &set)
+        Command::Check { config, set } => load(config.as_deref(), &set, false)
             .and_then(commands::check::check)
             .map(|r| print!("{r}")),
-        Command::PhaseDiagram { config, out, set } => load(Some(&config), &set)
+        Command::PhaseDiagram { config, out, set } => load(Some(&config), &set, false)
             .and_then(|cfg| commands::phase_diagram::phase_diagram(&cfg, &out))
             .map(|files| {
                 for f in files {

@@ -260,7 +260,8 @@ pub fn run(cfg: SceneConfig, opts: &RunOptions, monitor: &mut dyn Monitor) -> Re
         let dt = e.dt;
         if dt > limit {
             return Err(bad_input!(
-                "key `time.dt` = {dt}: above the explicit stability limit {limit:.4} (from the operator's extreme eigenvalue and the largest f0''); lower it, use scheme = \"semi_implicit\", or pass --force"
+                "key `time.dt` = {dt}: above the explicit stability limit {} (from the operator's extreme eigenvalue and the largest f0''); lower it, use scheme = \"semi_implicit\", or pass --force",
+                crate::numbers::sig(limit)
             ));
         }
     }

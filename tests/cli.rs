@@ -409,17 +409,16 @@ fn overrides_across_variants_run_with_notes_and_their_record_reruns_bitwise() {
         ),
         (
             None,
+            // The default scene leaves the implicit schemes' keys at their defaults; those
+            // given here belong to them, not to the explicit scheme.
             vec![
                 "time.scheme=explicit".into(),
                 "time.dt=0.001".into(),
                 "time.t_end=0.1".into(),
+                "time.tol=1e-5".into(),
+                "time.dt_initial=0.1".into(),
             ],
-            vec![
-                "`time.adaptive`",
-                "`time.order`",
-                "`time.tol`",
-                "`time.dt_initial`",
-            ],
+            vec!["`time.tol`", "`time.dt_initial`"],
         ),
         (
             Some(&membrane),
@@ -516,4 +515,210 @@ fn stagnated_newton_solves_are_reported() {
     assert!(count > 0, "{line}");
     let moderate = stderr_of("0.1");
     assert!(!moderate.contains("stagnation"), "{moderate}");
+}
+
+/// `sphch check` with `--set`s, its exit status and its output.
+fn check(extra: &[&str]) -> (Option<i32>, String, String) {
+    let mut c = sphch();
+    c.arg("check");
+    for e in extra {
+        c.args(["--set", e]);
+    }
+    let o = c.output().unwrap();
+    (
+        o.status.code(),
+        String::from_utf8(o.stdout).unwrap(),
+        String::from_utf8(o.stderr).unwrap(),
+    )
+}
+
+/// The numbers of a report line after `label`, as printed.
+fn numbers_after<'a>(out: &'a str, label: &str) -> Vec<&'a str> {
+    let line = out
+        .lines()
+        .find(|l| l.starts_with(label))
+        .unwrap_or_else(|| panic!("no `{label}` line in {out}"));
+    line[label.len()..]
+        .split([' ', '/', ',', ':', '(', ')', '[', ']'])
+        .filter(|w| w.parse::<f64>().is_ok())
+        .collect()
+}
+
+/// Issue 29: a Flory–Huggins binodal of 2e-10 prints in exponent form, not as `0.0000000`.
+/// Chains of 300 against 1 at χ = 0.75: phases 2.097e-10 and 0.4657 (common tangent solved
+/// by hand, in Python, to 1e-12).
+#[test]
+fn check_prints_small_quantities_so_that_they_show() {
+    let (code, out, err) = check(&[
+        "domain.particles=[24,24]",
+        "model.free_energy=flory_huggins",
+        "model.kbt=1.0",
+        "model.n1=300",
+        "model.n2=1",
+        "model.chi=0.75",
+        "initial.c0=0.2",
+    ]);
+    assert_eq!(code, Some(0), "{err}");
+    let b = numbers_after(&out, "phase diagram: binodal");
+    assert!(b[0].contains("e-10"), "{b:?}: {out}");
+    let lean: f64 = b[0].parse().unwrap();
+    assert!((lean / 2.0972717e-10 - 1.0).abs() < 1e-3, "{lean}");
+    assert_eq!(b[1], "0.4657", "{out}");
+    // No quantity of the report prints as zeros: a zero is `0`.
+    for l in out.lines() {
+        assert!(!l.contains("0.0000"), "{l}");
+    }
+    // A tiny explicit limit shows too: κ = 1e4 makes dt < ~1e-5.
+    let (code, out, err) = check(&["domain.particles=[24,24]", "model.kappa=1e4"]);
+    assert_eq!(code, Some(0), "{err}");
+    let limit = numbers_after(&out, "explicit stability:")[2];
+    assert!(limit.contains('e'), "{limit}: {out}");
+}
+
+/// The `interface` column follows the free energy: with Flory–Huggins (phases 7.2e-5 and
+/// 0.473) the default level is their midpoint, 0.2365, not the regular solution's 0.5, which no
+/// interface would pass; a level outside the phases is warned about by `check` and `run`.
+#[test]
+fn the_interface_level_follows_the_free_energy() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("fh");
+    let r = sphch()
+        .args(["run", "--quiet", "--out"])
+        .arg(&out)
+        .args([
+            "--set",
+            "domain.particles=[32,32]",
+            "--set",
+            "model.free_energy=flory_huggins",
+            "--set",
+            "model.kbt=1.0",
+            "--set",
+            "model.n1=100",
+            "--set",
+            "model.n2=1",
+            "--set",
+            "model.chi=0.77",
+            "--set",
+            "model.kappa=0.5",
+            "--set",
+            "initial.c0=0.2",
+            "--set",
+            "initial.amplitude=0.02",
+            "--set",
+            "time.t_end=300",
+            "--set",
+            "output.every=10",
+            "--set",
+            "output.vtk_times=[]",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success(), "{err}");
+    assert!(!err.contains("warning:"), "{err}");
+    let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(config.contains("interface_level = 0.236"), "{config}");
+    let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|c| *c == "interface").unwrap();
+    let (cmax, interface): (Vec<f64>, Vec<f64>) = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let cells: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            let c_max = header.iter().position(|c| *c == "c_max").unwrap();
+            (cells[c_max], cells[col])
+        })
+        .unzip();
+    // Separated: the rich phase near 0.47, and an interface of many spacings around it.
+    let last = interface.len() - 1;
+    assert!(cmax[last] > 0.4 && cmax[last] < 0.5, "{cmax:?}");
+    assert!(interface[last] > 20.0, "{interface:?}");
+    // A level above the rich phase: warned about, naming the key, the value and the range.
+    let (code, out, err) = check(&["output.interface_level=0.999"]);
+    assert_eq!(code, Some(0), "{err}");
+    let warning = out
+        .lines()
+        .find(|l| l.starts_with("warning:") && l.contains("output.interface_level"))
+        .unwrap_or_else(|| panic!("{out}"));
+    assert!(
+        warning.contains("= 0.999") && warning.contains("(0.0"),
+        "{warning}"
+    );
+    let r = small_run(
+        &dir.path().join("warned"),
+        &["output.interface_level=0.999"],
+    );
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success(), "{err}");
+    assert!(
+        err.lines()
+            .any(|l| l.starts_with("sphch: warning:")
+                && l.contains("`output.interface_level` = 0.999")),
+        "{err}"
+    );
+    let (_, out, _) = check(&[]);
+    assert!(!out.contains("warning:"), "{out}");
+}
+
+/// A scene written by hand with only `t_end` in `[time]` gets the shipped scenes' scheme:
+/// auto with adaptive steps (order 2, tol 5e-6, first step 0.01). The explicit scheme still
+/// needs its step.
+#[test]
+fn a_time_table_with_only_t_end_runs_with_the_shipped_defaults() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("hand.toml");
+    std::fs::write(
+        &scene,
+        "name = \"hand\"\n\
+         [domain]\nparticles = [24, 24]\nboundary = [\"periodic\", \"periodic\"]\n\
+         [kernel]\nkind = \"quintic\"\nsupport_radius = 3.1\n\
+         [model]\nfree_energy = \"regular_solution\"\nomega = 1.0\nkbt = 0.21\nkappa = 2.0\nmobility = 1.0\n\
+         [initial]\nkind = \"uniform_noise\"\nc0 = 0.4\namplitude = 5e-4\n\
+         [time]\nt_end = 0.5\n",
+    )
+    .unwrap();
+    let o = sphch().arg("check").arg(&scene).output().unwrap();
+    let (out, err) = (
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+    );
+    assert!(o.status.success(), "{err}");
+    assert!(
+        out.contains("scheme: auto; time.scheme = \"auto\" picks"),
+        "{out}"
+    );
+    let run = dir.path().join("run");
+    let o = sphch()
+        .arg("run")
+        .arg(&scene)
+        .args(["--quiet", "--out"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    let time = &config[config.find("[time]").unwrap()..];
+    let time = &time[..time.find("\n\n").unwrap_or(time.len())];
+    for key in [
+        "scheme = \"auto\"",
+        "order = 2",
+        "adaptive = true",
+        "tol = 0.000005",
+        "dt_initial = 0.01",
+    ] {
+        assert!(time.lines().any(|l| l == key), "{key} in {time}");
+    }
+    let o = sphch()
+        .arg("check")
+        .arg(&scene)
+        .args(["--set", "time.scheme=explicit"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("`time.dt` is required") && err.contains("explicit"),
+        "{err}"
+    );
 }

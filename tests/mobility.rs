@@ -363,5 +363,5 @@ fn bad_mobility_keys_are_refused_with_the_key_named() {
         .unwrap();
     let out = String::from_utf8_lossy(&r.stdout);
     assert_eq!(r.status.code(), Some(0));
-    assert!(out.contains("M(0.4000) = 0.24000"), "{out}");
+    assert!(out.contains("M(0.4000) = 0.2400"), "{out}");
 }

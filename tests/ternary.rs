@@ -303,13 +303,13 @@ fn check_prints_the_spinodal_test_and_the_tie_line() {
     let (out, err) = text(&o);
     assert!(o.status.success(), "{err}");
     assert!(
-        out.contains("Hessian eigenvalues -0.290061") && out.contains("UNSTABLE"),
+        out.contains("Hessian eigenvalues -0.2901") && out.contains("UNSTABLE"),
         "{out}"
     );
     assert!(
-        out.contains("α (φ_P, φ_N) = (0.006438, 0.536438)")
-            && out.contains("β (φ_P, φ_N) = (0.487229, 0.197538)")
-            && out.contains("0.597408 of the volume in α"),
+        out.contains("α (φ_P, φ_N) = (0.006438, 0.5364)")
+            && out.contains("β (φ_P, φ_N) = (0.4872, 0.1975)")
+            && out.contains("0.5974 of the volume in α"),
         "{out}"
     );
     assert!(
@@ -360,7 +360,7 @@ fn check_prints_the_spinodal_test_and_the_tie_line() {
         "{out}"
     );
     assert!(
-        out.contains("mean composition (φ_P, φ_N) = (0.155000, 0.475000)"),
+        out.contains("mean composition (φ_P, φ_N) = (0.1550, 0.4750)"),
         "{out}"
     );
     // Band 0 is one stable phase; band 1 is metastable, inside the binodal; the mean unstable.

@@ -10,6 +10,7 @@ use sphch::integrate::{explicit::Explicit, TimeStepper};
 use sphch::io::{read_snapshot, PvdCollection};
 use sphch::linsolve::fourier_banded::FourierBanded;
 use sphch::linsolve::{fft::FftSolver, sparse::Direct, LinearSolver, Multiplier};
+use sphch::numbers::sig;
 use sphch::operators::summation_density;
 use sphch::run::stepper;
 use std::f64::consts::PI;
@@ -579,7 +580,7 @@ fn three_d_refusals_and_check() {
         text.contains(&format!(
             "neighbours per particle {0}..{0}",
             offsets().len()
-        )) && text.contains(&format!("sphere holds about {sphere:.1}")),
+        )) && text.contains(&format!("sphere holds about {}", sig(sphere))),
         "{text}"
     );
     let mut lmin = 0.0f64;
@@ -592,7 +593,7 @@ fn three_d_refusals_and_check() {
         }
     }
     assert!(
-        text.contains(&format!("λ_min = {lmin:.6}")),
+        text.contains(&format!("λ_min = {}", sig(lmin))),
         "λ_min {lmin}: {text}"
     );
     let grid = |k: [f64; 3]| {
@@ -604,7 +605,7 @@ fn three_d_refusals_and_check() {
         0.4,
     );
     assert!((f2 + 1.125).abs() < 1e-3, "f0''(0.4) = {f2}");
-    let want = format!("σ(π,π,π) = {:.4}", grid([PI; 3]));
+    let want = format!("σ(π,π,π) = {}", sig(grid([PI; 3])));
     assert!(text.contains(&want), "`{want}` in {text}");
 }
 

@@ -1,6 +1,7 @@
 //! The run's progress on the terminal: a bar when stderr is a terminal, a log line every ten
 //! seconds otherwise, nothing with --quiet.
 
+use sphch::numbers::sig;
 use sphch::run::{Monitor, RunSummary};
 use std::io::IsTerminal;
 use std::time::Instant;
@@ -34,8 +35,15 @@ impl Progress {
         }
         if !self.quiet {
             eprintln!(
-                "sphch: done, t = {} in {} steps ({} rejected), {:.2} s; E = {:.6}, c in [{:.5}, {:.5}]; output in {}",
-                s.t, s.steps, s.rejected, s.wall_s, s.energy, s.c_min, s.c_max, s.dir.display()
+                "sphch: done, t = {} in {} steps ({} rejected), {:.2} s; E = {}, c in [{}, {}]; output in {}",
+                s.t,
+                s.steps,
+                s.rejected,
+                s.wall_s,
+                sig(s.energy),
+                sig(s.c_min),
+                sig(s.c_max),
+                s.dir.display()
             );
             if s.stalled_solves > 0 {
                 eprintln!(

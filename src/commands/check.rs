@@ -4,6 +4,7 @@ use crate::config::{SceneConfig, TernaryMobility};
 use crate::error::Result;
 use crate::model::ternary_phase_diagram::{self, FamilyEnd, OnePhase, TernaryPhaseDiagram};
 use crate::model::{Composition, PhaseDiagram};
+use crate::numbers::sig;
 use crate::scene::Scene;
 use crate::stability::{explicit_limit_from, lambda_min, linear_stability, max_curvature};
 use std::f64::consts::PI;
@@ -57,7 +58,7 @@ pub fn report(scene: &Scene) -> Result<String> {
         cfg.domain.boundary
     );
     let shape = if l.dim() == 3 { "sphere" } else { "disc" };
-    let _ = writeln!(s, "kernel: quintic spline, support {support} (h = {}) spacings, neighbours per particle {nmin}..{nmax} (mean {nmean:.1}; the support's {shape} holds about {:.1})", support / 3.0, cfg.kernel.neighbours_estimate(l.dim()));
+    let _ = writeln!(s, "kernel: quintic spline, support {} (h = {}) spacings, neighbours per particle {nmin}..{nmax} (mean {}; the support's {shape} holds about {})", sig(support), sig(support / 3.0), sig(nmean), sig(cfg.kernel.neighbours_estimate(l.dim())));
     let _ = writeln!(
         s,
         "operator: {} nonzeros in L{}",
@@ -68,12 +69,15 @@ pub fn report(scene: &Scene) -> Result<String> {
             String::new()
         }
     );
-    let _ = writeln!(s, "memory estimate: {:.1} MB", mem / 1e6);
+    let _ = writeln!(s, "memory estimate: {} MB", sig(mem / 1e6));
     if let Some(pd) = PhaseDiagram::of(fe) {
         let _ = writeln!(
             s,
-            "phase diagram: binodal {:.7} / {:.7}, spinodal {:.5} / {:.5}",
-            pd.binodal.0, pd.binodal.1, pd.spinodal.0, pd.spinodal.1
+            "phase diagram: binodal {} / {}, spinodal {} / {}",
+            sig(pd.binodal.0),
+            sig(pd.binodal.1),
+            sig(pd.spinodal.0),
+            sig(pd.spinodal.1)
         );
     } else {
         let _ = writeln!(s, "phase diagram: f0 is convex, a single phase");
@@ -93,8 +97,11 @@ pub fn report(scene: &Scene) -> Result<String> {
     );
     let _ = writeln!(
         s,
-        "initial field: mean {mean:.6}, range [{:.6}, {:.6}], f0''(mean) = {f2:.5}",
-        range.0, range.1
+        "initial field: mean {}, range [{}, {}], f0''(mean) = {}",
+        sig(mean),
+        sig(range.0),
+        sig(range.1),
+        sig(f2)
     );
     let law = scene.mobility_law;
     match law {
@@ -104,17 +111,24 @@ pub fn report(scene: &Scene) -> Result<String> {
         crate::config::Mobility::Degenerate { m0 } => {
             let at: Vec<String> = compositions
                 .iter()
-                .map(|&c0| format!("M({c0:.4}) = {:.5}", law.at(c0)))
+                .map(|&c0| format!("M({}) = {}", sig(c0), sig(law.at(c0))))
                 .collect();
             let _ = writeln!(
                 s,
-                "mobility: degenerate M(c) = {m0} c(1−c), {}; largest M_ref = {:.5} (the explicit limit, the semi-implicit scheme's implicit part and convex splitting's Douglas–Dupont term use it)",
+                "mobility: degenerate M(c) = {m0} c(1−c), {}; largest M_ref = {} (the explicit limit, the semi-implicit scheme's implicit part and convex splitting's Douglas–Dupont term use it)",
                 at.join(", "),
-                scene.mobility
+                sig(scene.mobility)
             );
         }
     }
-    let _ = writeln!(s, "explicit stability: λ_min = {lmin:.6}, largest f0'' = {f2max:.4}: dt < {limit:.5} (biharmonic alone: {bih:.5})");
+    let _ = writeln!(
+        s,
+        "explicit stability: λ_min = {}, largest f0'' = {}: dt < {} (biharmonic alone: {})",
+        sig(lmin),
+        sig(f2max),
+        sig(limit),
+        sig(bih)
+    );
     if let crate::config::Scheme::Explicit(crate::config::ExplicitConfig { dt }) = cfg.time.scheme {
         let verdict = if dt < limit { "stable" } else { "UNSTABLE" };
         let _ = writeln!(
@@ -137,21 +151,31 @@ pub fn report(scene: &Scene) -> Result<String> {
             Some((lo, hi)) => {
                 let _ = writeln!(
                     s,
-                    "linear stability at c0 = {c0:.4}: growing band k = {lo:.4}..{hi:.4} (wavelength {:.2}..{:.2}), fastest wavelength {:.2} growing at {:.5}",
-                    2.0 * PI / hi,
-                    2.0 * PI / lo,
-                    2.0 * PI / ls.k_fastest,
-                    ls.sigma_fastest
+                    "linear stability at c0 = {}: growing band k = {}..{} (wavelength {}..{}), fastest wavelength {} growing at {}",
+                    sig(c0),
+                    sig(lo),
+                    sig(hi),
+                    sig(2.0 * PI / hi),
+                    sig(2.0 * PI / lo),
+                    sig(2.0 * PI / ls.k_fastest),
+                    sig(ls.sigma_fastest)
                 );
             }
             None => {
-                let _ = writeln!(s, "linear stability at c0 = {c0:.4}: no growing mode (metastable or stable mixture)");
+                let _ = writeln!(
+                    s,
+                    "linear stability at c0 = {}: no growing mode (metastable or stable mixture)",
+                    sig(c0)
+                );
             }
         }
         let _ = writeln!(s, "  grid scale: {}", grid_rates(&ls.sigma_grid, l.dim()));
         if ls.sigma_grid.iter().any(|&g| g > 0.0) {
             grid_growth.get_or_insert(ls.sigma_grid);
         }
+    }
+    for w in cfg.warnings() {
+        let _ = writeln!(s, "warning: {w}");
     }
     if let Some(sigma_grid) = grid_growth {
         let rates = grid_rates(&sigma_grid, l.dim());
@@ -167,11 +191,13 @@ pub fn report(scene: &Scene) -> Result<String> {
 fn grid_rates(sigma: &[f64; 3], dim: usize) -> String {
     if dim == 3 {
         format!(
-            "σ(π,0,0) = {:.4}, σ(π,π,0) = {:.4}, σ(π,π,π) = {:.4}",
-            sigma[0], sigma[1], sigma[2]
+            "σ(π,0,0) = {}, σ(π,π,0) = {}, σ(π,π,π) = {}",
+            sig(sigma[0]),
+            sig(sigma[1]),
+            sig(sigma[2])
         )
     } else {
-        format!("σ(π,0) = {:.4}, σ(π,π) = {:.4}", sigma[0], sigma[1])
+        format!("σ(π,0) = {}, σ(π,π) = {}", sig(sigma[0]), sig(sigma[1]))
     }
 }
 
@@ -196,28 +222,22 @@ fn nnz_squared_estimate(scene: &Scene) -> usize {
     (scene.len() as f64 * per_row) as usize
 }
 
-/// A fraction to 6 decimals, or in exponent form below 1e-3.
-fn frac(x: f64) -> String {
-    if x.abs() < 1e-3 && x != 0.0 {
-        format!("{x:.4e}")
-    } else {
-        format!("{x:.6}")
-    }
-}
-
 fn composition(c: &Composition) -> String {
     format!(
         "(φ_P, φ_N) = ({}, {}), φ_S = {}",
-        frac(c.p),
-        frac(c.n),
-        frac(c.s)
+        sig(c.p),
+        sig(c.n),
+        sig(c.s)
     )
 }
 
 fn matrix(m: [[f64; 2]; 2]) -> String {
     format!(
-        "[[{:.6}, {:.6}], [{:.6}, {:.6}]]",
-        m[0][0], m[0][1], m[1][0], m[1][1]
+        "[[{}, {}], [{}, {}]]",
+        sig(m[0][0]),
+        sig(m[0][1]),
+        sig(m[1][0]),
+        sig(m[1][1])
     )
 }
 
@@ -241,8 +261,8 @@ pub fn ternary_report(cfg: &SceneConfig) -> Result<String> {
     let support = cfg.kernel.support_in_spacings();
     let _ = writeln!(
         s,
-        "kernel: quintic spline, support {support} (h = {:.4}) spacings",
-        support / 3.0
+        "kernel: quintic spline, support {support} (h = {}) spacings",
+        sig(support / 3.0)
     );
     let _ = writeln!(
         s,
@@ -258,19 +278,19 @@ pub fn ternary_report(cfg: &SceneConfig) -> Result<String> {
     if a == 0.0 {
         let _ = writeln!(
             s,
-            "  χ part: Hessian {} is negative semi-definite (4 χ_PS χ_SN ≥ b², b = χ_PN − χ_PS − χ_SN = {:.6}): concave, the convex splitting needs no A",
+            "  χ part: Hessian {} is negative semi-definite (4 χ_PS χ_SN ≥ b², b = χ_PN − χ_PS − χ_SN = {}): concave, the convex splitting needs no A",
             matrix(q),
-            fe.b()
+            sig(fe.b())
         );
     } else {
         let _ = writeln!(
             s,
-            "  χ part: Hessian {} is not negative semi-definite (b = χ_PN − χ_PS − χ_SN = {:.6}, b² = {:.6} vs 4 χ_PS χ_SN = {:.6}): the convex splitting treats A(φ_P² + φ_N²) implicitly, A = {:.6}",
+            "  χ part: Hessian {} is not negative semi-definite (b = χ_PN − χ_PS − χ_SN = {}, b² = {} vs 4 χ_PS χ_SN = {}): the convex splitting treats A(φ_P² + φ_N²) implicitly, A = {}",
             matrix(q),
-            fe.b(),
-            fe.b().powi(2),
-            4.0 * fe.chi_ps * fe.chi_sn,
-            a
+            sig(fe.b()),
+            sig(fe.b().powi(2)),
+            sig(4.0 * fe.chi_ps * fe.chi_sn),
+            sig(a)
         );
     }
     match model.mobility {
@@ -281,10 +301,10 @@ pub fn ternary_report(cfg: &SceneConfig) -> Result<String> {
             let ev = crate::model::symmetric_eigenvalues(m);
             let _ = writeln!(
                 s,
-                "mobility: constant M = {} (eigenvalues {:.6}, {:.6})",
+                "mobility: constant M = {} (eigenvalues {}, {})",
                 matrix(m),
-                ev[0],
-                ev[1]
+                sig(ev[0]),
+                sig(ev[1])
             );
         }
         TernaryMobility::Composition { m_p, m_n } => {
@@ -316,8 +336,8 @@ pub fn ternary_report(cfg: &SceneConfig) -> Result<String> {
         let end = |e: usize| match f.ends[e] {
             FamilyEnd::Critical(c) => format!(
                 "a critical point near (φ_P, φ_N) = ({}, {})",
-                frac(c[0]),
-                frac(c[1])
+                sig(c[0]),
+                sig(c[1])
             ),
             FamilyEnd::Edge(i) => {
                 let edge = ["S–N", "P–N", "P–S"][i];
@@ -371,22 +391,22 @@ pub fn ternary_report(cfg: &SceneConfig) -> Result<String> {
         };
         let _ = writeln!(
             s,
-            "{label} composition {}: Hessian eigenvalues {:.6}, {:.6} (det H = {:.6}): {verdict}",
+            "{label} composition {}: Hessian eigenvalues {}, {} (det H = {}): {verdict}",
             composition(&c),
-            st.eigenvalues[0],
-            st.eigenvalues[1],
-            st.det
+            sig(st.eigenvalues[0]),
+            sig(st.eigenvalues[1]),
+            sig(st.det)
         );
         match ternary_phase_diagram::tie_line_through(fe, *phi) {
             Ok(tl) => {
                 let w = tl.lever(*phi);
                 let _ = writeln!(
                     s,
-                    "  tie-line through it: α {} and β {}; lever rule: {:.6} of the volume in α, {:.6} in β{}",
+                    "  tie-line through it: α {} and β {}; lever rule: {} of the volume in α, {} in β{}",
                     composition(&tl.alpha),
                     composition(&tl.beta),
-                    w[0],
-                    w[1],
+                    sig(w[0]),
+                    sig(w[1]),
                     if st.unstable() {
                         ""
                     } else {
@@ -415,7 +435,7 @@ pub fn ternary_report(cfg: &SceneConfig) -> Result<String> {
     let _ = writeln!(
         s,
         "time stepping: convex splitting of the two fields (the entropy{} implicit, the χ part{} explicit), order {}, {}; `sphch phase-diagram` draws the diagram",
-        if a > 0.0 { format!(" + A|φ|², A = {a:.4},") } else { String::new() },
+        if a > 0.0 { format!(" + A|φ|², A = {},", sig(a)) } else { String::new() },
         if a > 0.0 { " − A|φ|²" } else { "" },
         cfg.time.scheme.convex_splitting_control().map_or(2, |t| t.order),
         match cfg.time.scheme.convex_splitting_control() {
@@ -443,8 +463,8 @@ pub fn ternary_report(cfg: &SceneConfig) -> Result<String> {
     }
     let _ = writeln!(
         s,
-        "memory estimate: {:.1} MB",
-        cfg.memory_estimate(cfg.kernel.neighbours_estimate(d.dim())) / 1e6
+        "memory estimate: {} MB",
+        sig(cfg.memory_estimate(cfg.kernel.neighbours_estimate(d.dim())) / 1e6)
     );
     Ok(s)
 }

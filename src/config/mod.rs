@@ -360,6 +360,30 @@ impl SceneConfig {
         self.output.validate(self.time.t_end, explicit_dt)
     }
 
+    /// What a scene that runs may not measure as meant: an `output.interface_level` outside the
+    /// two phases' compositions (the binodal), where no interface between them passes. `check`
+    /// prints these as `warning:` lines, `run` and `resume` on stderr.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut w = Vec::new();
+        let Some(fe) = self.model.free_energy() else {
+            return w;
+        };
+        if let Some(pd) = crate::model::PhaseDiagram::of(fe) {
+            let (lo, hi) = pd.binodal;
+            let level = self.output.interface_level;
+            if !(level > lo && level < hi) {
+                use crate::numbers::sig;
+                w.push(format!(
+                    "key `output.interface_level` = {level} lies outside ({}, {}), the compositions of the two phases this free energy forms (its binodal): no interface between them passes through it, so the `interface` column stays near 0; leave the key out for the midpoint, {}",
+                    sig(lo),
+                    sig(hi),
+                    default_interface_level(fe)
+                ));
+            }
+        }
+        w
+    }
+
     /// The resolved scene as TOML, every default filled in: `sphch run` takes it without notes
     /// and runs the same scene.
     pub fn to_toml(&self) -> Result<String> {
@@ -452,7 +476,15 @@ mod tests {
 
     #[test]
     fn keys_of_another_variant_are_ignored_with_a_note_and_not_recorded() {
-        let l = loaded(&["time.scheme=explicit", "time.dt=0.001", "time.t_end=1"]);
+        let l = loaded(&[
+            "time.scheme=explicit",
+            "time.dt=0.001",
+            "time.t_end=1",
+            "time.order=2",
+            "time.adaptive=true",
+            "time.tol=5e-6",
+            "time.dt_initial=0.01",
+        ]);
         assert!(
             matches!(l.scene.time.scheme, Scheme::Explicit(ExplicitConfig { dt }) if dt == 0.001)
         );
@@ -512,8 +544,123 @@ mod tests {
             "{}",
             s.output.interface_level
         );
-        let s = parse(VALIDATION_SCENE, "fh", &fh).unwrap();
+        let given = VALIDATION_SCENE.replace("[output]", "[output]\ninterface_level = 0.5");
+        let s = parse(&given, "fh", &fh).unwrap();
         assert_eq!(s.output.interface_level, 0.5, "a given level is kept");
+        // 0.5 lies between the phases; 0.6 above the rich one, where no interface passes.
+        assert!(s.warnings().is_empty(), "{:?}", s.warnings());
+        assert!(parse(&no_level, "fh", &fh).unwrap().warnings().is_empty());
+        let above = given.replace("interface_level = 0.5", "interface_level = 0.6");
+        let w = parse(&above, "fh", &fh).unwrap().warnings().join("\n");
+        assert!(
+            w.contains("`output.interface_level` = 0.6") && w.contains("(1.654e-5, 0.5084)"),
+            "{w}"
+        );
+        assert!(parse(&above, "v", &[]).unwrap().warnings().is_empty());
+    }
+
+    /// A hand-written `[time]` with only `t_end` gets the shipped scenes' scheme: auto, adaptive
+    /// steps of order 2, tol 5e-6, first step 0.01; the explicit scheme still needs its step.
+    #[test]
+    fn a_time_table_with_only_t_end_gets_the_shipped_defaults() {
+        let text = |time: &str| {
+            let start = VALIDATION_SCENE.find("[time]").unwrap();
+            let end = VALIDATION_SCENE.find("[output]").unwrap();
+            format!(
+                "{}[time]\n{time}\n\n{}",
+                &VALIDATION_SCENE[..start],
+                &VALIDATION_SCENE[end..]
+            )
+        };
+        let l = parse_in(&text("t_end = 30000.0"), "hand", None, &[]).unwrap();
+        assert!(l.notes.is_empty(), "{:?}", l.notes);
+        let want = SemiImplicitConfig {
+            step: StepControl {
+                order: 2,
+                adaptive: true,
+                dt: None,
+                tol: 5e-6,
+                dt_min: 1e-8,
+                dt_max: f64::INFINITY,
+                dt_initial: Some(0.01),
+            },
+            stabilization: None,
+        };
+        assert_eq!(l.scene.time.scheme, Scheme::Auto(want.clone()));
+        // The shipped scene is that with its own t_end.
+        assert_eq!(loaded(&[]).scene.time.scheme, Scheme::Auto(want));
+        // So is every implicit scheme: convex splitting, adaptive by default too.
+        let cs = parse(
+            &text("t_end = 30000.0\nscheme = \"convex_splitting\""),
+            "cs",
+            &[],
+        )
+        .unwrap();
+        let Scheme::ConvexSplitting(step) = &cs.time.scheme else {
+            panic!("{:?}", cs.time.scheme)
+        };
+        assert!(step.adaptive && step.dt_initial == Some(0.01) && step.order == 2);
+        // A given dt is the first adaptive step, with a note saying how to fix it instead.
+        let l = parse_in(&text("t_end = 30000.0\ndt = 0.05"), "dt", None, &[]).unwrap();
+        let Scheme::Auto(s) = &l.scene.time.scheme else {
+            panic!()
+        };
+        assert!(s.step.adaptive && s.step.dt_initial == Some(0.05), "{s:?}");
+        assert!(
+            l.notes.len() == 1
+                && l.notes[0].contains("`time.dt` (line")
+                && l.notes[0].contains("time.adaptive = false"),
+            "{:?}",
+            l.notes
+        );
+        // The record runs the same scene without notes.
+        let again = parse_in(&l.scene.to_toml().unwrap(), "recorded", None, &[]).unwrap();
+        assert!(again.notes.is_empty(), "{:?}", again.notes);
+        assert_eq!(again.scene, l.scene);
+        let m = match parse(&text("t_end = 30000.0\nscheme = \"explicit\""), "e", &[]) {
+            Err(Error::BadInput(m)) => m,
+            other => panic!("{other:?}"),
+        };
+        assert!(
+            m.contains("`time.dt` is required") && m.contains("explicit"),
+            "{m}"
+        );
+        let m = match parse(&text("t_end = 30000.0\nadaptive = false"), "f", &[]) {
+            Err(Error::BadInput(m)) => m,
+            other => panic!("{other:?}"),
+        };
+        assert!(
+            m.contains("`time.dt` is required") && m.contains("adaptive = false"),
+            "{m}"
+        );
+    }
+
+    /// No key of a shipped scene restates its default: leaving any one out changes the scene
+    /// (or is refused, for a required key).
+    #[test]
+    fn shipped_scenes_leave_out_what_restates_a_default() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        for e in std::fs::read_dir(&root).unwrap() {
+            let p = e.unwrap().path();
+            let text = std::fs::read_to_string(&p).unwrap();
+            let origin = p.display().to_string();
+            let scene = parse_in(&text, &origin, Some(&root), &[]).unwrap().scene;
+            let doc: Table = toml::from_str(&text).unwrap();
+            for (section, v) in &doc {
+                let Some(t) = v.as_table() else { continue };
+                for key in t.keys() {
+                    let mut d = doc.clone();
+                    d[section].as_table_mut().unwrap().remove(key);
+                    let without = toml::to_string(&d).unwrap();
+                    if let Ok(l) = parse_in(&without, &origin, Some(&root), &[]) {
+                        assert_ne!(
+                            l.scene, scene,
+                            "{origin}: `{section}.{key}` restates its default"
+                        );
+                    }
+                }
+            }
+        }
     }
 
     #[test]
@@ -592,7 +739,7 @@ mod tests {
     fn unknown_key_in_text_names_line() {
         let text = VALIDATION_SCENE.replace("[model]", "[model]\nomgea = 1.0");
         match parse(&text, "f.toml", &[]) {
-            Err(Error::BadInput(m)) => assert!(m.contains("omgea") && m.contains("line 15"), "{m}"),
+            Err(Error::BadInput(m)) => assert!(m.contains("omgea") && m.contains("line 14"), "{m}"),
             other => panic!("{other:?}"),
         }
     }

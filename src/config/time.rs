@@ -1,4 +1,6 @@
 //! `[time]`: the end time and the scheme. `scheme` chooses the variant; each takes its own keys.
+//! Left out, the scheme is `"auto"` with adaptive steps of order 2, as in the shipped scenes, so
+//! a `[time]` table with only `t_end` runs.
 
 use super::sections::{de, fields_of, sort, Layout, Source, Variant};
 use crate::bad_input;
@@ -47,13 +49,14 @@ pub struct ExplicitConfig {
     pub dt: f64,
 }
 
-/// Step control of the implicit schemes: their order, and a fixed or an adaptive step.
+/// Step control of the implicit schemes: their order, and a fixed or an adaptive step (the
+/// default).
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 pub struct StepControl {
     /// 1 (backward Euler) or 2 (BDF2).
     #[serde(default = "two")]
     pub order: u8,
-    #[serde(default)]
+    #[serde(default = "yes")]
     pub adaptive: bool,
     /// The fixed step; the first step of an adaptive run if `dt_initial` is absent.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -65,6 +68,8 @@ pub struct StepControl {
     pub dt_min: f64,
     #[serde(default = "default_dt_max")]
     pub dt_max: f64,
+    /// The first step of an adaptive run: `dt` if given, else [`DEFAULT_DT_INITIAL`]. Filled in
+    /// when the scene is read, so the recorded scene names it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub dt_initial: Option<f64>,
 }
@@ -86,6 +91,12 @@ struct StabilizationKey {
 fn two() -> u8 {
     2
 }
+fn yes() -> bool {
+    true
+}
+/// The first adaptive step when neither `dt_initial` nor `dt` is given (the shipped scenes'
+/// value, which the controller grows from within a few steps).
+pub const DEFAULT_DT_INITIAL: f64 = 0.01;
 /// Chosen by the accuracy study: the pattern at t = 50 within 1 % of explicit Δt = 0.001.
 fn default_tol() -> f64 {
     5e-6
@@ -130,17 +141,44 @@ impl TimeConfig {
             common: fields_of::<TimeKeys>(),
             variants: &variants,
         };
+        let mut table = table;
+        // `scheme` may be left out: auto.
+        table
+            .entry("scheme")
+            .or_insert_with(|| toml::Value::String(TAGS[3].into()));
         let sorted = sort(table, &layout, src, notes)?;
-        let context = format!(" for time.scheme = \"{}\"", TAGS[sorted.variant]);
+        let context = match sorted.variant {
+            0 => format!(" for time.scheme = \"{}\" (its fixed step)", TAGS[0]),
+            v => format!(" for time.scheme = \"{}\"", TAGS[v]),
+        };
         let t = sorted.table;
         let keys: TimeKeys = de(t.clone(), "time", &context, src)?;
+        // An implicit scheme's step control, with the first adaptive step filled in.
+        let step = |t: Table, notes: &mut Vec<String>| -> Result<StepControl> {
+            let given = t.contains_key("adaptive");
+            let mut step: StepControl = de(t, "time", &context, src)?;
+            if let (false, Some(dt)) = (given, step.dt) {
+                let role = match step.dt_initial {
+                    None => format!("{dt} is the first"),
+                    Some(d) => format!("it is not used (the first is time.dt_initial = {d})"),
+                };
+                notes.push(format!(
+                    "key `time.dt`{} = {dt} with `time.adaptive` left out: the steps are adaptive (the default) and {role}; give `time.adaptive = false` for a fixed step",
+                    src.locate("time.dt")
+                ));
+            }
+            if step.adaptive && step.dt_initial.is_none() {
+                step.dt_initial = Some(step.first_step());
+            }
+            Ok(step)
+        };
         let scheme = match sorted.variant {
             0 => Scheme::Explicit(de(t, "time", &context, src)?),
-            2 => Scheme::ConvexSplitting(de(t, "time", &context, src)?),
+            2 => Scheme::ConvexSplitting(step(t, notes)?),
             v => {
                 let s: StabilizationKey = de(t.clone(), "time", &context, src)?;
                 let params = SemiImplicitConfig {
-                    step: de(t, "time", &context, src)?,
+                    step: step(t, notes)?,
                     stabilization: s.stabilization,
                 };
                 if v == 1 {
@@ -197,6 +235,11 @@ impl TimeConfig {
 }
 
 impl StepControl {
+    /// The first step of an adaptive run: `dt_initial`, else `dt`, else the default.
+    pub fn first_step(&self) -> f64 {
+        self.dt_initial.or(self.dt).unwrap_or(DEFAULT_DT_INITIAL)
+    }
+
     /// `scheme` names the scheme in messages.
     fn validate(&self, scheme: &str) -> Result<()> {
         if !matches!(self.order, 1 | 2) {
@@ -210,7 +253,7 @@ impl StepControl {
         }
         if !self.adaptive && self.dt.is_none() {
             return Err(bad_input!(
-                "key `time.dt` is required for a {scheme} run with adaptive = false"
+                "key `time.dt` is required for a {scheme} run with `time.adaptive = false` (a fixed step); leave `time.adaptive` out for adaptive steps"
             ));
         }
         if self.adaptive {

@@ -65,6 +65,7 @@
 
 use crate::config::{Mobility, SceneConfig, Scheme};
 use crate::model::{FreeEnergy, PhaseDiagram};
+use crate::numbers::sig;
 
 /// Above this `q` auto picks convex splitting (for a free energy that has the split).
 pub const DEEP_QUENCH: f64 = 160.0;
@@ -171,16 +172,6 @@ impl AutoChoice {
     }
 }
 
-/// `x` to four significant digits, in exponent form beyond 10⁶.
-fn sig(x: f64) -> String {
-    if x.abs() >= 1e6 || (x != 0.0 && x.abs() < 1e-3) {
-        format!("{x:.3e}")
-    } else {
-        let digits = (3 - x.abs().log10().floor() as i32).max(0) as usize;
-        format!("{x:.digits$}")
-    }
-}
-
 /// For a scene with `time.scheme = "auto"`: the choice, and the note it prints.
 pub fn for_scene(cfg: &SceneConfig) -> Option<(AutoChoice, String)> {
     let Scheme::Auto(params) = &cfg.time.scheme else {
@@ -284,13 +275,5 @@ mod tests {
         let (q, _, drive) = stiffness(&RegularSolution { omega: 1.0, kbt }).unwrap();
         assert!((drive - (2.0 - 4.0 * kbt)).abs() < 1e-9, "{drive}");
         assert!((q - want).abs() < 1e-6 * want, "{q} vs {want}");
-    }
-
-    #[test]
-    fn significant_digits() {
-        assert_eq!(sig(20.91394), "20.91");
-        assert_eq!(sig(1.16), "1.160");
-        assert_eq!(sig(1374.28), "1374");
-        assert_eq!(sig(2.4258e7), "2.426e7");
     }
 }

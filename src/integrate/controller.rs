@@ -192,13 +192,7 @@ impl StepClock {
             last_dt: None,
             fixed_dt: t.dt.unwrap_or(f64::NAN),
             controller: t.adaptive.then(|| {
-                Controller::new(
-                    t.tol,
-                    t.dt_min,
-                    t.dt_max,
-                    t.dt_initial.or(t.dt).unwrap_or(1e-3),
-                )
-                .with_fields(fields)
+                Controller::new(t.tol, t.dt_min, t.dt_max, t.first_step()).with_fields(fields)
             }),
             order: t.order,
         }

@@ -99,14 +99,9 @@ impl<'a> SemiImplicit<'a> {
             None => phase_stabilization(scene, range),
         };
         refuse_frozen(scene, stabilization, params)?;
-        let controller = t.adaptive.then(|| {
-            Controller::new(
-                t.tol,
-                t.dt_min,
-                t.dt_max,
-                t.dt_initial.or(t.dt).unwrap_or(1e-3),
-            )
-        });
+        let controller = t
+            .adaptive
+            .then(|| Controller::new(t.tol, t.dt_min, t.dt_max, t.first_step()));
         let n = scene.len();
         Ok(SemiImplicit {
             scene,
@@ -435,8 +430,9 @@ fn refuse_frozen(scene: &Scene, s: f64, params: &SemiImplicitConfig) -> Result<(
             "lower time.stabilization"
         };
         return Err(crate::bad_input!(
-            "key `time.scheme` = \"semi_implicit\": {origin} S = {s:.4e} is {:.3e} times the largest −f0'' ({drive:.4}); every step, of any length, changes the pattern by less than {:.2e} of itself, below time.tol = {tol:e}, so the field would freeze at its initial state; {fix}",
+            "key `time.scheme` = \"semi_implicit\": {origin} S = {s:.4e} is {:.3e} times the largest −f0'' ({}); every step, of any length, changes the pattern by less than {:.2e} of itself, below time.tol = {tol:e}, so the field would freeze at its initial state; {fix}",
             s / drive,
+            crate::numbers::sig(drive),
             drive / s
         ));
     }
@@ -635,9 +631,9 @@ impl TimeStepper for SemiImplicit<'_> {
             None => String::new(),
         };
         format!(
-            "semi-implicit order {} ({mode}), stabilisation S = {:.4}, {} solver{mobility}",
+            "semi-implicit order {} ({mode}), stabilisation S = {}, {} solver{mobility}",
             self.order,
-            self.stabilization,
+            crate::numbers::sig(self.stabilization),
             self.solver.name()
         )
     }
