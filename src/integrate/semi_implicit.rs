@@ -488,8 +488,9 @@ fn refuse_frozen(scene: &Scene, s: f64, params: &SemiImplicitConfig) -> Result<(
             "lower time.stabilization"
         };
         return Err(crate::bad_input!(
-            "key `time.scheme` = \"semi_implicit\": {origin} S = {s:.4e} is {:.3e} times the largest −f0'' ({drive:.4}); every step, of any length, changes the pattern by less than {:.2e} of itself, below time.tol = {tol:e}, so the field would freeze at its initial state; {fix}",
+            "key `time.scheme` = \"semi_implicit\": {origin} S = {s:.4e} is {:.3e} times the largest −f0'' ({}); every step, of any length, changes the pattern by less than {:.2e} of itself, below time.tol = {tol:e}, so the field would freeze at its initial state; {fix}",
             s / drive,
+            crate::numbers::sig(drive),
             drive / s
         ));
     }
@@ -567,9 +568,9 @@ impl TimeStepper for SemiImplicit<'_> {
             None => String::new(),
         };
         format!(
-            "semi-implicit order {} ({mode}), stabilisation S = {:.4}, {} solver{mobility}",
+            "semi-implicit order {} ({mode}), stabilisation S = {}, {} solver{mobility}",
             l.order,
-            l.stabilization,
+            crate::numbers::sig(l.stabilization),
             l.solver.name()
         )
     }
