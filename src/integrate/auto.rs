@@ -14,51 +14,15 @@
 //! property of f0 alone (it does not depend on c0, so a metastable or layered start is judged
 //! like any other).
 //!
-//! **The threshold, from measurement** (validation scene, 100 × 100, adaptive order 2, tol 5e-6,
-//! `--set` of the keys named, release build of this scheme's parent commit, on a 2-core machine
-//! shared with other builds, load 5–8, so wall times are rough; to the t_end given):
-//!
-//! | case | q | SBDF2 | convex splitting |
-//! |---|---|---|---|
-//! | kBT = 0.21, t = 3000 | 18.0 | 5.3 s, 4 847 steps | 218 s, 4 961 steps |
-//! | kBT = 0.15, t = 500 | 81.5 | 12.4 s, 4 799 steps | 368 s to t = 400 (stopped at 400 s) |
-//! | kBT = 0.12, t = 500 | 326 | exit 3 at t = 100 (13 495 steps, 39 s) | not at t = 50 after 400 s |
-//! | kBT = 0.1, t = 500 | 1 374 | exit 3 at t = 33 (6 516 steps, 15 s) | not at t = 50 after 400 s |
-//! | Flory–Huggins N = 100, χ = 0.8, c0 = 0.2, t = 1000 | 1 549 | 8.1 s, 3 735 steps, F = −550.51 | 79.5 s, 1 241 steps, F = −550.65 |
-//! | kBT = 0.05, t = 500 | 1.3·10⁷ | exit 0 in 24 steps, c frozen in [0.39951, 0.40049] (now refused) | not timed here (separates on 32 × 32, `tests/convex_splitting.rs`) |
-//!
-//! So SBDF2 wins by 30–40× where it completes at q ≤ 81.5 and fails from q = 326 on; the
-//! threshold sits between, at their geometric mean, `q > 160`. Flory–Huggins with N = 100 lies
-//! above it, where SBDF2 happens to complete and is faster (its rich phase, 0.51, is far from the
-//! singular end c = 1 where the regular solution's runs fail), but q cannot tell it from
-//! kBT = 0.1: auto errs on the side of the scheme that cannot fail.
-//!
-//! After the convex-splitting preconditioner gained Jacobi rows for the bulk phases, on a quiet
-//! machine (single runs, whole process): kBT = 0.15 to t = 500, convex splitting 128 s against
-//! SBDF2 6.0 s (still SBDF2's side); kBT = 0.12 to t = 500 with auto (convex splitting) 183 s,
-//! separated; Flory–Huggins N = 100 to t = 1000, 43.9 s against SBDF2's 4.1 s; kBT = 0.05 to
-//! t = 1000, 592 s (459 s with the fused FFT passes). The threshold stands.
-//!
-//! **A degenerate mobility** (M = m0 c(1−c), convex splitting by Newton–GMRES,
-//! `newton::mobility`) has its own threshold, `q > 70`. Measured with m0 = 4 (M_ref = 1)
-//! on the validation scene, adaptive order 2, tol 5e-6, one run each, whole process, on a quiet
-//! machine (load ≈ 1):
-//!
-//! | case | q | SBDF2 | convex splitting |
-//! |---|---|---|---|
-//! | kBT = 0.21, t = 200 | 18.0 | 4.7 s, 1 859 steps | 26.0 s, 1 032 steps |
-//! | kBT = 0.21, t = 3000 | 18.0 | 12.8 s, 4 676 steps | — |
-//! | kBT = 0.18, t = 1000 | 33.5 | 10.6 s, 3 882 steps, 30 rejected | — |
-//! | kBT = 0.16, t = 1000 | 58.2 | 14.3 s, 5 521 steps, 133 rejected | — |
-//! | kBT = 0.15, t = 200 | 81.5 | exit 3 at t = 152 (c left (0, 1)) | 33.9 s, 1 119 steps |
-//! | kBT = 0.12, t = 200 | 326 | exit 3 at t = 41 (c became NaN) | 69.3 s, 1 138 steps |
-//! | kBT = 0.05, t = 100 | 1.3·10⁷ | refused (would freeze) | 79.3 s, 868 steps, separated |
-//!
-//! (kBT = 0.15 with m0 = 1 completes with SBDF2 to t = 500 in 5.7 s: the edge is near q = 82, not
-//! sharp.) SBDF2 treats L_M μ − M_ref L(S − κL)c explicitly, and where M ≪ M_ref at the phases'
-//! edges that lets c overshoot past 0 from a shallower quench on than with a constant M. 70 is
-//! about the geometric mean of 58 (completed, with many rejections) and 82 (failed); between 70
-//! and 160 a degenerate mobility gets convex splitting and a constant one SBDF2.
+//! **The thresholds.** SBDF2 wins by 30–40× where it completes (measured up to q = 81.5) and
+//! fails from q = 326 on; the threshold sits between, at their geometric mean, `q > 160`. It
+//! errs on the side of the scheme that cannot fail: Flory–Huggins with N = 100 lies above it,
+//! where SBDF2 happens to complete, but q cannot tell it from a regular solution that SBDF2
+//! fails. A degenerate mobility (convex splitting by Newton–GMRES, `newton::mobility`) has its
+//! own threshold, `q > 70`: SBDF2 treats L_M μ − M_ref L(S − κL)c explicitly, and where M ≪ M_ref
+//! at the phases' edges that lets c overshoot past 0 from a shallower quench on than with a
+//! constant M. The measurements behind both are in `results/stiff/README.md` ("The auto
+//! scheme's thresholds").
 //!
 //! The double well (no convex–concave split) and a convex f0 (no phase diagram) always get the
 //! semi-implicit scheme.

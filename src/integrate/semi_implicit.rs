@@ -433,10 +433,9 @@ pub(crate) fn default_stabilization(scene: &Scene, range: (f64, f64)) -> (f64, (
 }
 
 /// The default S: `½ max f0''` over the range c will take, the binodal compositions and, under a
-/// log free energy, down to 0.4 of the binodal distance from 0 and 1, where interfaces overshoot.
-/// Measured on the validation scene to t = 3000: S = 11.7 (binodal only) took 46 276 steps,
-/// S = 21 took 6 804, S = 30 took 4 936, S = 60 took 6 133 — too small an S makes the scheme
-/// nearly unstable and the controller crawls; too large adds error.
+/// log free energy, down to 0.4 of the binodal distance from 0 and 1, where interfaces overshoot:
+/// too small an S makes the scheme nearly unstable and the controller crawls, too large adds
+/// error (the measurement is in `results/stiff/README.md`, "The semi-implicit stabilisation").
 pub(crate) fn phase_stabilization(scene: &Scene, range: (f64, f64)) -> (f64, (f64, f64)) {
     let fe = &*scene.free_energy;
     let (mut lo, mut hi) = range;
@@ -462,13 +461,9 @@ pub(crate) fn phase_stabilization(scene: &Scene, range: (f64, f64)) -> (f64, (f6
 /// and so stays below `D/S` for every step, where `D = max(−f0'')` over the spinodal region.
 /// Once `D/S < time.tol` no step, however long, changes the pattern by as much as the tolerance:
 /// step doubling cannot tell the slowed path from the true one, the controller grows the step to
-/// `dt_max`, and the run ends "successfully" near the field of t = 0. Measured with the build
-/// before this check: kBT = 0.05 on the validation scene (S = 3.03·10⁷ = 1.7·10⁷ D) exited 0 at
-/// t = 500 after 24 steps with c in [0.39951, 0.40049], a mixture deep inside the spinodal;
-/// on 48 × 48 to t = 300, kBT = 0.08, 0.07 and 0.068 (D/S ≥ 8.3·10⁻⁶) failed loudly (exit 3,
-/// c reaching 0 or 1), while kBT = 0.065 (D/S = 4.5·10⁻⁶, just below tol) exited 0 with c in
-/// [0.32, 0.48]. So the bound is where silent wrong answers begin. With fixed steps it means at
-/// least 1/tol steps per e-fold of the pattern. Deep quenches of logarithmic free energies need
+/// `dt_max`, and the run ends "successfully" near the field of t = 0: the bound is where silent
+/// wrong answers begin (measured: `results/stiff/README.md`, "The semi-implicit stabilisation").
+/// With fixed steps it means at least 1/tol steps per e-fold of the pattern. Deep quenches of logarithmic free energies need
 /// the convex-splitting scheme, whose stability does not rest on S (`time.scheme = "auto"`
 /// picks it from q > 160, or q > 70 with a degenerate mobility, well before this bound).
 fn refuse_frozen(scene: &Scene, s: f64, params: &SemiImplicitConfig) -> Result<()> {

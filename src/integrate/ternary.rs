@@ -216,9 +216,8 @@ impl Attempt for Levels<'_> {
     }
 }
 
-/// Particles from which a solve that runs alone runs its rows in parallel. Below, the scheduler's
-/// hand-over costs about what it gains (`configs/ternary-periodic.toml`, 10⁴ particles:
-/// 0.86–1.10× in paired runs; the NIPS scene, 1.3·10⁵: 0.79×).
+/// Particles from which a solve that runs alone runs its rows in parallel: below, the scheduler's
+/// hand-over costs about what it gains (`results/newton-engine/README.md`).
 const PARALLEL_FROM: usize = 1 << 15;
 
 /// Bytes of the ternary stepper's work space for `n` particles with `neighbours` each: per Newton
