@@ -482,3 +482,194 @@ pub(crate) fn binary_start(
     }
     r
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// r_i(x) = logit(x_i) − a_i, whose root is σ(a_i): a problem with a known solution, solved
+    /// exactly per component (J = diag 1/(x(1−x))), damped to 0.99 of the way to 0 or 1.
+    struct Logit {
+        a: Vec<f64>,
+        x: Vec<f64>,
+        delta: Vec<f64>,
+        xt: Vec<f64>,
+        /// Whether the line search refuses every step (to reach the failure path).
+        refuse: bool,
+    }
+
+    impl Logit {
+        fn new(a: &[f64], x0: f64) -> Logit {
+            let n = a.len();
+            Logit {
+                a: a.to_vec(),
+                x: vec![x0; n],
+                delta: vec![0.0; n],
+                xt: vec![0.0; n],
+                refuse: false,
+            }
+        }
+
+        fn norm(&self, x: &[f64]) -> f64 {
+            x.iter()
+                .zip(&self.a)
+                .map(|(&x, a)| ((x / (1.0 - x)).ln() - a).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        }
+    }
+
+    impl NewtonProblem for Logit {
+        const TEST: Test = Test::Proposed;
+        const DOMAIN: &'static str = "(0, 1)";
+
+        fn linearise(&mut self) -> Result<(), NewtonError> {
+            Ok(())
+        }
+
+        fn solve(&mut self, _forcing: f64, _max: usize) -> Result<Krylov, NewtonError> {
+            for i in 0..self.x.len() {
+                let x = self.x[i];
+                let r = (x / (1.0 - x)).ln() - self.a[i];
+                self.delta[i] = -r * x * (1.0 - x);
+            }
+            Ok(Krylov {
+                iterations: 1,
+                relative: 0.0,
+            })
+        }
+
+        fn size(&mut self) -> Size {
+            let (mut err, mut big): (f64, f64) = (0.0, 0.0);
+            for (&x, &d) in self.x.iter().zip(&self.delta) {
+                let sx = x * (1.0 - x);
+                err = err.max((d.abs() - 4.0 * f64::EPSILON * x).max(0.0) / sx);
+                big = big.max(d.abs() / sx);
+            }
+            Size { err, big }
+        }
+
+        fn take_whole(&mut self) {
+            for (x, d) in self.x.iter_mut().zip(&self.delta) {
+                *x += d;
+            }
+        }
+
+        fn damp(&mut self, _size: Size) -> Result<Option<Taken>, NewtonError> {
+            let mut theta: f64 = 1.0;
+            for (&x, &d) in self.x.iter().zip(&self.delta) {
+                if d < 0.0 {
+                    theta = theta.min(TO_BOUNDARY * x / -d);
+                } else if d > 0.0 {
+                    theta = theta.min(TO_BOUNDARY * (1.0 - x) / d);
+                }
+            }
+            let before = self.norm(&self.x);
+            let refuse = self.refuse;
+            let accepted = backtrack(theta, 40, |theta| {
+                for i in 0..self.x.len() {
+                    self.xt[i] = self.x[i] + theta * self.delta[i];
+                }
+                !refuse && self.norm(&self.xt) <= (1.0 - 1e-4 * theta) * before
+            });
+            let Some(theta) = accepted else {
+                return Ok(None);
+            };
+            let applied = self
+                .x
+                .iter()
+                .zip(&self.xt)
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+            std::mem::swap(&mut self.x, &mut self.xt);
+            Ok(Some(Taken {
+                theta,
+                applied,
+                err: f64::NAN,
+                residual: Some((before, self.norm(&self.x))),
+            }))
+        }
+
+        fn inside(&self) -> bool {
+            self.x.iter().all(|&x| x > 0.0 && x < 1.0)
+        }
+    }
+
+    const A: [f64; 4] = [-12.0, -1.0, 0.5, 9.0];
+
+    /// From far away (x = 0.5 for roots from 6e-6 to 1 − 1e-4) damped Newton reaches σ(a) to the
+    /// tolerance in the convergence measure, and the iterations are those of Newton's quadratic
+    /// convergence once close, not a crawl.
+    #[test]
+    fn reaches_a_known_root_from_far_away() {
+        let mut p = Logit::new(&A, 0.5);
+        let cost = solve(&mut p, &NewtonOptions::for_gmres(1e-10, 10)).unwrap();
+        for (&x, &a) in p.x.iter().zip(&A) {
+            let root = 1.0 / (1.0 + (-a).exp());
+            assert!(
+                (x - root).abs() <= 1e-9 * root * (1.0 - root),
+                "x = {x}, root {root}"
+            );
+        }
+        assert!(cost.newton <= 25, "{} iterations", cost.newton);
+        assert_eq!(cost.stalled, 0);
+    }
+
+    /// A solve that needs more iterations than allowed fails with the error that names the
+    /// tolerance, and one whose line search finds nothing fails as such.
+    #[test]
+    fn failures_are_typed_and_named() {
+        let mut p = Logit::new(&A, 0.5);
+        let o = NewtonOptions {
+            max_iterations: 2,
+            ..NewtonOptions::for_gmres(1e-10, 10)
+        };
+        let e = solve(&mut p, &o).unwrap_err();
+        assert_eq!(
+            e,
+            NewtonError::NotConverged {
+                iterations: 2,
+                tol: 1e-10
+            }
+        );
+        assert_eq!(
+            e.to_string(),
+            "Newton did not converge in 2 iterations (solver.newton_tol = 1e-10)"
+        );
+        let mut p = Logit::new(&A, 0.5);
+        p.refuse = true;
+        let e = solve(&mut p, &NewtonOptions::for_gmres(1e-10, 10)).unwrap_err();
+        assert!(matches!(e, NewtonError::LineSearch { .. }), "{e}");
+    }
+
+    /// The contraction estimate ends Newton once the error an update leaves is within the
+    /// tolerance, one iteration before the update itself is: the same root to the tolerance.
+    #[test]
+    fn the_contraction_estimate_saves_the_confirming_iteration() {
+        let run = |trust: bool| {
+            let mut p = Logit::new(&[-1.0, 0.5, 2.0], 0.3);
+            let o = NewtonOptions {
+                trust_contraction: trust,
+                ..NewtonOptions::for_gmres(1e-6, 10)
+            };
+            let cost = solve(&mut p, &o).unwrap();
+            (p.x, cost.newton)
+        };
+        let ((x_plain, k_plain), (x_trust, k_trust)) = (run(false), run(true));
+        assert!(k_trust < k_plain, "{k_trust} against {k_plain}");
+        for (a, b) in x_plain.iter().zip(&x_trust) {
+            assert!((a - b).abs() <= 1e-6 * a * (1.0 - a), "{a} {b}");
+        }
+    }
+
+    /// The forcing tightens tenfold every six iterations, verifies loosely once the last update
+    /// was within √tol, and never goes below its floor.
+    #[test]
+    fn forcing_schedule() {
+        let o = NewtonOptions::for_cg(1e-8, 10);
+        assert_eq!(o.forcing_at(1, f64::INFINITY, false), 1e-2);
+        assert_eq!(o.forcing_at(7, 1.0, false), 1e-2 * 0.1);
+        assert_eq!(o.forcing_at(1, f64::INFINITY, true), 1e-4);
+        assert_eq!(o.forcing_at(3, 1e-5, false), 0.1);
+        assert_eq!(o.forcing_at(60, 1.0, true), MIN_FORCING);
+    }
+}

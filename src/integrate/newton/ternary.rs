@@ -297,49 +297,15 @@ impl<'a> TernaryNewton<'a> {
             guess,
             noise,
         } = from;
-        let split = scene.free_energy.split();
         let n = scene.len();
         let v = &scene.volume[..];
-        let lap = &scene.laplacian;
         let prev = prev.filter(|_| p.order == 2);
         let bdf = Bdf::new(dt, prev.map(|q| q.1));
         let (tau, k, w) = (dt / bdf.g0, bdf.k, bdf.omega);
         let dd_t = if bdf.second { p.dd * dt * p.m_ref } else { 0.0 };
         let kappa = [scene.kappa[0] + dd_t, scene.kappa[1] + dd_t];
         let pp = prev.map(|q| q.0).unwrap_or(phi);
-        let par = self.parallel;
-        // M at φⁿ, or at the extrapolation where it stays well inside the simplex.
-        in_tasks(par, &mut self.xt, &mut Vec::new(), |first, xp, xn| {
-            for (k, (xp, xn)) in xp.iter_mut().zip(xn).enumerate() {
-                let i = first + k;
-                let now = Composition::from_pn([phi[i], phi[n + i]]);
-                let ex = Composition::from_pn([
-                    phi[i] + w * (phi[i] - pp[i]),
-                    phi[n + i] + w * (phi[n + i] - pp[n + i]),
-                ]);
-                let c = if half_inside(&ex, &now) { ex } else { now };
-                (*xp, *xn) = (c.p, c.n);
-            }
-        });
-        let m_at = std::mem::take(&mut self.xt);
-        self.refresh_mobility(scene, &m_at);
-        self.xt = m_at;
-        // g = f_cave'(extrapolated φ) + Δt A M_ref L φⁿ.
-        lap.apply_rows(&phi[..n], &mut self.t1[..n], par);
-        lap.apply_rows(&phi[n..], &mut self.t1[n..], par);
-        let t1 = &self.t1;
-        in_tasks(par, &mut self.g, &mut Vec::new(), |first, gp, gn| {
-            for (k, (gp, gn)) in gp.iter_mut().zip(gn).enumerate() {
-                let i = first + k;
-                let ex = [
-                    phi[i] + w * (phi[i] - pp[i]),
-                    phi[n + i] + w * (phi[n + i] - pp[n + i]),
-                ];
-                let cave = split.cave_mu_at(&Composition::from_pn(ex));
-                *gp = cave[0] + dd_t * t1[i];
-                *gn = cave[1] + dd_t * t1[n + i];
-            }
-        });
+        self.freeze(scene, (phi, pp), w, dd_t);
         // b, and Newton's start: the guess, the extrapolation when it stays well inside, or φⁿ.
         let r = w;
         let mut extrapolate = r > 0.0;
@@ -378,6 +344,43 @@ impl<'a> TernaryNewton<'a> {
         let cost = newton::solve(&mut problem, &p.newton)?;
         self.restore_masses(v, phi, out);
         Ok(cost)
+    }
+
+    /// What the step holds fixed: M at φⁿ, or at the extrapolation φⁿ + ω (φⁿ − φⁿ⁻¹) where it
+    /// stays well inside the simplex; and g = f_cave'(extrapolated φ) + Δt A M_ref L φⁿ.
+    fn freeze(&mut self, scene: &TernaryScene, (phi, pp): (&[f64], &[f64]), w: f64, dd_t: f64) {
+        let (n, lap, split) = (scene.len(), &scene.laplacian, scene.free_energy.split());
+        let par = self.parallel;
+        in_tasks(par, &mut self.xt, &mut Vec::new(), |first, xp, xn| {
+            for (k, (xp, xn)) in xp.iter_mut().zip(xn).enumerate() {
+                let i = first + k;
+                let now = Composition::from_pn([phi[i], phi[n + i]]);
+                let ex = Composition::from_pn([
+                    phi[i] + w * (phi[i] - pp[i]),
+                    phi[n + i] + w * (phi[n + i] - pp[n + i]),
+                ]);
+                let c = if half_inside(&ex, &now) { ex } else { now };
+                (*xp, *xn) = (c.p, c.n);
+            }
+        });
+        let m_at = std::mem::take(&mut self.xt);
+        self.refresh_mobility(scene, &m_at);
+        self.xt = m_at;
+        lap.apply_rows(&phi[..n], &mut self.t1[..n], par);
+        lap.apply_rows(&phi[n..], &mut self.t1[n..], par);
+        let t1 = &self.t1;
+        in_tasks(par, &mut self.g, &mut Vec::new(), |first, gp, gn| {
+            for (k, (gp, gn)) in gp.iter_mut().zip(gn).enumerate() {
+                let i = first + k;
+                let ex = [
+                    phi[i] + w * (phi[i] - pp[i]),
+                    phi[n + i] + w * (phi[n + i] - pp[n + i]),
+                ];
+                let cave = split.cave_mu_at(&Composition::from_pn(ex));
+                *gp = cave[0] + dd_t * t1[i];
+                *gn = cave[1] + dd_t * t1[n + i];
+            }
+        });
     }
 
     /// The preconditioner's constants: the V-means of M H (H of f_vex at φⁿ) and of M; the
