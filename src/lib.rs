@@ -5,6 +5,8 @@
 //! `config` (scene file) → `scene` (lattice, `neighbors`, `operators`, `model`) →
 //! `integrate` (explicit, semi-implicit + `linsolve`) → `run` (diagnostics, `io`, `checkpoint`;
 //! `interrupt` turns SIGINT/SIGTERM into a clean stop).
+//! `memory` estimates what a scene needs from its configuration, asking `operators`, `linsolve`
+//! and `integrate` for their parts (so `config` imports none of them).
 //! `stability` holds the operator's stability limits and growth rates; `analysis` measures
 //! patterns; `plot` draws charts and field images. `commands` holds the other subcommands:
 //! check, analyze, figures, compare, accuracy and bench.
@@ -21,6 +23,7 @@ pub mod interrupt;
 pub mod io;
 pub mod kernel;
 pub mod linsolve;
+pub mod memory;
 pub mod model;
 pub mod neighbors;
 pub mod operators;

@@ -103,18 +103,18 @@ fn finished(progress: &mut Progress, s: &run::RunSummary, quiet: bool) {
     }
 }
 
-/// A scene with its overrides; the notes its reading left go to stderr, and what
-/// `time.scheme = "auto"` picks.
+/// A scene with its overrides, refused if it cannot fit in memory; the notes its reading left go
+/// to stderr, and what `time.scheme = "auto"` picks.
 fn load(path: Option<&Path>, set: &[String]) -> Result<config::SceneConfig, sphch::error::Error> {
-    config::load(path, set).map(|loaded| {
-        for note in &loaded.notes {
-            eprintln!("sphch: note: {note}");
-        }
-        if let Some((_, note)) = sphch::integrate::auto::for_scene(&loaded.scene) {
-            eprintln!("sphch: note: {note}");
-        }
-        loaded.scene
-    })
+    let loaded = config::load(path, set)?;
+    sphch::memory::check(&loaded.scene)?;
+    for note in &loaded.notes {
+        eprintln!("sphch: note: {note}");
+    }
+    if let Some((_, note)) = sphch::integrate::auto::for_scene(&loaded.scene) {
+        eprintln!("sphch: note: {note}");
+    }
+    Ok(loaded.scene)
 }
 
 fn main() -> ExitCode {

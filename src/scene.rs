@@ -151,6 +151,7 @@ impl Scene {
         };
         let (free_energy, kappa, mobility_law) =
             (model.free_energy.boxed(), model.kappa, model.mobility);
+        crate::memory::check(&config)?;
         Ok(Scene {
             particles: Particles::build(config),
             free_energy,
@@ -235,6 +236,7 @@ impl TernaryScene {
             model.mobility,
             model.noise,
         );
+        crate::memory::check(&config)?;
         Ok(TernaryScene {
             particles: Particles::build(config),
             free_energy,

@@ -33,7 +33,7 @@ pub fn report(scene: &Scene) -> Result<String> {
     let (nmin, nmax) = scene.laplacian.neighbour_range();
     let nmean = (scene.laplacian.nnz() - scene.len()) as f64 / scene.len() as f64;
     let implicit = !cfg.time.is_explicit();
-    let mem = cfg.memory_estimate(nmean);
+    let mem = crate::memory::estimate(cfg, nmean);
     let lmin = lambda_min(scene);
     let fe = &*scene.free_energy;
     let f2max = max_curvature(fe, range);
@@ -444,7 +444,7 @@ pub fn ternary_report(cfg: &SceneConfig) -> Result<String> {
     let _ = writeln!(
         s,
         "memory estimate: {:.1} MB",
-        cfg.memory_estimate(cfg.kernel.neighbours_estimate(d.dim())) / 1e6
+        crate::memory::estimate(cfg, cfg.kernel.neighbours_estimate(d.dim())) / 1e6
     );
     Ok(s)
 }

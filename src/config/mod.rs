@@ -238,59 +238,6 @@ impl SceneConfig {
         self.domain.dim()
     }
 
-    /// Whether the scheme's linear solver factorises a sparse matrix (for the memory estimate).
-    pub(crate) fn factorises(&self) -> bool {
-        !self.time.is_explicit() && crate::linsolve::factorises(&self.domain, &self.solver.kind)
-    }
-
-    /// Whether the scene holds its operator as a sparse matrix: always where it is assembled from
-    /// neighbour lists, and on a layered 3D lattice where a sparse solver, a variable mobility or
-    /// the ternary model's Newton solver asks for it.
-    fn stores_matrix(&self) -> bool {
-        let sparse_solver = !self.time.is_explicit()
-            && (self.factorises() || matches!(self.solver.kind, SolverKind::Cg(_)));
-        let variable = match &self.model {
-            ModelConfig::Binary(m) => !m.mobility.is_constant(),
-            ModelConfig::Ternary(_) => true,
-        };
-        !self.domain.lattice().has_layer_stencils() || sparse_solver || variable
-    }
-
-    /// Bytes the scene needs, with `neighbours` per particle ([`crate::operators::memory_estimate`]).
-    pub(crate) fn memory_estimate(&self, neighbours: f64) -> f64 {
-        let d = &self.domain;
-        let banded = !self.time.is_explicit()
-            && crate::linsolve::fourier_banded(&self.domain, &self.solver.kind);
-        let reach = self.kernel.support_in_spacings().ceil() as usize - 1;
-        let solver = if banded {
-            d.particle_count() * crate::linsolve::fourier_banded::bytes_per_particle(reach)
-        } else {
-            0.0
-        };
-        let ternary = match (&self.model, self.time.scheme.convex_splitting_control()) {
-            (ModelConfig::Ternary(m), Some(t)) => crate::integrate::ternary::work_bytes(
-                d.particle_count(),
-                neighbours,
-                t.adaptive,
-                matches!(m.mobility, TernaryMobility::Composition { .. }),
-                d.lattice().has_layer_stencils(),
-                m.noise.strength > 0.0,
-                solver,
-            ),
-            _ => 0.0,
-        };
-        solver
-            + ternary
-            + crate::operators::memory_estimate(
-                d.particle_count(),
-                neighbours,
-                d.dim(),
-                d.lattice().has_layer_stencils(),
-                self.stores_matrix(),
-                self.factorises(),
-            )
-    }
-
     /// Every check that can be made without building the scene.
     fn validate(&self) -> Result<()> {
         if self.name.is_empty() || self.name.contains(['/', '\\']) {
@@ -312,15 +259,8 @@ impl SceneConfig {
                 ));
             }
         }
-        // Refuse sizes that cannot fit before anything is allocated.
-        let bytes = self.memory_estimate(self.kernel.neighbours_estimate(d.dim()));
-        if bytes > 16e9 {
-            return Err(bad_input!(
-                "key `domain.particles` = {:?}: needs about {:.1} GB, more than the 16 GB this build allows",
-                d.particles,
-                bytes / 1e9
-            ));
-        }
+        // The size a scene needs is checked by `crate::memory::check`, which asks the solvers and
+        // operators: the configuration imports neither.
         // (A ternary start is checked against the simplex whatever this says.)
         let unit_interval = self
             .model
