@@ -316,32 +316,41 @@ impl Laplacian {
 
     /// `y = L x` through the CSR matrix, rows in parallel.
     pub fn apply_csr(&self, x: &[f64], y: &mut [f64]) {
-        let m = self.matrix();
-        let (offsets, cols, vals) = (m.row_offsets(), m.col_indices(), m.values());
-        const ROWS: usize = 512;
-        y.par_chunks_mut(ROWS).enumerate().for_each(|(b, chunk)| {
-            for (k, yi) in chunk.iter_mut().enumerate() {
-                let i = b * ROWS + k;
-                let mut s = 0.0;
-                for p in offsets[i]..offsets[i + 1] {
-                    s += vals[p] * x[cols[p]];
-                }
-                *yi = s;
-            }
-        });
+        csr_rows(self.matrix(), x, y, true, |_, s| s);
     }
 
     /// The plain serial CSR loop: the baseline the benchmarks compare against.
     pub fn apply_csr_serial(&self, x: &[f64], y: &mut [f64]) {
-        let m = self.matrix();
-        let (offsets, cols, vals) = (m.row_offsets(), m.col_indices(), m.values());
-        for (i, yi) in y.iter_mut().enumerate() {
+        csr_rows(self.matrix(), x, y, false, |_, s| s);
+    }
+}
+
+/// `out[i] = finish(i, Σ_j m_ij x_j)`: the CSR product, of the Laplacian and of the sparse
+/// solvers. Each row is summed from 0 in storage order, so the result is the same with the
+/// rows in parallel blocks (`parallel`) and without.
+#[inline]
+pub(crate) fn csr_rows<F>(m: &CsrMatrix<f64>, x: &[f64], out: &mut [f64], parallel: bool, finish: F)
+where
+    F: Fn(usize, f64) -> f64 + Sync,
+{
+    let (offsets, cols, vals) = (m.row_offsets(), m.col_indices(), m.values());
+    const ROWS: usize = 512;
+    let rows = |start: usize, out: &mut [f64]| {
+        for (k, o) in out.iter_mut().enumerate() {
+            let i = start + k;
             let mut s = 0.0;
             for p in offsets[i]..offsets[i + 1] {
                 s += vals[p] * x[cols[p]];
             }
-            *yi = s;
+            *o = finish(i, s);
         }
+    };
+    if parallel {
+        out.par_chunks_mut(ROWS)
+            .enumerate()
+            .for_each(|(b, o)| rows(b * ROWS, o));
+    } else {
+        rows(0, out);
     }
 }
 

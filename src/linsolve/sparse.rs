@@ -24,6 +24,7 @@ use nalgebra_sparse::CsrMatrix;
 use rayon::prelude::*;
 
 use super::{LinearSolver, SolveStats};
+use crate::operators::csr_rows;
 
 /// Relative tolerance on ‖L − Lᵀ‖ (entrywise, relative to max |L_ij|) for L to count as symmetric.
 const SYMMETRY_TOL: f64 = 1e-12;
@@ -33,129 +34,77 @@ const DIRECT_RESIDUAL_TOL: f64 = 1e-8;
 const DEFAULT_CACHE: usize = 8;
 /// Matrix–vector products use rayon from this many rows on.
 const PAR_MIN_ROWS: usize = 20_000;
-/// Rows per rayon task in matrix–vector products.
-const ROW_CHUNK: usize = 2048;
 /// Entries per partial sum in dot products. The partial sums are added in index order, so the
 /// result does not depend on whether (or on how many threads) rayon is used.
 const DOT_CHUNK: usize = 4096;
 
 // ---------------------------------------------------------------------------------------------
-// CSR helpers
+// CSR helpers: L is the scene's own matrix (nalgebra-sparse's CSR), borrowed, and its product
+// is the operators' (`operators::csr_rows`).
 // ---------------------------------------------------------------------------------------------
 
-/// An owned copy of L's CSR arrays.
-#[derive(Clone, Debug)]
-struct Csr {
-    n: usize,
-    row_ptr: Vec<usize>,
-    col: Vec<usize>,
-    val: Vec<f64>,
+/// L checked for what the solvers need: square, not empty, every entry finite.
+fn checked(l: &CsrMatrix<f64>) -> Result<&CsrMatrix<f64>, String> {
+    let n = l.nrows();
+    if l.ncols() != n {
+        return Err(format!(
+            "the Laplacian must be square, got {}×{}",
+            n,
+            l.ncols()
+        ));
+    }
+    if n == 0 {
+        return Err("the Laplacian is empty (no particles)".into());
+    }
+    if let Some(k) = l.values().iter().position(|v| !v.is_finite()) {
+        return Err(format!(
+            "the Laplacian has a non-finite entry at storage index {k}"
+        ));
+    }
+    Ok(l)
 }
 
-impl Csr {
-    fn from_nalgebra(l: &CsrMatrix<f64>) -> Result<Csr, String> {
-        let n = l.nrows();
-        if l.ncols() != n {
-            return Err(format!(
-                "the Laplacian must be square, got {}×{}",
-                n,
-                l.ncols()
-            ));
-        }
-        if n == 0 {
-            return Err("the Laplacian is empty (no particles)".into());
-        }
-        let (row_ptr, col, val) = l.csr_data();
-        if let Some(k) = val.iter().position(|v| !v.is_finite()) {
-            return Err(format!(
-                "the Laplacian has a non-finite entry at storage index {k}"
-            ));
-        }
-        Ok(Csr {
-            n,
-            row_ptr: row_ptr.to_vec(),
-            col: col.to_vec(),
-            val: val.to_vec(),
+/// Row i of L: its (sorted) column indices and its values.
+#[inline]
+fn row(l: &CsrMatrix<f64>, i: usize) -> (&[usize], &[f64]) {
+    let offsets = l.row_offsets();
+    let (s, e) = (offsets[i], offsets[i + 1]);
+    (&l.col_indices()[s..e], &l.values()[s..e])
+}
+
+/// L_ij, or 0 if (i, j) is not stored (column indices are sorted).
+fn get(l: &CsrMatrix<f64>, i: usize, j: usize) -> f64 {
+    let (c, v) = row(l, i);
+    match c.binary_search(&j) {
+        Ok(k) => v[k],
+        Err(_) => 0.0,
+    }
+}
+
+fn diag(l: &CsrMatrix<f64>) -> Vec<f64> {
+    (0..l.nrows()).map(|i| get(l, i, i)).collect()
+}
+
+/// diag(L²)_i = Σ_j L_ij L_ji.
+fn diag_of_square(l: &CsrMatrix<f64>) -> Vec<f64> {
+    (0..l.nrows())
+        .map(|i| {
+            let (c, v) = row(l, i);
+            c.iter().zip(v).map(|(&j, &lij)| lij * get(l, j, i)).sum()
         })
-    }
+        .collect()
+}
 
-    #[inline]
-    fn row(&self, i: usize) -> (&[usize], &[f64]) {
-        let (s, e) = (self.row_ptr[i], self.row_ptr[i + 1]);
-        (&self.col[s..e], &self.val[s..e])
-    }
-
-    /// L_ij, or 0 if (i, j) is not stored (column indices are sorted).
-    fn get(&self, i: usize, j: usize) -> f64 {
-        let (c, v) = self.row(i);
-        match c.binary_search(&j) {
-            Ok(k) => v[k],
-            Err(_) => 0.0,
-        }
-    }
-
-    fn diag(&self) -> Vec<f64> {
-        (0..self.n).map(|i| self.get(i, i)).collect()
-    }
-
-    /// diag(L²)_i = Σ_j L_ij L_ji.
-    fn diag_of_square(&self) -> Vec<f64> {
-        (0..self.n)
-            .map(|i| {
-                let (c, v) = self.row(i);
-                c.iter().zip(v).map(|(&j, &lij)| lij * self.get(j, i)).sum()
-            })
-            .collect()
-    }
-
-    /// Whether |L_ij − L_ji| ≤ 1e-12 max|L| for all i, j (a missing entry counts as 0).
-    fn is_symmetric(&self) -> bool {
-        let scale = self.val.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let tol = SYMMETRY_TOL * scale;
-        (0..self.n).all(|i| {
-            let (c, v) = self.row(i);
-            c.iter()
-                .zip(v)
-                .all(|(&j, &lij)| j == i || (lij - self.get(j, i)).abs() <= tol)
-        })
-    }
-
-    /// `out[i] = f(i, Σ_j L_ij x_j)`, row by row (each row is summed in storage order, so the
-    /// result is the same with and without rayon).
-    #[inline]
-    fn rows_apply<F>(&self, x: &[f64], out: &mut [f64], parallel: bool, f: F)
-    where
-        F: Fn(usize, f64) -> f64 + Sync,
-    {
-        let kernel = |start: usize, out: &mut [f64]| {
-            for (k, o) in out.iter_mut().enumerate() {
-                let i = start + k;
-                let (s, e) = (self.row_ptr[i], self.row_ptr[i + 1]);
-                let mut acc = 0.0;
-                for p in s..e {
-                    acc += self.val[p] * x[self.col[p]];
-                }
-                *o = f(i, acc);
-            }
-        };
-        if parallel {
-            out.par_chunks_mut(ROW_CHUNK)
-                .enumerate()
-                .for_each(|(c, o)| kernel(c * ROW_CHUNK, o));
-        } else {
-            kernel(0, out);
-        }
-    }
-
-    /// `y = L x`.
-    fn mul(&self, x: &[f64], y: &mut [f64], parallel: bool) {
-        self.rows_apply(x, y, parallel, |_, s| s);
-    }
-
-    /// `out = x − a t + b L t` given `t = L x`, i.e. `out = A x`.
-    fn finish_apply(&self, x: &[f64], t: &[f64], a: f64, b: f64, out: &mut [f64], parallel: bool) {
-        self.rows_apply(t, out, parallel, |i, s| x[i] - a * t[i] + b * s);
-    }
+/// Whether |L_ij − L_ji| ≤ 1e-12 max|L| for all i, j (a missing entry counts as 0).
+fn is_symmetric(l: &CsrMatrix<f64>) -> bool {
+    let scale = l.values().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let tol = SYMMETRY_TOL * scale;
+    (0..l.nrows()).all(|i| {
+        let (c, v) = row(l, i);
+        c.iter()
+            .zip(v)
+            .all(|(&j, &lij)| j == i || (lij - get(l, j, i)).abs() <= tol)
+    })
 }
 
 /// Deterministic dot product: fixed-size chunks, partial sums added in order.
@@ -230,8 +179,8 @@ struct CacheEntry {
 /// Internally A is stored in CSR; faer reads those arrays as the CSC matrix Aᵀ. For Cholesky
 /// only one triangle is read (A is symmetric to 1e-12 then); for LU, Aᵀ is factorised and the
 /// transposed solve gives A x = r.
-pub struct Direct {
-    l: Csr,
+pub struct Direct<'l> {
+    l: &'l CsrMatrix<f64>,
     symmetric: bool,
     /// Pattern of A (= pattern of L² ∪ L ∪ I), CSR read as CSC.
     pattern: SymbolicSparseColMat<usize>,
@@ -257,30 +206,30 @@ pub struct Direct {
     parallel_matvec: bool,
 }
 
-impl Direct {
+impl<'l> Direct<'l> {
     /// Builds L², the pattern of A and the symbolic factorisation (all once): Cholesky if L is
     /// symmetric to 1e-12 relative to its largest entry, else LU.
-    pub fn new(l: &CsrMatrix<f64>) -> Result<Direct, String> {
+    pub fn new(l: &'l CsrMatrix<f64>) -> Result<Direct<'l>, String> {
         Self::build(l, false)
     }
 
     /// As [`Direct::new`] but always uses sparse LU, even for a symmetric L (a fallback should
     /// faer's supernodal Cholesky ever fail the residual check).
     #[cfg(test)]
-    pub(crate) fn new_lu(l: &CsrMatrix<f64>) -> Result<Direct, String> {
+    pub(crate) fn new_lu(l: &'l CsrMatrix<f64>) -> Result<Direct<'l>, String> {
         Self::build(l, true)
     }
 
-    fn build(l: &CsrMatrix<f64>, force_lu: bool) -> Result<Direct, String> {
-        let l = Csr::from_nalgebra(l)?;
-        let n = l.n;
-        let symmetric = !force_lu && l.is_symmetric();
+    fn build(l: &'l CsrMatrix<f64>, force_lu: bool) -> Result<Direct<'l>, String> {
+        let l = checked(l)?;
+        let n = l.nrows();
+        let symmetric = !force_lu && is_symmetric(l);
 
         // L² by rows (Gustavson), with the pattern of L and the diagonal merged in.
         let mut row_ptr = Vec::with_capacity(n + 1);
         row_ptr.push(0usize);
-        let mut cols: Vec<usize> = Vec::with_capacity(l.val.len() * 4);
-        let mut l2_val: Vec<f64> = Vec::with_capacity(l.val.len() * 4);
+        let mut cols: Vec<usize> = Vec::with_capacity(l.nnz() * 4);
+        let mut l2_val: Vec<f64> = Vec::with_capacity(l.nnz() * 4);
         let mut acc = vec![0.0f64; n];
         let mut mark = vec![usize::MAX; n];
         let mut row_cols: Vec<usize> = Vec::new();
@@ -289,14 +238,14 @@ impl Direct {
             mark[i] = i;
             acc[i] = 0.0;
             row_cols.push(i);
-            let (ci, vi) = l.row(i);
+            let (ci, vi) = row(l, i);
             for (&k, &lik) in ci.iter().zip(vi) {
                 if mark[k] != i {
                     mark[k] = i;
                     acc[k] = 0.0;
                     row_cols.push(k);
                 }
-                let (ck, vk) = l.row(k);
+                let (ck, vk) = row(l, k);
                 for (&j, &lkj) in ck.iter().zip(vk) {
                     if mark[j] != i {
                         mark[j] = i;
@@ -315,14 +264,14 @@ impl Direct {
         }
         let nnz = cols.len();
 
-        let mut l_pos = Vec::with_capacity(l.val.len());
+        let mut l_pos = Vec::with_capacity(l.nnz());
         let mut diag_pos = Vec::with_capacity(n);
         for i in 0..n {
             let arow = &cols[row_ptr[i]..row_ptr[i + 1]];
             let find =
                 |j: usize| row_ptr[i] + arow.binary_search(&j).expect("pattern of A contains L");
             diag_pos.push(find(i));
-            for &j in l.row(i).0 {
+            for &j in row(l, i).0 {
                 l_pos.push(find(j));
             }
         }
@@ -458,7 +407,7 @@ impl Direct {
         for (v, &l2) in self.a_val.iter_mut().zip(&self.l2_val) {
             *v = b * l2;
         }
-        for (&p, &lij) in self.l_pos.iter().zip(&self.l.val) {
+        for (&p, &lij) in self.l_pos.iter().zip(self.l.values()) {
             self.a_val[p] -= a * lij;
         }
         for &p in &self.diag_pos {
@@ -467,10 +416,10 @@ impl Direct {
     }
 }
 
-impl std::fmt::Debug for Direct {
+impl std::fmt::Debug for Direct<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Direct")
-            .field("n", &self.l.n)
+            .field("n", &self.l.nrows())
             .field("nnz", &self.a_val.len())
             .field("symmetric", &self.symmetric)
             .field("cached", &self.cache.len())
@@ -481,7 +430,7 @@ impl std::fmt::Debug for Direct {
     }
 }
 
-impl LinearSolver for Direct {
+impl LinearSolver for Direct<'_> {
     fn prepare(&mut self, a: f64, b: f64) -> Result<(), String> {
         check_coefficients(a, b)?;
         let key = (a.to_bits(), b.to_bits());
@@ -545,7 +494,7 @@ impl LinearSolver for Direct {
     }
 
     fn solve(&mut self, rhs: &[f64], x: &mut [f64]) -> Result<SolveStats, String> {
-        let n = self.l.n;
+        let n = self.l.nrows();
         check_lengths(n, rhs, x)?;
         let k = self
             .current
@@ -569,9 +518,11 @@ impl LinearSolver for Direct {
 
         // Residual with products by L: r = x − a L x + b L (L x) − rhs (stored in llx).
         let par = self.parallel_matvec;
-        self.l.mul(x, &mut self.lx, par);
-        let (l, lx, llx) = (&self.l, &self.lx, &mut self.llx);
-        l.rows_apply(lx, llx, par, |i, s| x[i] - a * lx[i] + b * s - rhs[i]);
+        csr_rows(self.l, x, &mut self.lx, par, |_, s| s);
+        let lx = &self.lx;
+        csr_rows(self.l, lx, &mut self.llx, par, |i, s| {
+            x[i] - a * lx[i] + b * s - rhs[i]
+        });
         let rnorm = dot(&self.llx, &self.llx, &mut self.partials, par).sqrt();
         let bnorm = dot(rhs, rhs, &mut self.partials, par).sqrt();
         let residual = if bnorm > 0.0 { rnorm / bnorm } else { rnorm };
@@ -603,8 +554,8 @@ impl LinearSolver for Direct {
 
 /// Matrix-free Jacobi-preconditioned conjugate gradients for symmetric L.
 #[derive(Debug)]
-pub struct Cg {
-    l: Csr,
+pub struct Cg<'l> {
+    l: &'l CsrMatrix<f64>,
     tol: f64,
     max_iterations: usize,
     diag_l: Vec<f64>,
@@ -622,10 +573,10 @@ pub struct Cg {
     parallel: bool,
 }
 
-impl Cg {
+impl<'l> Cg<'l> {
     /// `tol`: stop when ‖r‖/‖rhs‖ < tol (checked on the true residual); `max_iterations`: fail
     /// after this many iterations.
-    pub fn new(l: &CsrMatrix<f64>, tol: f64, max_iterations: usize) -> Result<Cg, String> {
+    pub fn new(l: &'l CsrMatrix<f64>, tol: f64, max_iterations: usize) -> Result<Cg<'l>, String> {
         if !(tol > 0.0 && tol.is_finite()) {
             return Err(format!(
                 "CG tolerance must be positive and finite, got {tol}"
@@ -634,20 +585,20 @@ impl Cg {
         if max_iterations == 0 {
             return Err("CG max_iterations must be at least 1".into());
         }
-        let l = Csr::from_nalgebra(l)?;
-        if !l.is_symmetric() {
+        let l = checked(l)?;
+        if !is_symmetric(l) {
             return Err(
                 "CG needs a symmetric Laplacian but L is not symmetric (non-uniform particle \
                         volumes?); use solver.kind = \"direct\""
                     .into(),
             );
         }
-        let n = l.n;
+        let n = l.nrows();
         Ok(Cg {
             tol,
             max_iterations,
-            diag_l: l.diag(),
-            diag_l2: l.diag_of_square(),
+            diag_l: diag(l),
+            diag_l2: diag_of_square(l),
             inv_diag: vec![0.0; n],
             a: 0.0,
             b: 0.0,
@@ -664,15 +615,24 @@ impl Cg {
     }
 
     /// `q = A v`, using `t` as scratch.
-    fn apply(l: &Csr, a: f64, b: f64, v: &[f64], t: &mut [f64], q: &mut [f64], parallel: bool) {
-        l.mul(v, t, parallel);
-        l.finish_apply(v, t, a, b, q, parallel);
+    fn apply(
+        l: &CsrMatrix<f64>,
+        a: f64,
+        b: f64,
+        v: &[f64],
+        t: &mut [f64],
+        q: &mut [f64],
+        parallel: bool,
+    ) {
+        csr_rows(l, v, t, parallel, |_, s| s);
+        let t = &*t;
+        csr_rows(l, t, q, parallel, |i, s| v[i] - a * t[i] + b * s);
     }
 
     /// `r = rhs − A x`; returns ‖r‖.
     fn true_residual(&mut self, rhs: &[f64], x: &[f64]) -> f64 {
         Self::apply(
-            &self.l,
+            self.l,
             self.a,
             self.b,
             x,
@@ -696,10 +656,10 @@ impl Cg {
     }
 }
 
-impl LinearSolver for Cg {
+impl LinearSolver for Cg<'_> {
     fn prepare(&mut self, a: f64, b: f64) -> Result<(), String> {
         check_coefficients(a, b)?;
-        for i in 0..self.l.n {
+        for i in 0..self.l.nrows() {
             let d = 1.0 - a * self.diag_l[i] + b * self.diag_l2[i];
             if !(d > 0.0 && d.is_finite()) {
                 self.prepared = false;
@@ -716,7 +676,7 @@ impl LinearSolver for Cg {
     }
 
     fn solve(&mut self, rhs: &[f64], x: &mut [f64]) -> Result<SolveStats, String> {
-        check_lengths(self.l.n, rhs, x)?;
+        check_lengths(self.l.nrows(), rhs, x)?;
         if !self.prepared {
             return Err("Cg::solve called before a successful prepare".into());
         }
@@ -745,7 +705,7 @@ impl LinearSolver for Cg {
         let mut rz = self.restart_direction();
         for it in 1..=self.max_iterations {
             Self::apply(
-                &self.l,
+                self.l,
                 self.a,
                 self.b,
                 &self.p,
@@ -938,14 +898,13 @@ mod tests {
         for row in l.row_iter() {
             assert!(row.values().iter().sum::<f64>().abs() < 1e-13);
         }
-        let csr = Csr::from_nalgebra(&l).unwrap();
-        assert!(csr.is_symmetric());
-        assert!(!Csr::from_nalgebra(&row_scaled(&l)).unwrap().is_symmetric());
+        assert!(is_symmetric(checked(&l).unwrap()));
+        assert!(!is_symmetric(checked(&row_scaled(&l)).unwrap()));
         // Consistency: L x² = −Σ w dx² at an interior node, which should approximate Δx² = 2.
         let lf = lattice(15, 15, false, false);
         let f: Vec<f64> = (0..225).map(|i| ((i % 15) as f64).powi(2)).collect();
         let mut y = vec![0.0; 225];
-        Csr::from_nalgebra(&lf).unwrap().mul(&f, &mut y, false);
+        csr_rows(checked(&lf).unwrap(), &f, &mut y, false, |_, s| s);
         let centre = 7 + 15 * 7;
         let expect: f64 = -stencil()
             .iter()
@@ -1159,13 +1118,14 @@ mod tests {
 
     #[test]
     fn test_parallel_matvec_is_deterministic() {
-        let l = Csr::from_nalgebra(&lattice(150, 300, true, false)).unwrap();
-        let x = test_rhs(l.n);
-        let (mut y1, mut y2) = (vec![0.0; l.n], vec![0.0; l.n]);
-        l.mul(&x, &mut y1, false);
-        l.mul(&x, &mut y2, true);
+        let l = lattice(150, 300, true, false);
+        let n = l.nrows();
+        let x = test_rhs(n);
+        let (mut y1, mut y2) = (vec![0.0; n], vec![0.0; n]);
+        csr_rows(&l, &x, &mut y1, false, |_, s| s);
+        csr_rows(&l, &x, &mut y2, true, |_, s| s);
         assert_eq!(y1, y2);
-        let mut p = vec![0.0; l.n.div_ceil(DOT_CHUNK)];
+        let mut p = vec![0.0; n.div_ceil(DOT_CHUNK)];
         assert_eq!(
             dot(&x, &y1, &mut p, false).to_bits(),
             dot(&x, &y1, &mut p, true).to_bits()
