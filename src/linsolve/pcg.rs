@@ -19,6 +19,10 @@
 //! second preconditioner solve per iteration. This is exact when the preconditioner solve is
 //! (FFT, Fourier-banded, direct); δ̃ is what the Newton iteration needs to evaluate its
 //! objective's H⁻¹ term. Every work vector is allocated once.
+//!
+//! [`iterate`] is the one CG loop of the crate: these solves and the `"cg"` solver kind
+//! (`sparse::Cg`) each give it their products, preconditioner and stopping tests ([`Steps`]),
+//! so each keeps its own arithmetic in its own order.
 
 // Index loops over several equally long vectors read more plainly than zipped iterators here.
 #![allow(clippy::needless_range_loop)]
@@ -28,6 +32,57 @@ use crate::operators::Laplacian;
 
 /// Iterations without halving the residual after which CG stops (round-off floor).
 const STAGNATION: u64 = 40;
+
+/// What one iteration of preconditioned CG does to its vectors, for the one loop [`iterate`]:
+/// each solver keeps its own products, inner products and tests, in its own order.
+pub(crate) trait Steps {
+    /// `q = A p`; returns ⟨p, q⟩.
+    fn apply(&mut self) -> Result<f64, String>;
+    /// The error if ⟨p, A p⟩ = `pq` (with ⟨r, z⟩ = `rz`, at iteration `it`) is a breakdown.
+    fn breakdown(&self, it: usize, pq: f64, rz: f64) -> Option<String>;
+    /// `x += α p`, `r −= α q`.
+    fn advance(&mut self, alpha: f64);
+    /// After the step of iteration `it`: stop, restart the directions, or go on with z = B r.
+    fn measure(&mut self, it: usize) -> Result<Next, String>;
+    /// `p = z + β p`.
+    fn turn(&mut self, beta: f64);
+}
+
+/// What [`Steps::measure`] decided.
+pub(crate) enum Next {
+    Stop,
+    /// The directions restart from z (p = z), with this ⟨r, z⟩.
+    Restart(f64),
+    /// The next direction from z, with this ⟨r, z⟩.
+    Continue(f64),
+}
+
+/// Preconditioned conjugate gradients from a first direction with ⟨r, z⟩ = `rz`: at most
+/// `max_iterations` iterations; the iteration it stopped at, `None` if it ran out.
+pub(crate) fn iterate(
+    s: &mut impl Steps,
+    mut rz: f64,
+    max_iterations: usize,
+) -> Result<Option<usize>, String> {
+    for it in 1..=max_iterations {
+        let pq = s.apply()?;
+        if let Some(e) = s.breakdown(it, pq, rz) {
+            return Err(e);
+        }
+        let alpha = rz / pq;
+        s.advance(alpha);
+        match s.measure(it)? {
+            Next::Stop => return Ok(Some(it)),
+            Next::Restart(r) => rz = r,
+            Next::Continue(rz_new) => {
+                let beta = rz_new / rz;
+                rz = rz_new;
+                s.turn(beta);
+            }
+        }
+    }
+    Ok(None)
+}
 
 pub struct HmOneCg {
     r: Vec<f64>,
@@ -183,78 +238,8 @@ impl HmOneCg {
         delta: &mut [f64],
         delta_t: &mut [f64],
     ) -> Result<CgStats, String> {
-        let n = rhs.len();
-        let v = sys.volume;
-        let total = sys.total_volume;
-        delta.iter_mut().for_each(|x| *x = 0.0);
-        delta_t.iter_mut().for_each(|x| *x = 0.0);
-        self.r.copy_from_slice(rhs);
-        self.split_precondition(sys, pre, jacobi)?;
-        self.p.copy_from_slice(&self.z);
-        let mut rz = vdot(v, &self.r, &self.z);
-        let rz0 = rz;
-        let mut stats = CgStats {
-            iterations: 0,
-            relative: 1.0,
-            converged: rz0 <= 0.0,
-        };
-        if !rz0.is_finite() {
-            return Err("CG: non-finite residual".into());
-        }
-        if rz0 <= 0.0 {
-            return Ok(stats);
-        }
-        let inv_tau = 1.0 / sys.tau;
-        let (mut best, mut best_at) = (1.0f64, 0u64);
-        for _ in 0..max_iterations {
-            if stats.iterations > best_at + STAGNATION {
-                break;
-            }
-            // p̃ = K⁺p and w = K p.
-            if !pre.apply_pair(
-                &self.p,
-                (Multiplier::PseudoInverse, &mut self.pt),
-                Some((Multiplier::MinusLaplacian, &mut self.w)),
-            ) {
-                return Err(format!("the {} solver cannot apply (−L)⁺", pre.name()));
-            }
-            // ⟨p, A p⟩ as a sum of its non-negative parts (p is mean-free, so P drops out): with
-            // D spanning 30 decades, ⟨p, P q⟩ after the projection can lose every digit.
-            let mut pq = 0.0;
-            for i in 0..n {
-                let (pi, di) = (self.p[i], sys.d[i]);
-                pq +=
-                    v[i] * (pi * self.pt[i] * inv_tau + di * pi * pi + sys.kappa * pi * self.w[i]);
-                self.q[i] = self.pt[i] * inv_tau + di * pi + sys.kappa * self.w[i];
-            }
-            project(v, total, &mut self.q);
-            if pq.is_nan() || pq <= 0.0 {
-                return Err(format!("CG breakdown: ⟨p, A p⟩ = {pq:e}"));
-            }
-            let alpha = rz / pq;
-            for i in 0..n {
-                delta[i] += alpha * self.p[i];
-                delta_t[i] += alpha * self.pt[i];
-                self.r[i] -= alpha * self.q[i];
-            }
-            stats.iterations += 1;
-            self.split_precondition(sys, pre, jacobi)?;
-            let rz_new = vdot(v, &self.r, &self.z);
-            stats.relative = (rz_new.max(0.0) / rz0).sqrt();
-            if stats.relative <= tol {
-                stats.converged = true;
-                break;
-            }
-            if stats.relative < 0.5 * best {
-                (best, best_at) = (stats.relative, stats.iterations);
-            }
-            let beta = rz_new / rz;
-            rz = rz_new;
-            for i in 0..n {
-                self.p[i] = self.z[i] + beta * self.p[i];
-            }
-        }
-        Ok(stats)
+        let form = Form::Split { jacobi };
+        self.run(sys, pre, form, rhs, tol, max_iterations, [delta, delta_t])
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -270,60 +255,182 @@ impl HmOneCg {
         delta: &mut [f64],
         delta_t: &mut [f64],
     ) -> Result<CgStats, String> {
-        let n = rhs.len();
+        let form = Form::Carried;
+        self.run(sys, pre, form, rhs, tol, max_iterations, [delta, delta_t])
+    }
+
+    /// `solve` or `solve_split`, as `form` says: δ = 0, the first direction, then [`iterate`].
+    #[allow(clippy::too_many_arguments)]
+    fn run(
+        &mut self,
+        sys: &HmOneSystem,
+        pre: &mut dyn LinearSolver,
+        form: Form,
+        rhs: &[f64],
+        tol: f64,
+        max_iterations: usize,
+        [delta, delta_t]: [&mut [f64]; 2],
+    ) -> Result<CgStats, String> {
         delta.iter_mut().for_each(|x| *x = 0.0);
         delta_t.iter_mut().for_each(|x| *x = 0.0);
         self.r.copy_from_slice(rhs);
-        self.precondition(sys, pre)?;
-        self.p.copy_from_slice(&self.z);
-        self.pt.copy_from_slice(&self.zt);
-        let v = sys.volume;
-        let mut rz = vdot(v, &self.r, &self.z);
-        let rz0 = rz;
-        let mut stats = CgStats {
+        let mut steps = HmOneSteps {
+            cg: self,
+            sys,
+            pre,
+            form,
+            delta,
+            delta_t,
+            inv_tau: 1.0 / sys.tau,
+            tol,
+            rz0: 0.0,
+            stats: CgStats::default(),
+            best: (1.0, 0),
+        };
+        steps.precondition()?;
+        let cg = &mut *steps.cg;
+        cg.p.copy_from_slice(&cg.z);
+        if let Form::Carried = steps.form {
+            cg.pt.copy_from_slice(&cg.zt);
+        }
+        let rz = vdot(sys.volume, &cg.r, &cg.z);
+        steps.rz0 = rz;
+        steps.stats = CgStats {
             iterations: 0,
             relative: 1.0,
-            converged: rz0 <= 0.0,
+            converged: rz <= 0.0,
         };
-        if rz0 <= 0.0 || !rz0.is_finite() {
-            if !rz0.is_finite() {
-                return Err("CG: non-finite residual".into());
-            }
-            return Ok(stats);
+        if !rz.is_finite() {
+            return Err("CG: non-finite residual".into());
         }
-        let inv_tau = 1.0 / sys.tau;
-        for _ in 0..max_iterations {
-            // q = A p = p̃/τ + P (D p + κ K p)
-            sys.laplacian.apply_serial(&self.p, &mut self.w);
-            for i in 0..n {
-                self.q[i] = self.pt[i] * inv_tau + sys.d[i] * self.p[i] - sys.kappa * self.w[i];
+        if rz <= 0.0 {
+            return Ok(steps.stats);
+        }
+        iterate(&mut steps, rz, max_iterations)?;
+        Ok(steps.stats)
+    }
+}
+
+/// How `HmOneCg` gets K⁺p and preconditions.
+#[derive(Clone, Copy)]
+enum Form<'j> {
+    /// `solve`: p̃ = K⁺p carried by the recurrence, the preconditioner A₀⁻¹ (`precondition`).
+    Carried,
+    /// `solve_split`: p̃ from the solver's K⁺, the split preconditioner (`split_precondition`),
+    /// and a stop on stagnation.
+    Split { jacobi: Option<&'j [f64]> },
+}
+
+/// One `HmOneCg` solve in progress, as [`Steps`].
+struct HmOneSteps<'a, 's, 'j> {
+    cg: &'a mut HmOneCg,
+    sys: &'a HmOneSystem<'s>,
+    pre: &'a mut dyn LinearSolver,
+    form: Form<'j>,
+    delta: &'a mut [f64],
+    delta_t: &'a mut [f64],
+    inv_tau: f64,
+    tol: f64,
+    /// ⟨r, z⟩ at the start.
+    rz0: f64,
+    stats: CgStats,
+    /// The lowest relative residual that halved the one before it, and its iteration.
+    best: (f64, u64),
+}
+
+impl HmOneSteps<'_, '_, '_> {
+    /// `z = B r` (and z̃ for `Carried`).
+    fn precondition(&mut self) -> Result<(), String> {
+        match self.form {
+            Form::Carried => self.cg.precondition(self.sys, self.pre),
+            Form::Split { jacobi } => self.cg.split_precondition(self.sys, self.pre, jacobi),
+        }
+    }
+}
+
+impl Steps for HmOneSteps<'_, '_, '_> {
+    fn apply(&mut self) -> Result<f64, String> {
+        let (cg, sys, inv_tau) = (&mut *self.cg, self.sys, self.inv_tau);
+        let (n, v) = (cg.p.len(), sys.volume);
+        match self.form {
+            Form::Carried => {
+                // q = A p = p̃/τ + P (D p + κ K p)
+                sys.laplacian.apply_serial(&cg.p, &mut cg.w);
+                for i in 0..n {
+                    cg.q[i] = cg.pt[i] * inv_tau + sys.d[i] * cg.p[i] - sys.kappa * cg.w[i];
+                }
+                project(v, sys.total_volume, &mut cg.q);
+                Ok(vdot(v, &cg.p, &cg.q))
             }
-            project(v, sys.total_volume, &mut self.q);
-            let pq = vdot(v, &self.p, &self.q);
-            if pq.is_nan() || pq <= 0.0 {
-                return Err(format!("CG breakdown: ⟨p, A p⟩ = {pq:e}"));
-            }
-            let alpha = rz / pq;
-            for i in 0..n {
-                delta[i] += alpha * self.p[i];
-                delta_t[i] += alpha * self.pt[i];
-                self.r[i] -= alpha * self.q[i];
-            }
-            stats.iterations += 1;
-            self.precondition(sys, pre)?;
-            let rz_new = vdot(v, &self.r, &self.z);
-            stats.relative = (rz_new.max(0.0) / rz0).sqrt();
-            if stats.relative <= tol {
-                stats.converged = true;
-                break;
-            }
-            let beta = rz_new / rz;
-            rz = rz_new;
-            for i in 0..n {
-                self.p[i] = self.z[i] + beta * self.p[i];
-                self.pt[i] = self.zt[i] + beta * self.pt[i];
+            Form::Split { .. } => {
+                // p̃ = K⁺p and w = K p.
+                if !self.pre.apply_pair(
+                    &cg.p,
+                    (Multiplier::PseudoInverse, &mut cg.pt),
+                    Some((Multiplier::MinusLaplacian, &mut cg.w)),
+                ) {
+                    return Err(format!("the {} solver cannot apply (−L)⁺", self.pre.name()));
+                }
+                // ⟨p, A p⟩ as a sum of its non-negative parts (p is mean-free, so P drops out):
+                // with D spanning 30 decades, ⟨p, P q⟩ after the projection can lose every digit.
+                let mut pq = 0.0;
+                for i in 0..n {
+                    let (pi, di) = (cg.p[i], sys.d[i]);
+                    pq +=
+                        v[i] * (pi * cg.pt[i] * inv_tau + di * pi * pi + sys.kappa * pi * cg.w[i]);
+                    cg.q[i] = cg.pt[i] * inv_tau + di * pi + sys.kappa * cg.w[i];
+                }
+                project(v, sys.total_volume, &mut cg.q);
+                Ok(pq)
             }
         }
-        Ok(stats)
+    }
+
+    fn breakdown(&self, _it: usize, pq: f64, _rz: f64) -> Option<String> {
+        (pq.is_nan() || pq <= 0.0).then(|| format!("CG breakdown: ⟨p, A p⟩ = {pq:e}"))
+    }
+
+    fn advance(&mut self, alpha: f64) {
+        let cg = &mut *self.cg;
+        for i in 0..cg.p.len() {
+            self.delta[i] += alpha * cg.p[i];
+            self.delta_t[i] += alpha * cg.pt[i];
+            cg.r[i] -= alpha * cg.q[i];
+        }
+    }
+
+    fn measure(&mut self, _it: usize) -> Result<Next, String> {
+        self.stats.iterations += 1;
+        self.precondition()?;
+        let rz_new = vdot(self.sys.volume, &self.cg.r, &self.cg.z);
+        let stats = &mut self.stats;
+        stats.relative = (rz_new.max(0.0) / self.rz0).sqrt();
+        if stats.relative <= self.tol {
+            stats.converged = true;
+            return Ok(Next::Stop);
+        }
+        if let Form::Split { .. } = self.form {
+            let (best, best_at) = &mut self.best;
+            if stats.relative < 0.5 * *best {
+                (*best, *best_at) = (stats.relative, stats.iterations);
+            }
+            // No halving in `STAGNATION` iterations: the round-off floor.
+            if stats.iterations > *best_at + STAGNATION {
+                return Ok(Next::Stop);
+            }
+        }
+        Ok(Next::Continue(rz_new))
+    }
+
+    fn turn(&mut self, beta: f64) {
+        let cg = &mut *self.cg;
+        for i in 0..cg.p.len() {
+            cg.p[i] = cg.z[i] + beta * cg.p[i];
+        }
+        if let Form::Carried = self.form {
+            for i in 0..cg.pt.len() {
+                cg.pt[i] = cg.zt[i] + beta * cg.pt[i];
+            }
+        }
     }
 }

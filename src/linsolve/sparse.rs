@@ -4,7 +4,11 @@
 //!   Cholesky when L is symmetric, else sparse LU) is done once, and `prepare` only refactorises
 //!   numerically; the last few numeric factorisations are kept, keyed by the exact bits of (a, b).
 //! * [`Cg`]: matrix-free Jacobi-preconditioned conjugate gradients (two CSR products per
-//!   iteration, L² is never formed). Needs a symmetric L.
+//!   iteration, L² is never formed), through the one CG loop (`pcg::iterate`). Needs a
+//!   symmetric L.
+//!
+//! Both borrow the scene's matrix (nalgebra-sparse's CSR) and multiply by it with the operators'
+//! product (`operators::csr_rows`).
 //!
 //! Both solvers check the true relative residual `‖A x − r‖₂ / ‖r‖₂` after every solve, computed
 //! with products by L (`x − a L x + b L (L x)`), not with the assembled A.
@@ -23,6 +27,7 @@ use faer::{Conj, MatMut, Par, Side};
 use nalgebra_sparse::CsrMatrix;
 use rayon::prelude::*;
 
+use super::pcg::{iterate, Next, Steps};
 use super::{LinearSolver, SolveStats};
 use crate::operators::csr_rows;
 
@@ -680,8 +685,7 @@ impl LinearSolver for Cg<'_> {
         if !self.prepared {
             return Err("Cg::solve called before a successful prepare".into());
         }
-        let par = self.parallel;
-        let bnorm = dot(rhs, rhs, &mut self.partials, par).sqrt();
+        let bnorm = dot(rhs, rhs, &mut self.partials, self.parallel).sqrt();
         if bnorm == 0.0 {
             x.fill(0.0);
             return Ok(SolveStats {
@@ -692,7 +696,7 @@ impl LinearSolver for Cg<'_> {
         if !bnorm.is_finite() {
             return Err("CG: the right-hand side is not finite".into());
         }
-        let mut rel = self.true_residual(rhs, x) / bnorm;
+        let rel = self.true_residual(rhs, x) / bnorm;
         if !rel.is_finite() {
             return Err("CG: the initial guess gives a non-finite residual".into());
         }
@@ -702,51 +706,20 @@ impl LinearSolver for Cg<'_> {
                 residual: rel,
             });
         }
-        let mut rz = self.restart_direction();
-        for it in 1..=self.max_iterations {
-            Self::apply(
-                self.l,
-                self.a,
-                self.b,
-                &self.p,
-                &mut self.t,
-                &mut self.q,
-                par,
-            );
-            let pq = dot(&self.p, &self.q, &mut self.partials, par);
-            if pq.is_nan() || pq <= 0.0 || !rz.is_finite() {
-                return Err(format!(
-                    "CG broke down at iteration {it} (pᵀAp = {pq:e}, residual {rel:e}): A is not \
-                     positive definite; use solver.kind = \"direct\""
-                ));
-            }
-            let alpha = rz / pq;
-            for (((xi, ri), &pi), &qi) in x.iter_mut().zip(&mut self.r).zip(&self.p).zip(&self.q) {
-                *xi += alpha * pi;
-                *ri -= alpha * qi;
-            }
-            rel = dot(&self.r, &self.r, &mut self.partials, par).sqrt() / bnorm;
-            if rel < self.tol {
-                // Confirm with the true residual; if the recurrence drifted, restart from it.
-                rel = self.true_residual(rhs, x) / bnorm;
-                if rel < self.tol {
-                    return Ok(SolveStats {
-                        iterations: it as u64,
-                        residual: rel,
-                    });
-                }
-                rz = self.restart_direction();
-                continue;
-            }
-            for ((zi, &di), &ri) in self.z.iter_mut().zip(&self.inv_diag).zip(&self.r) {
-                *zi = di * ri;
-            }
-            let rz_new = dot(&self.r, &self.z, &mut self.partials, par);
-            let beta = rz_new / rz;
-            rz = rz_new;
-            for (pi, &zi) in self.p.iter_mut().zip(&self.z) {
-                *pi = zi + beta * *pi;
-            }
+        let rz = self.restart_direction();
+        let max_iterations = self.max_iterations;
+        let mut steps = JacobiSteps {
+            cg: self,
+            rhs,
+            x,
+            bnorm,
+            rel,
+        };
+        if let Some(it) = iterate(&mut steps, rz, max_iterations)? {
+            return Ok(SolveStats {
+                iterations: it as u64,
+                residual: steps.rel,
+            });
         }
         let true_rel = self.true_residual(rhs, x) / bnorm;
         Err(format!(
@@ -757,6 +730,69 @@ impl LinearSolver for Cg<'_> {
 
     fn name(&self) -> &'static str {
         "cg-jacobi"
+    }
+}
+
+/// One `Cg` solve in progress, as the steps of the one CG loop ([`iterate`]): the true residual
+/// confirms convergence, and the directions restart from it if the recurrence drifted.
+struct JacobiSteps<'c, 'l> {
+    cg: &'c mut Cg<'l>,
+    rhs: &'c [f64],
+    x: &'c mut [f64],
+    bnorm: f64,
+    /// ‖r‖/‖rhs‖, as last measured.
+    rel: f64,
+}
+
+impl Steps for JacobiSteps<'_, '_> {
+    fn apply(&mut self) -> Result<f64, String> {
+        let cg = &mut *self.cg;
+        let par = cg.parallel;
+        Cg::apply(cg.l, cg.a, cg.b, &cg.p, &mut cg.t, &mut cg.q, par);
+        Ok(dot(&cg.p, &cg.q, &mut cg.partials, par))
+    }
+
+    fn breakdown(&self, it: usize, pq: f64, rz: f64) -> Option<String> {
+        (pq.is_nan() || pq <= 0.0 || !rz.is_finite()).then(|| {
+            format!(
+                "CG broke down at iteration {it} (pᵀAp = {pq:e}, residual {:e}): A is not \
+                 positive definite; use solver.kind = \"direct\"",
+                self.rel
+            )
+        })
+    }
+
+    fn advance(&mut self, alpha: f64) {
+        let cg = &mut *self.cg;
+        for (((xi, ri), &pi), &qi) in self.x.iter_mut().zip(&mut cg.r).zip(&cg.p).zip(&cg.q) {
+            *xi += alpha * pi;
+            *ri -= alpha * qi;
+        }
+    }
+
+    fn measure(&mut self, _it: usize) -> Result<Next, String> {
+        let cg = &mut *self.cg;
+        let par = cg.parallel;
+        self.rel = dot(&cg.r, &cg.r, &mut cg.partials, par).sqrt() / self.bnorm;
+        if self.rel < cg.tol {
+            // Confirm with the true residual; if the recurrence drifted, restart from it.
+            self.rel = cg.true_residual(self.rhs, self.x) / self.bnorm;
+            if self.rel < cg.tol {
+                return Ok(Next::Stop);
+            }
+            return Ok(Next::Restart(cg.restart_direction()));
+        }
+        for ((zi, &di), &ri) in cg.z.iter_mut().zip(&cg.inv_diag).zip(&cg.r) {
+            *zi = di * ri;
+        }
+        Ok(Next::Continue(dot(&cg.r, &cg.z, &mut cg.partials, par)))
+    }
+
+    fn turn(&mut self, beta: f64) {
+        let cg = &mut *self.cg;
+        for (pi, &zi) in cg.p.iter_mut().zip(&cg.z) {
+            *pi = zi + beta * *pi;
+        }
     }
 }
 
