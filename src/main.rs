@@ -103,27 +103,28 @@ fn finished(progress: &mut Progress, s: &run::RunSummary, quiet: bool) {
     }
 }
 
-/// A scene with its overrides; the notes its reading left go to stderr, and what
-/// `time.scheme = "auto"` picks; with `warn`, its warnings too (`check` prints them itself).
+/// A scene with its overrides, refused if it cannot fit in memory; the notes its reading left go
+/// to stderr, and what `time.scheme = "auto"` picks; with `warn`, its warnings too (`check`
+/// prints them itself).
 fn load(
     path: Option<&Path>,
     set: &[String],
     warn: bool,
 ) -> Result<config::SceneConfig, sphch::error::Error> {
-    config::load(path, set).map(|loaded| {
-        for note in &loaded.notes {
-            eprintln!("sphch: note: {note}");
+    let loaded = config::load(path, set)?;
+    sphch::memory::check(&loaded.scene)?;
+    for note in &loaded.notes {
+        eprintln!("sphch: note: {note}");
+    }
+    if let Some((_, note)) = sphch::integrate::auto::for_scene(&loaded.scene) {
+        eprintln!("sphch: note: {note}");
+    }
+    if warn {
+        for w in loaded.scene.warnings() {
+            eprintln!("sphch: warning: {w}");
         }
-        if let Some((_, note)) = sphch::integrate::auto::for_scene(&loaded.scene) {
-            eprintln!("sphch: note: {note}");
-        }
-        if warn {
-            for w in loaded.scene.warnings() {
-                eprintln!("sphch: warning: {w}");
-            }
-        }
-        loaded.scene
-    })
+    }
+    Ok(loaded.scene)
 }
 
 fn main() -> ExitCode {
