@@ -211,7 +211,7 @@ fn three_d(r: &mut String, budget: f64, quick: bool) -> Result<()> {
     );
     solver
         .prepare(10.5, 2.0)
-        .map_err(crate::error::Error::Output)?;
+        .map_err(|e| crate::error::Error::Output(e.to_string()))?;
     let mut x = vec![0.0; s.len()];
     let mut kernels: Vec<(&str, [f64; 2])> = Vec::new();
     let mut timed = |label, f: &mut (dyn FnMut() + Send)| -> Result<()> {
@@ -397,8 +397,8 @@ fn membrane(r: &mut String, budget: f64, quick: bool) -> Result<()> {
         k += 1.0;
         (0.1 * 27.5 * (1.0 + 1e-3 * k), 0.1 * 2.0)
     };
-    let mut fb =
-        FourierBanded::new(&s.laplacian, [150, 300], 0).map_err(crate::error::Error::Output)?;
+    let mut fb = FourierBanded::new(&s.laplacian, [150, 300], 0)
+        .map_err(|e| crate::error::Error::Output(e.to_string()))?;
     let t_fb_prep = time_it(budget, || {
         let (a, b) = fresh();
         fb.prepare(a, b).expect("factorises");
@@ -412,7 +412,8 @@ fn membrane(r: &mut String, budget: f64, quick: bool) -> Result<()> {
         t_fb_prep * 1e3,
         t_fb_solve * 1e3
     );
-    let mut direct = Direct::new(s.laplacian.matrix()).map_err(crate::error::Error::Output)?;
+    let mut direct = Direct::new(s.laplacian.matrix())
+        .map_err(|e| crate::error::Error::Output(e.to_string()))?;
     let t0 = Instant::now();
     let (a, b) = fresh();
     direct.prepare(a, b).expect("factorises");

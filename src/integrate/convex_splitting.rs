@@ -106,27 +106,21 @@ impl<'a> ConvexSplitting<'a> {
 }
 
 impl Newton<'_> {
-    /// One step of `dt` from `c` (the level before it `prev`, and its K⁺ image `d`) into `out`;
-    /// Newton starts from `guess` when given.
-    #[allow(clippy::too_many_arguments)]
+    /// One step of `dt` from `from` into `out`.
     fn solve(
         &mut self,
         scene: &Scene,
         solver: &mut dyn LinearSolver,
         p: &StepParams,
-        (c, prev, d): (&[f64], Option<(&[f64], f64)>, &[f64]),
-        guess: Option<&[f64]>,
+        from: History,
         dt: f64,
         out: (&mut [f64], &mut [f64]),
     ) -> std::result::Result<SolveCost, NewtonError> {
         match self {
-            Newton::Constant(h) => {
-                let from = History { c, prev, d, guess };
-                h.solve_step(scene, solver, p, &from, dt, out)
-            }
+            Newton::Constant(h) => h.solve_step(scene, solver, p, &from, dt, out),
             Newton::Variable(m) => {
-                let from = StepStart { c, prev, guess };
-                m.solve_step(scene, solver, p, from, dt, out.0)
+                let History { c, prev, guess, .. } = from;
+                m.solve_step(scene, solver, p, StepStart { c, prev, guess }, dt, out.0)
             }
         }
     }
@@ -143,24 +137,37 @@ impl Attempt for Levels<'_> {
     ) -> std::result::Result<SolveCost, StepFailure> {
         let (scene, p, newton) = (self.scene, &self.params, &mut self.newton);
         let solver = &mut *self.solver;
-        let now = (c, clock.now_dt.map(|d| (&self.prev_c[..], d)), &self.d[..]);
+        let now = History {
+            c,
+            prev: clock.now_dt.map(|d| (&self.prev_c[..], d)),
+            d: &self.d,
+            guess: None,
+        };
         let full = (&mut self.full.0[..], &mut self.full.1[..]);
-        let mut cost = newton.solve(scene, solver, p, now, None, dt, full)?;
+        let mut cost = newton.solve(scene, solver, p, now, dt, full)?;
         let (step, t) = (clock.steps + 1, clock.t + dt);
         if !clock.adaptive() {
             check_field(&self.full.0, true, step, t)?;
             return Ok(cost);
         }
-        for i in 0..c.len() {
-            self.guess[i] = 0.5 * (c[i] + self.full.0[i]);
+        // The half steps start from what the full step found: halfway there, and there.
+        for (g, (&c, &f)) in self.guess.iter_mut().zip(c.iter().zip(&self.full.0)) {
+            *g = 0.5 * (c + f);
         }
+        let first = History {
+            guess: Some(&self.guess),
+            ..now
+        };
         let half = (&mut self.half.0[..], &mut self.half.1[..]);
-        let guess = Some(&self.guess[..]);
-        cost = cost + newton.solve(scene, solver, p, now, guess, 0.5 * dt, half)?;
-        let mid = (&self.half.0[..], Some((c, 0.5 * dt)), &self.half.1[..]);
+        cost = cost + newton.solve(scene, solver, p, first, 0.5 * dt, half)?;
+        let mid = History {
+            c: &self.half.0,
+            prev: Some((c, 0.5 * dt)),
+            d: &self.half.1,
+            guess: Some(&self.full.0),
+        };
         let double = (&mut self.double.0[..], &mut self.double.1[..]);
-        let guess = Some(&self.full.0[..]);
-        cost = cost + newton.solve(scene, solver, p, mid, guess, 0.5 * dt, double)?;
+        cost = cost + newton.solve(scene, solver, p, mid, 0.5 * dt, double)?;
         check_field(&self.double.0, true, step, t)?;
         Ok(cost)
     }

@@ -36,7 +36,7 @@ pub enum StepFailure {
     Newton(#[from] NewtonError),
     /// A linear scheme's solve.
     #[error("linear solve failed: {0}")]
-    Linear(String),
+    Linear(crate::linsolve::SolveError),
     /// The result is not admissible (not finite, c outside (0, 1), outside the simplex).
     #[error("{0}")]
     Field(String),

@@ -149,7 +149,7 @@ impl Levels<'_> {
         prev: (&[f64], &[f64]),
         dt: f64,
         out: &mut [f64],
-    ) -> std::result::Result<u64, String> {
+    ) -> std::result::Result<u64, linsolve::SolveError> {
         let m = scene.mobility;
         match dt_c.filter(|_| order == 2) {
             None => {
@@ -301,7 +301,12 @@ impl Levels<'_> {
 
     /// The step's result into `self.double` (adaptive: two half steps, with `self.full` the
     /// single step) or `self.full` (fixed step).
-    fn solve(&mut self, c: &[f64], dt: f64, clock: &StepClock) -> std::result::Result<u64, String> {
+    fn solve(
+        &mut self,
+        c: &[f64],
+        dt: f64,
+        clock: &StepClock,
+    ) -> std::result::Result<u64, linsolve::SolveError> {
         let (sc, order, s) = (self.scene, self.order, self.stabilization);
         let solver = &mut *self.solver;
         let now = (c, &self.now_lg[..], clock.now_dt);

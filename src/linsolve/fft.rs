@@ -7,7 +7,7 @@
 //! columns), about half the work of the full complex transform. A 2D lattice is the 3D one with
 //! nz = 1 and no z pass, so its arithmetic is that of the 2D solver this one grew from.
 
-use super::{transform_lines, Audit, LinearSolver, Mat2, Multiplier, SolveStats};
+use super::{transform_lines, Audit, LinearSolver, Mat2, Multiplier, SolveError, SolveStats};
 use crate::operators::{Laplacian, Stencil};
 use rayon::prelude::*;
 use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
@@ -184,7 +184,7 @@ fn transpose_blocks(
 }
 
 impl LinearSolver for FftSolver<'_> {
-    fn prepare(&mut self, a: f64, b: f64) -> Result<(), String> {
+    fn prepare(&mut self, a: f64, b: f64) -> Result<(), SolveError> {
         if (a, b) != self.coefficients {
             for (inv, &l) in self.inverse.iter_mut().zip(&self.lambda) {
                 *inv = 1.0 / (1.0 - a * l + b * l * l);
@@ -195,7 +195,7 @@ impl LinearSolver for FftSolver<'_> {
         Ok(())
     }
 
-    fn solve(&mut self, rhs: &[f64], x: &mut [f64]) -> Result<SolveStats, String> {
+    fn solve(&mut self, rhs: &[f64], x: &mut [f64]) -> Result<SolveStats, SolveError> {
         self.spectral(rhs, x, false);
         let ab = self.coefficients;
         self.audit
@@ -231,9 +231,11 @@ impl LinearSolver for FftSolver<'_> {
         true
     }
 
-    fn solve_coupled(&mut self, rhs: &[f64], x: &mut [f64]) -> Result<(), String> {
+    fn solve_coupled(&mut self, rhs: &[f64], x: &mut [f64]) -> Result<(), SolveError> {
         if self.coupled_coefficients.is_none() {
-            return Err("the FFT solver's coupled system is not prepared".into());
+            return Err(SolveError::Misuse(
+                "the FFT solver's coupled system is not prepared".into(),
+            ));
         }
         let n = self.nx * self.ny * self.nz;
         let scale = 1.0 / n as f64;

@@ -13,7 +13,7 @@
 //! film's operator is translation invariant by construction (its layer stencils); `film` checks
 //! the mode matrices' symmetry.
 
-use super::{transform_lines, Audit, LinearSolver, Multiplier, SolveStats};
+use super::{transform_lines, Audit, LinearSolver, Multiplier, SolveError, SolveStats};
 use crate::operators::Laplacian;
 use rayon::prelude::*;
 use rustfft::num_complex::Complex64;
@@ -86,15 +86,15 @@ impl<'a> FourierBanded<'a> {
         laplacian: &'a Laplacian,
         counts: [usize; 2],
         periodic_axis: usize,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, SolveError> {
         let (np, nf) = (counts[periodic_axis], counts[1 - periodic_axis]);
         let m = laplacian.matrix();
         if m.nrows() != np * nf {
-            return Err(format!(
+            return Err(SolveError::Unfit(format!(
                 "operator has {} rows, lattice {} particles",
                 m.nrows(),
                 np * nf
-            ));
+            )));
         }
         let index = |p: usize, f: usize| {
             if periodic_axis == 0 {
@@ -119,9 +119,9 @@ impl<'a> FourierBanded<'a> {
             }
         }
         if 2 * w + 1 > nf {
-            return Err(format!(
+            return Err(SolveError::Unfit(format!(
                 "the kernel reaches {w} spacings across an axis of {nf} particles"
-            ));
+            )));
         }
         let (table, tol) = Self::line_table(m, &coords, &index, [np, nf], w)?;
         let modes = np / 2 + 1;
@@ -132,11 +132,13 @@ impl<'a> FourierBanded<'a> {
     /// The solver of a 3D film periodic in x and y (`counts` = [nx, ny, nz]), from the layer
     /// stencils of its operator: each mode's band is `L_m(f, j) = Σ w cos(kx dx + ky dy)` over
     /// the entries of layer f that reach layer j.
-    pub fn film(laplacian: &'a Laplacian, counts: [usize; 3]) -> Result<Self, String> {
+    pub fn film(laplacian: &'a Laplacian, counts: [usize; 3]) -> Result<Self, SolveError> {
         let layers = laplacian
             .layers()
             .filter(|l| l.plane() == [counts[0], counts[1]] && l.layer_count() == counts[2])
-            .ok_or("the operator has no layer stencils of this film")?;
+            .ok_or_else(|| {
+                SolveError::Unfit("the operator has no layer stencils of this film".into())
+            })?;
         let ([nx, ny], nf) = (layers.plane(), counts[2]);
         let np = nx * ny;
         let mut w = 0;
@@ -148,9 +150,9 @@ impl<'a> FourierBanded<'a> {
             }
         }
         if 2 * w + 1 > nf {
-            return Err(format!(
+            return Err(SolveError::Unfit(format!(
                 "the kernel reaches {w} spacings across an axis of {nf} particles"
-            ));
+            )));
         }
         let band = 2 * w + 1;
         let table = |n: usize, trig: fn(f64) -> f64| -> Vec<f64> {
@@ -191,7 +193,7 @@ impl<'a> FourierBanded<'a> {
         w: usize,
         lm: Vec<f64>,
         tol: f64,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, SolveError> {
         let band = 2 * w + 1;
         let np = plane[0] * plane[1];
         let modes = lm.len() / (nf * band);
@@ -201,7 +203,9 @@ impl<'a> FourierBanded<'a> {
                     let up = lm[(mode * nf + f) * band + w + d];
                     let down = lm[(mode * nf + f + d) * band + w - d];
                     if (up - down).abs() > tol * np as f64 {
-                        return Err(format!("mode {mode} of the operator is not symmetric"));
+                        return Err(SolveError::Unfit(format!(
+                            "mode {mode} of the operator is not symmetric"
+                        )));
                     }
                 }
             }
@@ -267,7 +271,7 @@ impl<'a> FourierBanded<'a> {
         index: &dyn Fn(usize, usize) -> usize,
         [np, nf]: [usize; 2],
         w: usize,
-    ) -> Result<(Vec<f64>, f64), String> {
+    ) -> Result<(Vec<f64>, f64), SolveError> {
         let band = 2 * w + 1;
         let mut table = vec![0.0; nf * np * band];
         let mut scale = 0.0f64;
@@ -290,9 +294,9 @@ impl<'a> FourierBanded<'a> {
                 let t = table[(f * np + dp) * band + (fj + w - f)];
                 let mirrored = table[(f * np + (np - dp) % np) * band + (fj + w - f)];
                 if (v - t).abs() > tol || (v - mirrored).abs() > tol {
-                    return Err(format!(
+                    return Err(SolveError::Unfit(format!(
                         "the operator is not translation- and mirror-invariant along the periodic axis (row {i})"
-                    ));
+                    )));
                 }
                 sum += v.abs();
             }
@@ -301,9 +305,9 @@ impl<'a> FourierBanded<'a> {
                 .map(|v| v.abs())
                 .sum();
             if (sum - expected).abs() > tol * band as f64 * np as f64 {
-                return Err(format!(
+                return Err(SolveError::Unfit(format!(
                     "row {i} of the operator lacks entries its line's first row has"
-                ));
+                )));
             }
         }
         Ok((table, tol))
@@ -368,7 +372,7 @@ impl<'a> FourierBanded<'a> {
         w: usize,
         (a, b): (f64, f64),
         g: &mut [f64],
-    ) -> Result<(), String> {
+    ) -> Result<(), SolveError> {
         let band = 2 * w + 1;
         let q = 2 * w;
         let entry = |i: usize, k: usize| {
@@ -376,7 +380,7 @@ impl<'a> FourierBanded<'a> {
             let identity = if k == 0 { 1.0 } else { 0.0 };
             identity - a * l + b * lm2[i * (q + 1) + k]
         };
-        Self::cholesky(nf, q, entry, g).map_err(|e| format!("mode system {e}"))
+        Self::cholesky(nf, q, entry, g).map_err(|e| e.context("mode system "))
     }
 
     /// Solve `G_j G_jᵀ x_j = r_j` for complex right-hand sides and real banded factors (laid out
@@ -435,7 +439,7 @@ impl<'a> FourierBanded<'a> {
         nf: usize,
         w: usize,
         modes: usize,
-    ) -> Result<Vec<f64>, String> {
+    ) -> Result<Vec<f64>, SolveError> {
         let band = 2 * w + 1;
         let mut g = vec![0.0; modes * nf * (w + 1)];
         g.par_chunks_mut(nf * (w + 1))
@@ -448,9 +452,10 @@ impl<'a> FourierBanded<'a> {
                     let pinned = if k == 0 && i == pin { sigma } else { 0.0 };
                     pinned - l[i * band + w - k]
                 };
-                Self::cholesky(nf, w, entry, g).map_err(|e| format!("−L of mode {mode}: {e}"))
+                Self::cholesky(nf, w, entry, g)
+                    .map_err(|e| e.context(&format!("−L of mode {mode}: ")))
             })
-            .collect::<Result<(), String>>()?;
+            .collect::<Result<(), SolveError>>()?;
         Ok(g)
     }
 
@@ -462,7 +467,7 @@ impl<'a> FourierBanded<'a> {
         q: usize,
         entry: impl Fn(usize, usize) -> f64,
         g: &mut [f64],
-    ) -> Result<(), String> {
+    ) -> Result<(), SolveError> {
         for j in 0..nf {
             for i in j..(j + q + 1).min(nf) {
                 let mut s = entry(i, i - j);
@@ -473,7 +478,9 @@ impl<'a> FourierBanded<'a> {
                 }
                 if i == j {
                     if !(s > 0.0) {
-                        return Err(format!("not positive definite (pivot {s:.3e} at row {j})"));
+                        return Err(SolveError::Breakdown(format!(
+                            "not positive definite (pivot {s:.3e} at row {j})"
+                        )));
                     }
                     g[j * (q + 1)] = 1.0 / s.sqrt();
                 } else {
@@ -723,7 +730,7 @@ impl<'a> FourierBanded<'a> {
 }
 
 impl LinearSolver for FourierBanded<'_> {
-    fn prepare(&mut self, a: f64, b: f64) -> Result<(), String> {
+    fn prepare(&mut self, a: f64, b: f64) -> Result<(), SolveError> {
         if let Some(k) = self.factors.iter().position(|f| f.0 == (a, b)) {
             let hit = self.factors.remove(k);
             self.factors.push(hit);
@@ -745,15 +752,15 @@ impl LinearSolver for FourierBanded<'_> {
                 let l2 = &lm2[mode * nf * (q + 1)..(mode + 1) * nf * (q + 1)];
                 Self::factorise_mode(l, l2, nf, w, (a, b), g)
             })
-            .collect::<Result<(), String>>()?;
+            .collect::<Result<(), SolveError>>()?;
         self.factors.push(((a, b), factor));
         self.audit.prepared();
         Ok(())
     }
 
-    fn solve(&mut self, rhs: &[f64], x: &mut [f64]) -> Result<SolveStats, String> {
+    fn solve(&mut self, rhs: &[f64], x: &mut [f64]) -> Result<SolveStats, SolveError> {
         if self.factors.is_empty() {
-            return Err("solve before prepare".into());
+            return Err(SolveError::Misuse("solve before prepare".into()));
         }
         self.forward(rhs);
         let multiplied = self.multiply(Multiplier::Solve);

@@ -13,6 +13,7 @@
 // Index loops over several equally long vectors read more plainly than zipped iterators here.
 #![allow(clippy::needless_range_loop)]
 
+use super::SolveError;
 use rayon::prelude::*;
 
 /// Outcome of one solve.
@@ -182,17 +183,17 @@ impl Gmres {
         tol: f64,
         max_iterations: usize,
         x: &mut [f64],
-    ) -> Result<GmresStats, String>
+    ) -> Result<GmresStats, SolveError>
     where
-        A: FnMut(&[f64], &mut [f64]) -> Result<(), String>,
-        P: FnMut(&[f64], &mut [f64]) -> Result<(), String>,
+        A: FnMut(&[f64], &mut [f64]) -> Result<(), SolveError>,
+        P: FnMut(&[f64], &mut [f64]) -> Result<(), SolveError>,
     {
         let n = b.len();
         if self.v[0].len() != n || x.len() != n || weights.len() != n {
-            return Err(format!(
+            return Err(SolveError::Misuse(format!(
                 "GMRES: work space for {} unknowns, system of {n}",
                 self.v[0].len()
-            ));
+            )));
         }
         let m = self.restart;
         x.iter_mut().for_each(|x| *x = 0.0);
@@ -203,7 +204,9 @@ impl Gmres {
             converged: true,
         };
         if !bnorm.is_finite() {
-            return Err("GMRES: non-finite right-hand side".into());
+            return Err(SolveError::NonFinite(
+                "GMRES: non-finite right-hand side".into(),
+            ));
         }
         if bnorm == 0.0 {
             return Ok(stats);
@@ -237,7 +240,9 @@ impl Gmres {
                 let hn = dot.sqrt();
                 col[j + 1] = hn;
                 if !hn.is_finite() {
-                    return Err("GMRES: non-finite Krylov vector".into());
+                    return Err(SolveError::NonFinite(
+                        "GMRES: non-finite Krylov vector".into(),
+                    ));
                 }
                 if hn > 0.0 {
                     scale(1.0 / hn, w);
@@ -292,7 +297,7 @@ impl Gmres {
             beta = wdot(weights, &r[0], &r[0]).sqrt();
             stats.relative = beta / bnorm;
             if !beta.is_finite() {
-                return Err("GMRES: non-finite residual".into());
+                return Err(SolveError::NonFinite("GMRES: non-finite residual".into()));
             }
             if stats.relative <= tol || beta == 0.0 {
                 stats.converged = true;

@@ -14,6 +14,42 @@ use crate::scene::Particles;
 use fft::FftSolver;
 use fourier_banded::FourierBanded;
 
+/// Why a linear solve failed, by kind; the texts are those a failed step names (in `error.txt`)
+/// or, for a solver that does not fit the scene, the bad-input message.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum SolveError {
+    /// The solver does not fit the operator or its parameters (refused before a run starts).
+    #[error("{0}")]
+    Unfit(String),
+    /// Used out of order or for what it cannot do (a solve before `prepare`, work space of
+    /// another size, a system it does not have).
+    #[error("{0}")]
+    Misuse(String),
+    /// A value that is not finite: the system's coefficients, the right-hand side, an iterate.
+    #[error("{0}")]
+    NonFinite(String),
+    /// The matrix or the recurrence broke down: not positive definite, a failed factorisation.
+    #[error("{0}")]
+    Breakdown(String),
+    /// The solution missed its tolerance (an iterative solve ran out, a residual check failed).
+    #[error("{0}")]
+    Inaccurate(String),
+}
+
+impl SolveError {
+    /// The same failure, its message after `prefix` (a solve that is part of a larger one).
+    pub fn context(self, prefix: &str) -> SolveError {
+        let with = |m: String| format!("{prefix}{m}");
+        match self {
+            SolveError::Unfit(m) => SolveError::Unfit(with(m)),
+            SolveError::Misuse(m) => SolveError::Misuse(with(m)),
+            SolveError::NonFinite(m) => SolveError::NonFinite(with(m)),
+            SolveError::Breakdown(m) => SolveError::Breakdown(with(m)),
+            SolveError::Inaccurate(m) => SolveError::Inaccurate(with(m)),
+        }
+    }
+}
+
 /// A 2×2 matrix acting on the pair of fields at a particle (the coupled systems of two fields).
 pub type Mat2 = [[f64; 2]; 2];
 
@@ -27,9 +63,9 @@ pub struct SolveStats {
 
 pub trait LinearSolver: Send {
     /// Make `I − a L + b L²` the system matrix (refactorise, or take a cached factorisation).
-    fn prepare(&mut self, a: f64, b: f64) -> Result<(), String>;
+    fn prepare(&mut self, a: f64, b: f64) -> Result<(), SolveError>;
     /// Solve the prepared system; an error if it fails or the residual check does not pass.
-    fn solve(&mut self, rhs: &[f64], x: &mut [f64]) -> Result<SolveStats, String>;
+    fn solve(&mut self, rhs: &[f64], x: &mut [f64]) -> Result<SolveStats, SolveError>;
     fn name(&self) -> &'static str;
     /// `x = (−L)⁺ rhs` for a mean-free `rhs`, where the solver can apply it exactly (the FFT);
     /// returns false, leaving `x` alone, where it cannot.
@@ -43,8 +79,11 @@ pub trait LinearSolver: Send {
         false
     }
     /// Solve the prepared coupled system; `rhs` and `x` hold the two fields one after the other.
-    fn solve_coupled(&mut self, _rhs: &[f64], _x: &mut [f64]) -> Result<(), String> {
-        Err(format!("the {} solver has no coupled system", self.name()))
+    fn solve_coupled(&mut self, _rhs: &[f64], _x: &mut [f64]) -> Result<(), SolveError> {
+        Err(SolveError::Misuse(format!(
+            "the {} solver has no coupled system",
+            self.name()
+        )))
     }
     /// `y1 = m1 x` (and `y2 = m2 x`) in one pass, where the solver diagonalises L (the FFT);
     /// returns false, leaving the outputs alone, where it does not.
@@ -105,7 +144,7 @@ pub(crate) fn for_scene<'a>(
         (l.dim() == 2 && periodic.len() == 1).then(|| ([l.counts[0], l.counts[1]], periodic[0]));
     let film = (l.has_layer_stencils() && !l.is_periodic(2))
         .then(|| [l.counts[0], l.counts[1], l.counts[2]]);
-    let bad = |e: String| crate::bad_input!("key `solver.kind`: {e}");
+    let bad = |e: SolveError| crate::bad_input!("key `solver.kind`: {e}");
     let kind = &solver.kind;
     let direct = || -> crate::error::Result<Box<dyn LinearSolver + 'a>> {
         Ok(Box::new(
@@ -126,10 +165,10 @@ pub(crate) fn for_scene<'a>(
             FftSolver::lattice(&scene.laplacian, &scene.stencil, &l.counts, l.spacing),
         ),
         (SolverKind::Fft, _) => {
-            return Err(bad(
+            return Err(bad(SolveError::Unfit(
                 "\"fft\" needs a fully periodic domain (every `domain.boundary` entry \"periodic\")"
                     .into(),
-            ))
+            )))
         }
         (SolverKind::FourierBanded | SolverKind::Auto, Some((counts, axis))) => {
             match FourierBanded::new(&scene.laplacian, counts, axis) {
@@ -140,9 +179,9 @@ pub(crate) fn for_scene<'a>(
             }
         }
         (SolverKind::FourierBanded, None) => {
-            return Err(bad(
+            return Err(bad(SolveError::Unfit(
                 "\"fourier_banded\" needs a 2D domain with exactly one periodic axis, or a 3D film periodic along x and y and free along z".into(),
-            ))
+            )))
         }
         (SolverKind::Direct | SolverKind::Auto, _) => direct()?,
         (SolverKind::Cg(cg), _) => Box::new(
@@ -213,7 +252,7 @@ impl Audit {
         x: &[f64],
         work: &mut [Vec<f64>; 2],
         solver: &str,
-    ) -> Result<SolveStats, String> {
+    ) -> Result<SolveStats, SolveError> {
         let mut stats = SolveStats {
             iterations: 0,
             residual: f64::NAN,
@@ -221,10 +260,10 @@ impl Audit {
         if std::mem::take(&mut self.due) {
             stats.residual = residual(l, ab, rhs, x, work);
             if stats.residual.is_nan() || stats.residual >= 1e-10 {
-                return Err(format!(
+                return Err(SolveError::Inaccurate(format!(
                     "{solver} solve residual {:.3e} exceeds 1e-10",
                     stats.residual
-                ));
+                )));
             }
         }
         Ok(stats)

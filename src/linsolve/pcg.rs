@@ -27,7 +27,7 @@
 // Index loops over several equally long vectors read more plainly than zipped iterators here.
 #![allow(clippy::needless_range_loop)]
 
-use super::{LinearSolver, Multiplier};
+use super::{LinearSolver, Multiplier, SolveError};
 use crate::operators::Laplacian;
 
 /// Iterations without halving the residual after which CG stops (round-off floor).
@@ -37,13 +37,13 @@ const STAGNATION: u64 = 40;
 /// each solver keeps its own products, inner products and tests, in its own order.
 pub(crate) trait Steps {
     /// `q = A p`; returns ⟨p, q⟩.
-    fn apply(&mut self) -> Result<f64, String>;
+    fn apply(&mut self) -> Result<f64, SolveError>;
     /// The error if ⟨p, A p⟩ = `pq` (with ⟨r, z⟩ = `rz`, at iteration `it`) is a breakdown.
-    fn breakdown(&self, it: usize, pq: f64, rz: f64) -> Option<String>;
+    fn breakdown(&self, it: usize, pq: f64, rz: f64) -> Option<SolveError>;
     /// `x += α p`, `r −= α q`.
     fn advance(&mut self, alpha: f64);
     /// After the step of iteration `it`: stop, restart the directions, or go on with z = B r.
-    fn measure(&mut self, it: usize) -> Result<Next, String>;
+    fn measure(&mut self, it: usize) -> Result<Next, SolveError>;
     /// `p = z + β p`.
     fn turn(&mut self, beta: f64);
 }
@@ -63,7 +63,7 @@ pub(crate) fn iterate(
     s: &mut impl Steps,
     mut rz: f64,
     max_iterations: usize,
-) -> Result<Option<usize>, String> {
+) -> Result<Option<usize>, SolveError> {
     for it in 1..=max_iterations {
         let pq = s.apply()?;
         if let Some(e) = s.breakdown(it, pq, rz) {
@@ -152,7 +152,7 @@ impl HmOneCg {
         &mut self,
         sys: &HmOneSystem,
         pre: &mut dyn LinearSolver,
-    ) -> Result<(), String> {
+    ) -> Result<(), SolveError> {
         let tau = sys.tau;
         let fused = pre.apply_pair(
             &self.r,
@@ -183,7 +183,7 @@ impl HmOneCg {
         sys: &HmOneSystem,
         pre: &mut dyn LinearSolver,
         jacobi: Option<&[f64]>,
-    ) -> Result<(), String> {
+    ) -> Result<(), SolveError> {
         let (v, total, tau) = (sys.volume, sys.total_volume, sys.tau);
         match jacobi {
             None => self.sr.copy_from_slice(&self.r),
@@ -237,7 +237,7 @@ impl HmOneCg {
         max_iterations: usize,
         delta: &mut [f64],
         delta_t: &mut [f64],
-    ) -> Result<CgStats, String> {
+    ) -> Result<CgStats, SolveError> {
         let form = Form::Split { jacobi };
         self.run(sys, pre, form, rhs, tol, max_iterations, [delta, delta_t])
     }
@@ -254,7 +254,7 @@ impl HmOneCg {
         max_iterations: usize,
         delta: &mut [f64],
         delta_t: &mut [f64],
-    ) -> Result<CgStats, String> {
+    ) -> Result<CgStats, SolveError> {
         let form = Form::Carried;
         self.run(sys, pre, form, rhs, tol, max_iterations, [delta, delta_t])
     }
@@ -270,7 +270,7 @@ impl HmOneCg {
         tol: f64,
         max_iterations: usize,
         [delta, delta_t]: [&mut [f64]; 2],
-    ) -> Result<CgStats, String> {
+    ) -> Result<CgStats, SolveError> {
         delta.iter_mut().for_each(|x| *x = 0.0);
         delta_t.iter_mut().for_each(|x| *x = 0.0);
         self.r.copy_from_slice(rhs);
@@ -301,7 +301,7 @@ impl HmOneCg {
             converged: rz <= 0.0,
         };
         if !rz.is_finite() {
-            return Err("CG: non-finite residual".into());
+            return Err(SolveError::NonFinite("CG: non-finite residual".into()));
         }
         if rz <= 0.0 {
             return Ok(steps.stats);
@@ -340,7 +340,7 @@ struct HmOneSteps<'a, 's, 'j> {
 
 impl HmOneSteps<'_, '_, '_> {
     /// `z = B r` (and z̃ for `Carried`).
-    fn precondition(&mut self) -> Result<(), String> {
+    fn precondition(&mut self) -> Result<(), SolveError> {
         match self.form {
             Form::Carried => self.cg.precondition(self.sys, self.pre),
             Form::Split { jacobi } => self.cg.split_precondition(self.sys, self.pre, jacobi),
@@ -349,7 +349,7 @@ impl HmOneSteps<'_, '_, '_> {
 }
 
 impl Steps for HmOneSteps<'_, '_, '_> {
-    fn apply(&mut self) -> Result<f64, String> {
+    fn apply(&mut self) -> Result<f64, SolveError> {
         let (cg, sys, inv_tau) = (&mut *self.cg, self.sys, self.inv_tau);
         let (n, v) = (cg.p.len(), sys.volume);
         match self.form {
@@ -369,7 +369,10 @@ impl Steps for HmOneSteps<'_, '_, '_> {
                     (Multiplier::PseudoInverse, &mut cg.pt),
                     Some((Multiplier::MinusLaplacian, &mut cg.w)),
                 ) {
-                    return Err(format!("the {} solver cannot apply (−L)⁺", self.pre.name()));
+                    return Err(SolveError::Misuse(format!(
+                        "the {} solver cannot apply (−L)⁺",
+                        self.pre.name()
+                    )));
                 }
                 // ⟨p, A p⟩ as a sum of its non-negative parts (p is mean-free, so P drops out):
                 // with D spanning 30 decades, ⟨p, P q⟩ after the projection can lose every digit.
@@ -386,8 +389,9 @@ impl Steps for HmOneSteps<'_, '_, '_> {
         }
     }
 
-    fn breakdown(&self, _it: usize, pq: f64, _rz: f64) -> Option<String> {
-        (pq.is_nan() || pq <= 0.0).then(|| format!("CG breakdown: ⟨p, A p⟩ = {pq:e}"))
+    fn breakdown(&self, _it: usize, pq: f64, _rz: f64) -> Option<SolveError> {
+        (pq.is_nan() || pq <= 0.0)
+            .then(|| SolveError::Breakdown(format!("CG breakdown: ⟨p, A p⟩ = {pq:e}")))
     }
 
     fn advance(&mut self, alpha: f64) {
@@ -399,7 +403,7 @@ impl Steps for HmOneSteps<'_, '_, '_> {
         }
     }
 
-    fn measure(&mut self, _it: usize) -> Result<Next, String> {
+    fn measure(&mut self, _it: usize) -> Result<Next, SolveError> {
         self.stats.iterations += 1;
         self.precondition()?;
         let rz_new = vdot(self.sys.volume, &self.cg.r, &self.cg.z);

@@ -28,7 +28,7 @@ use nalgebra_sparse::CsrMatrix;
 use rayon::prelude::*;
 
 use super::pcg::{iterate, Next, Steps};
-use super::{LinearSolver, SolveStats};
+use super::{LinearSolver, SolveError, SolveStats};
 use crate::operators::csr_rows;
 
 /// Relative tolerance on ‖L − Lᵀ‖ (entrywise, relative to max |L_ij|) for L to count as symmetric.
@@ -49,22 +49,24 @@ const DOT_CHUNK: usize = 4096;
 // ---------------------------------------------------------------------------------------------
 
 /// L checked for what the solvers need: square, not empty, every entry finite.
-fn checked(l: &CsrMatrix<f64>) -> Result<&CsrMatrix<f64>, String> {
+fn checked(l: &CsrMatrix<f64>) -> Result<&CsrMatrix<f64>, SolveError> {
     let n = l.nrows();
     if l.ncols() != n {
-        return Err(format!(
+        return Err(SolveError::Unfit(format!(
             "the Laplacian must be square, got {}×{}",
             n,
             l.ncols()
-        ));
+        )));
     }
     if n == 0 {
-        return Err("the Laplacian is empty (no particles)".into());
+        return Err(SolveError::Unfit(
+            "the Laplacian is empty (no particles)".into(),
+        ));
     }
     if let Some(k) = l.values().iter().position(|v| !v.is_finite()) {
-        return Err(format!(
+        return Err(SolveError::NonFinite(format!(
             "the Laplacian has a non-finite entry at storage index {k}"
-        ));
+        )));
     }
     Ok(l)
 }
@@ -140,20 +142,22 @@ fn dot(x: &[f64], y: &[f64], partials: &mut [f64], parallel: bool) -> f64 {
     partials.iter().sum()
 }
 
-fn check_lengths(n: usize, rhs: &[f64], x: &[f64]) -> Result<(), String> {
+fn check_lengths(n: usize, rhs: &[f64], x: &[f64]) -> Result<(), SolveError> {
     if rhs.len() != n || x.len() != n {
-        return Err(format!(
+        return Err(SolveError::Misuse(format!(
             "length mismatch: system has {n} unknowns, rhs has {}, x has {}",
             rhs.len(),
             x.len()
-        ));
+        )));
     }
     Ok(())
 }
 
-fn check_coefficients(a: f64, b: f64) -> Result<(), String> {
+fn check_coefficients(a: f64, b: f64) -> Result<(), SolveError> {
     if !a.is_finite() || !b.is_finite() {
-        return Err(format!("non-finite system coefficients a = {a}, b = {b}"));
+        return Err(SolveError::NonFinite(format!(
+            "non-finite system coefficients a = {a}, b = {b}"
+        )));
     }
     Ok(())
 }
@@ -214,18 +218,18 @@ pub struct Direct<'l> {
 impl<'l> Direct<'l> {
     /// Builds L², the pattern of A and the symbolic factorisation (all once): Cholesky if L is
     /// symmetric to 1e-12 relative to its largest entry, else LU.
-    pub fn new(l: &'l CsrMatrix<f64>) -> Result<Direct<'l>, String> {
+    pub fn new(l: &'l CsrMatrix<f64>) -> Result<Direct<'l>, SolveError> {
         Self::build(l, false)
     }
 
     /// As [`Direct::new`] but always uses sparse LU, even for a symmetric L (a fallback should
     /// faer's supernodal Cholesky ever fail the residual check).
     #[cfg(test)]
-    pub(crate) fn new_lu(l: &'l CsrMatrix<f64>) -> Result<Direct<'l>, String> {
+    pub(crate) fn new_lu(l: &'l CsrMatrix<f64>) -> Result<Direct<'l>, SolveError> {
         Self::build(l, true)
     }
 
-    fn build(l: &'l CsrMatrix<f64>, force_lu: bool) -> Result<Direct<'l>, String> {
+    fn build(l: &'l CsrMatrix<f64>, force_lu: bool) -> Result<Direct<'l>, SolveError> {
         let l = checked(l)?;
         let n = l.nrows();
         let symmetric = !force_lu && is_symmetric(l);
@@ -290,18 +294,28 @@ impl<'l> Direct<'l> {
                     SymmetricOrdering::Amd,
                     CholeskySymbolicParams::default(),
                 )
-                .map_err(|e| format!("sparse Cholesky symbolic factorisation failed: {e:?}"))?,
+                .map_err(|e| {
+                    SolveError::Breakdown(format!(
+                        "sparse Cholesky symbolic factorisation failed: {e:?}"
+                    ))
+                })?,
             )
         } else {
             Symbolic::Lu(
-                factorize_symbolic_lu(pattern.as_ref(), LuSymbolicParams::default())
-                    .map_err(|e| format!("sparse LU symbolic factorisation failed: {e:?}"))?,
+                factorize_symbolic_lu(pattern.as_ref(), LuSymbolicParams::default()).map_err(
+                    |e| {
+                        SolveError::Breakdown(format!(
+                            "sparse LU symbolic factorisation failed: {e:?}"
+                        ))
+                    },
+                )?,
             )
         };
 
         let par = Par::Seq;
-        let mem = MemBuffer::try_new(Self::scratch(&symbolic, par))
-            .map_err(|_| "out of memory for the factorisation workspace".to_string())?;
+        let mem = MemBuffer::try_new(Self::scratch(&symbolic, par)).map_err(|_| {
+            SolveError::Unfit("out of memory for the factorisation workspace".into())
+        })?;
         Ok(Direct {
             symmetric,
             pattern,
@@ -382,9 +396,10 @@ impl<'l> Direct<'l> {
     /// Clears the factorisation cache. faer 0.24's parallel supernodal Cholesky has a reported
     /// accuracy problem on large systems; the residual check in `solve` would catch it.
     #[cfg(test)]
-    pub(crate) fn set_parallelism(&mut self, par: Par) -> Result<(), String> {
-        self.mem = MemBuffer::try_new(Self::scratch(&self.symbolic, par))
-            .map_err(|_| "out of memory for the factorisation workspace".to_string())?;
+    pub(crate) fn set_parallelism(&mut self, par: Par) -> Result<(), SolveError> {
+        self.mem = MemBuffer::try_new(Self::scratch(&self.symbolic, par)).map_err(|_| {
+            SolveError::Unfit("out of memory for the factorisation workspace".into())
+        })?;
         self.par = par;
         self.cache.clear();
         self.current = None;
@@ -436,7 +451,7 @@ impl std::fmt::Debug for Direct<'_> {
 }
 
 impl LinearSolver for Direct<'_> {
-    fn prepare(&mut self, a: f64, b: f64) -> Result<(), String> {
+    fn prepare(&mut self, a: f64, b: f64) -> Result<(), SolveError> {
         check_coefficients(a, b)?;
         let key = (a.to_bits(), b.to_bits());
         self.clock += 1;
@@ -475,7 +490,7 @@ impl LinearSolver for Direct<'_> {
                     Default::default(),
                 )
                 .map_err(|e| {
-                    format!("sparse Cholesky failed for a = {a:e}, b = {b:e} (A not positive definite?): {e:?}")
+                    SolveError::Breakdown(format!("sparse Cholesky failed for a = {a:e}, b = {b:e} (A not positive definite?): {e:?}"))
                 })?;
                 Numeric::Llt(values)
             }
@@ -485,7 +500,11 @@ impl LinearSolver for Direct<'_> {
                     _ => Box::new(NumericLu::new()),
                 };
                 s.factorize_numeric_lu::<f64>(&mut *lu, mat, self.par, stack, Default::default())
-                    .map_err(|e| format!("sparse LU failed for a = {a:e}, b = {b:e}: {e:?}"))?;
+                    .map_err(|e| {
+                        SolveError::Breakdown(format!(
+                            "sparse LU failed for a = {a:e}, b = {b:e}: {e:?}"
+                        ))
+                    })?;
                 Numeric::Lu(lu)
             }
         };
@@ -498,12 +517,12 @@ impl LinearSolver for Direct<'_> {
         Ok(())
     }
 
-    fn solve(&mut self, rhs: &[f64], x: &mut [f64]) -> Result<SolveStats, String> {
+    fn solve(&mut self, rhs: &[f64], x: &mut [f64]) -> Result<SolveStats, SolveError> {
         let n = self.l.nrows();
         check_lengths(n, rhs, x)?;
-        let k = self
-            .current
-            .ok_or("Direct::solve called before a successful prepare")?;
+        let k = self.current.ok_or_else(|| {
+            SolveError::Misuse("Direct::solve called before a successful prepare".into())
+        })?;
         let entry = &self.cache[k];
         let (a, b) = (f64::from_bits(entry.key.0), f64::from_bits(entry.key.1));
 
@@ -532,11 +551,11 @@ impl LinearSolver for Direct<'_> {
         let bnorm = dot(rhs, rhs, &mut self.partials, par).sqrt();
         let residual = if bnorm > 0.0 { rnorm / bnorm } else { rnorm };
         if residual.is_nan() || residual > DIRECT_RESIDUAL_TOL {
-            return Err(format!(
+            return Err(SolveError::Inaccurate(format!(
                 "direct solve residual check failed: ‖Ax − r‖/‖r‖ = {residual:e} > {DIRECT_RESIDUAL_TOL:e} \
                  (a = {a:e}, b = {b:e}, {})",
                 if self.symmetric { "Cholesky" } else { "LU" }
-            ));
+            )));
         }
         Ok(SolveStats {
             iterations: 1,
@@ -581,22 +600,28 @@ pub struct Cg<'l> {
 impl<'l> Cg<'l> {
     /// `tol`: stop when ‖r‖/‖rhs‖ < tol (checked on the true residual); `max_iterations`: fail
     /// after this many iterations.
-    pub fn new(l: &'l CsrMatrix<f64>, tol: f64, max_iterations: usize) -> Result<Cg<'l>, String> {
+    pub fn new(
+        l: &'l CsrMatrix<f64>,
+        tol: f64,
+        max_iterations: usize,
+    ) -> Result<Cg<'l>, SolveError> {
         if !(tol > 0.0 && tol.is_finite()) {
-            return Err(format!(
+            return Err(SolveError::Unfit(format!(
                 "CG tolerance must be positive and finite, got {tol}"
-            ));
+            )));
         }
         if max_iterations == 0 {
-            return Err("CG max_iterations must be at least 1".into());
+            return Err(SolveError::Unfit(
+                "CG max_iterations must be at least 1".into(),
+            ));
         }
         let l = checked(l)?;
         if !is_symmetric(l) {
-            return Err(
+            return Err(SolveError::Unfit(
                 "CG needs a symmetric Laplacian but L is not symmetric (non-uniform particle \
                         volumes?); use solver.kind = \"direct\""
                     .into(),
-            );
+            ));
         }
         let n = l.nrows();
         Ok(Cg {
@@ -662,15 +687,15 @@ impl<'l> Cg<'l> {
 }
 
 impl LinearSolver for Cg<'_> {
-    fn prepare(&mut self, a: f64, b: f64) -> Result<(), String> {
+    fn prepare(&mut self, a: f64, b: f64) -> Result<(), SolveError> {
         check_coefficients(a, b)?;
         for i in 0..self.l.nrows() {
             let d = 1.0 - a * self.diag_l[i] + b * self.diag_l2[i];
             if !(d > 0.0 && d.is_finite()) {
                 self.prepared = false;
-                return Err(format!(
+                return Err(SolveError::Breakdown(format!(
                     "diagonal of A is {d:e} at row {i} for a = {a:e}, b = {b:e}: A is not positive definite"
-                ));
+                )));
             }
             self.inv_diag[i] = 1.0 / d;
         }
@@ -680,10 +705,12 @@ impl LinearSolver for Cg<'_> {
         Ok(())
     }
 
-    fn solve(&mut self, rhs: &[f64], x: &mut [f64]) -> Result<SolveStats, String> {
+    fn solve(&mut self, rhs: &[f64], x: &mut [f64]) -> Result<SolveStats, SolveError> {
         check_lengths(self.l.nrows(), rhs, x)?;
         if !self.prepared {
-            return Err("Cg::solve called before a successful prepare".into());
+            return Err(SolveError::Misuse(
+                "Cg::solve called before a successful prepare".into(),
+            ));
         }
         let bnorm = dot(rhs, rhs, &mut self.partials, self.parallel).sqrt();
         if bnorm == 0.0 {
@@ -694,11 +721,15 @@ impl LinearSolver for Cg<'_> {
             });
         }
         if !bnorm.is_finite() {
-            return Err("CG: the right-hand side is not finite".into());
+            return Err(SolveError::NonFinite(
+                "CG: the right-hand side is not finite".into(),
+            ));
         }
         let rel = self.true_residual(rhs, x) / bnorm;
         if !rel.is_finite() {
-            return Err("CG: the initial guess gives a non-finite residual".into());
+            return Err(SolveError::NonFinite(
+                "CG: the initial guess gives a non-finite residual".into(),
+            ));
         }
         if rel < self.tol {
             return Ok(SolveStats {
@@ -722,10 +753,10 @@ impl LinearSolver for Cg<'_> {
             });
         }
         let true_rel = self.true_residual(rhs, x) / bnorm;
-        Err(format!(
+        Err(SolveError::Inaccurate(format!(
             "CG did not converge: {} iterations, relative residual {true_rel:e} (tolerance {:e})",
             self.max_iterations, self.tol
-        ))
+        )))
     }
 
     fn name(&self) -> &'static str {
@@ -745,20 +776,20 @@ struct JacobiSteps<'c, 'l> {
 }
 
 impl Steps for JacobiSteps<'_, '_> {
-    fn apply(&mut self) -> Result<f64, String> {
+    fn apply(&mut self) -> Result<f64, SolveError> {
         let cg = &mut *self.cg;
         let par = cg.parallel;
         Cg::apply(cg.l, cg.a, cg.b, &cg.p, &mut cg.t, &mut cg.q, par);
         Ok(dot(&cg.p, &cg.q, &mut cg.partials, par))
     }
 
-    fn breakdown(&self, it: usize, pq: f64, rz: f64) -> Option<String> {
+    fn breakdown(&self, it: usize, pq: f64, rz: f64) -> Option<SolveError> {
         (pq.is_nan() || pq <= 0.0 || !rz.is_finite()).then(|| {
-            format!(
+            SolveError::Breakdown(format!(
                 "CG broke down at iteration {it} (pᵀAp = {pq:e}, residual {:e}): A is not \
                  positive definite; use solver.kind = \"direct\"",
                 self.rel
-            )
+            ))
         })
     }
 
@@ -770,7 +801,7 @@ impl Steps for JacobiSteps<'_, '_> {
         }
     }
 
-    fn measure(&mut self, _it: usize) -> Result<Next, String> {
+    fn measure(&mut self, _it: usize) -> Result<Next, SolveError> {
         let cg = &mut *self.cg;
         let par = cg.parallel;
         self.rel = dot(&cg.r, &cg.r, &mut cg.partials, par).sqrt() / self.bnorm;
@@ -1107,7 +1138,11 @@ mod tests {
         let l = row_scaled(&lattice(30, 60, false, false));
         let n = l.nrows();
         let rhs = test_rhs(n);
-        assert!(Cg::new(&l, 1e-10, 100).unwrap_err().contains("direct"));
+        let e = Cg::new(&l, 1e-10, 100).unwrap_err();
+        assert!(
+            matches!(&e, SolveError::Unfit(m) if m.contains("direct")),
+            "{e:?}"
+        );
         let mut d = Direct::new(&l).unwrap();
         assert!(!d.symmetric());
         assert_eq!(d.name(), "sparse-lu");
@@ -1132,19 +1167,27 @@ mod tests {
         let mut cg = Cg::new(&l, 1e-10, 100).unwrap();
         let rhs = vec![1.0; 100];
         let mut x = vec![0.0; 100];
-        assert!(d.solve(&rhs, &mut x).is_err());
-        assert!(cg.solve(&rhs, &mut x).is_err());
+        // Each failure is of its kind, so a caller can tell them apart.
+        let misuse = |r: Result<SolveStats, SolveError>| matches!(r, Err(SolveError::Misuse(_)));
+        assert!(misuse(d.solve(&rhs, &mut x)));
+        assert!(misuse(cg.solve(&rhs, &mut x)));
         d.prepare(1.0, 0.2).unwrap();
         cg.prepare(1.0, 0.2).unwrap();
-        assert!(d.solve(&rhs[..99], &mut x).is_err());
-        assert!(cg.solve(&rhs, &mut x[..99]).is_err());
-        assert!(d.prepare(f64::NAN, 0.2).is_err());
+        assert!(misuse(d.solve(&rhs[..99], &mut x)));
+        assert!(misuse(cg.solve(&rhs, &mut x[..99])));
+        assert!(matches!(
+            d.prepare(f64::NAN, 0.2),
+            Err(SolveError::NonFinite(_))
+        ));
         // Too few iterations: an error naming the iteration count.
         let mut cg2 = Cg::new(&l, 1e-14, 2).unwrap();
         cg2.prepare(1000.0, 200.0).unwrap();
         let rhs = test_rhs(100);
         let e = cg2.solve(&rhs, &mut vec![0.0; 100]).unwrap_err();
-        assert!(e.contains("2 iterations"), "{e}");
+        assert!(
+            matches!(&e, SolveError::Inaccurate(m) if m.contains("2 iterations")),
+            "{e:?}"
+        );
         // Zero rhs.
         let s = cg.solve(&vec![0.0; 100], &mut x).unwrap();
         assert_eq!(s.residual, 0.0);

@@ -43,6 +43,7 @@ const JACOBI_SPREAD: f64 = 1e3;
 const JACOBI_FRACTION: f64 = 0.03;
 
 /// A state a step starts from, and what the step needs of its history.
+#[derive(Clone, Copy)]
 pub(crate) struct History<'h> {
     pub c: &'h [f64],
     /// c one level back, and the step from it to `c`.

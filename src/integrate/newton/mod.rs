@@ -164,14 +164,8 @@ pub enum NewtonError {
     )]
     LineSearch { relative: f64 },
     /// The Krylov solver or its preconditioner.
-    #[error("{0}")]
-    Linear(String),
-}
-
-impl From<String> for NewtonError {
-    fn from(e: String) -> Self {
-        NewtonError::Linear(e)
-    }
+    #[error(transparent)]
+    Linear(#[from] crate::linsolve::SolveError),
 }
 
 /// What one nonlinear solve cost (or several, added up).

@@ -57,7 +57,7 @@ use super::{
 use crate::config::TernaryMobility;
 use crate::integrate::newton;
 use crate::linsolve::gmres::{wnorm, Gmres, GmresStats};
-use crate::linsolve::LinearSolver;
+use crate::linsolve::{LinearSolver, SolveError};
 use crate::model::{Composition, Split};
 use crate::operators::{Laplacian, MobilityLaplacian};
 use crate::scene::TernaryScene;
@@ -464,7 +464,7 @@ impl<'a> TernaryNewton<'a> {
         (tau, kappa, coupled): (f64, [f64; 2], bool),
         (tol, max): (f64, usize),
         correct: Option<f64>,
-    ) -> Result<GmresStats, String> {
+    ) -> Result<GmresStats, SolveError> {
         let n = self.x.len() / 2;
         let any_jacobi = self.jacobi.iter().any(|&j| j);
         let (flux, h, t1, t2, t3, par) = (
