@@ -29,7 +29,7 @@
 //! K⁺ of its iterates), kept in the stepper's state as `d`.
 
 use super::{
-    backtrack, binary_start, ladder, restore_mass, sigmoid, Bdf, Krylov, NewtonError,
+    add, backtrack, binary_start, ladder, restore_mass, sigmoid, Bdf, Krylov, NewtonError,
     NewtonOptions, NewtonProblem, Size, SolveCost, Taken, Test, LOGIT_STEP, TO_BOUNDARY,
 };
 use crate::linsolve::pcg::{project, HmOneCg, HmOneSystem};
@@ -277,22 +277,13 @@ impl NewtonProblem for Problem<'_, '_> {
     }
 
     fn size(&mut self) -> Size {
-        let w = &*self.w;
-        let (mut err, mut big): (f64, f64) = (0.0, 0.0);
-        for i in 0..w.x.len() {
-            let (x, dx) = (w.x[i], w.delta[i]);
-            err = err.max((dx.abs() - 4.0 * f64::EPSILON * x).max(0.0) / (x * (1.0 - x)));
-            big = big.max(dx.abs() / (x * (1.0 - x)));
-        }
-        Size { err, big }
+        Size::binary(&self.w.x, &self.w.delta)
     }
 
     fn take_whole(&mut self) {
         let w = &mut *self.w;
-        for i in 0..w.x.len() {
-            w.x[i] += w.delta[i];
-            w.e[i] += w.delta_t[i];
-        }
+        add(&mut w.x, &w.delta);
+        add(&mut w.e, &w.delta_t);
     }
 
     fn damp(&mut self, size: Size) -> Result<Option<Taken>, NewtonError> {

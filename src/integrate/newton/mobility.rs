@@ -41,7 +41,7 @@
 //! residual cannot fall further and Newton fails (adaptive steps are retried smaller).
 
 use super::{
-    backtrack, binary_start, ladder, restore_mass, sigmoid, Bdf, Krylov, NewtonError,
+    add, backtrack, binary_start, ladder, restore_mass, sigmoid, Bdf, Krylov, NewtonError,
     NewtonProblem, Size, SolveCost, Taken, Test, JACOBI_FACTOR, LOGIT_STEP, RESTART, TO_BOUNDARY,
 };
 use crate::linsolve::gmres::{wnorm, Gmres};
@@ -390,22 +390,11 @@ impl NewtonProblem for Problem<'_, '_, '_> {
     }
 
     fn size(&mut self) -> Size {
-        let w = &*self.w;
-        let (mut err, mut big): (f64, f64) = (0.0, 0.0);
-        for i in 0..w.x.len() {
-            let (x, dx) = (w.x[i], w.delta[i]);
-            let sx = x * (1.0 - x);
-            err = err.max((dx.abs() - 4.0 * f64::EPSILON * x).max(0.0) / sx);
-            big = big.max(dx.abs() / sx);
-        }
-        Size { err, big }
+        Size::binary(&self.w.x, &self.w.delta)
     }
 
     fn take_whole(&mut self) {
-        let w = &mut *self.w;
-        for i in 0..w.x.len() {
-            w.x[i] += w.delta[i];
-        }
+        add(&mut self.w.x, &self.w.delta);
     }
 
     fn damp(&mut self, size: Size) -> Result<Option<Taken>, NewtonError> {

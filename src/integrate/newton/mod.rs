@@ -206,6 +206,24 @@ pub(crate) struct Size {
     pub big: f64,
 }
 
+impl Size {
+    /// The size of a binary update `delta` at `x`.
+    pub fn binary(x: &[f64], delta: &[f64]) -> Size {
+        let (mut err, mut big): (f64, f64) = (0.0, 0.0);
+        for (&x, &dx) in x.iter().zip(delta) {
+            let sx = x * (1.0 - x);
+            err = err.max((dx.abs() - 4.0 * f64::EPSILON * x).max(0.0) / sx);
+            big = big.max(dx.abs() / sx);
+        }
+        Size { err, big }
+    }
+}
+
+/// `x += delta`: an update taken whole.
+pub(crate) fn add(x: &mut [f64], delta: &[f64]) {
+    x.iter_mut().zip(delta).for_each(|(x, d)| *x += d);
+}
+
 /// The damped step a problem took.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Taken {
@@ -534,19 +552,11 @@ mod tests {
         }
 
         fn size(&mut self) -> Size {
-            let (mut err, mut big): (f64, f64) = (0.0, 0.0);
-            for (&x, &d) in self.x.iter().zip(&self.delta) {
-                let sx = x * (1.0 - x);
-                err = err.max((d.abs() - 4.0 * f64::EPSILON * x).max(0.0) / sx);
-                big = big.max(d.abs() / sx);
-            }
-            Size { err, big }
+            Size::binary(&self.x, &self.delta)
         }
 
         fn take_whole(&mut self) {
-            for (x, d) in self.x.iter_mut().zip(&self.delta) {
-                *x += d;
-            }
+            add(&mut self.x, &self.delta);
         }
 
         fn damp(&mut self, _size: Size) -> Result<Option<Taken>, NewtonError> {

@@ -51,8 +51,8 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::{
-    backtrack, ladder, Bdf, Krylov, NewtonError, NewtonOptions, NewtonProblem, Size, SolveCost,
-    Taken, Test, JACOBI_FACTOR, LOGIT_STEP as LOG_RATIO_STEP, RESTART, TO_BOUNDARY,
+    add, backtrack, ladder, Bdf, Krylov, NewtonError, NewtonOptions, NewtonProblem, Size,
+    SolveCost, Taken, Test, JACOBI_FACTOR, LOGIT_STEP as LOG_RATIO_STEP, RESTART, TO_BOUNDARY,
 };
 use crate::config::TernaryMobility;
 use crate::integrate::newton;
@@ -1063,10 +1063,7 @@ impl NewtonProblem for Problem<'_, '_, '_> {
     }
 
     fn take_whole(&mut self) {
-        let w = &mut *self.w;
-        for i in 0..w.x.len() {
-            w.x[i] += w.delta[i];
-        }
+        add(&mut self.w.x, &self.w.delta);
     }
 
     fn damp(&mut self, size: Size) -> Result<Option<Taken>, NewtonError> {
