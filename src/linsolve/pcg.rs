@@ -123,6 +123,16 @@ fn vdot(v: &[f64], a: &[f64], b: &[f64]) -> f64 {
     s
 }
 
+/// `y += a x` (`y − a x` as `y + (−a) x` is bitwise `y − a x`).
+fn axpy(a: f64, x: &[f64], y: &mut [f64]) {
+    y.iter_mut().zip(x).for_each(|(y, x)| *y += a * x);
+}
+
+/// `p = z + β p`.
+fn turn(beta: f64, z: &[f64], p: &mut [f64]) {
+    p.iter_mut().zip(z).for_each(|(p, z)| *p = z + beta * *p);
+}
+
 /// Remove the V-weighted mean.
 pub(crate) fn project(v: &[f64], total: f64, x: &mut [f64]) {
     let mut m = 0.0;
@@ -356,8 +366,10 @@ impl Steps for HmOneSteps<'_, '_, '_> {
             Form::Carried => {
                 // q = A p = p̃/τ + P (D p + κ K p)
                 sys.laplacian.apply_serial(&cg.p, &mut cg.w);
+                let (p, pt, w, q) = (&cg.p[..n], &cg.pt[..n], &cg.w[..n], &mut cg.q[..n]);
+                let (d, kappa) = (&sys.d[..n], sys.kappa);
                 for i in 0..n {
-                    cg.q[i] = cg.pt[i] * inv_tau + sys.d[i] * cg.p[i] - sys.kappa * cg.w[i];
+                    q[i] = pt[i] * inv_tau + d[i] * p[i] - kappa * w[i];
                 }
                 project(v, sys.total_volume, &mut cg.q);
                 Ok(vdot(v, &cg.p, &cg.q))
@@ -376,12 +388,13 @@ impl Steps for HmOneSteps<'_, '_, '_> {
                 }
                 // ⟨p, A p⟩ as a sum of its non-negative parts (p is mean-free, so P drops out):
                 // with D spanning 30 decades, ⟨p, P q⟩ after the projection can lose every digit.
+                let (p, pt, w, q) = (&cg.p[..n], &cg.pt[..n], &cg.w[..n], &mut cg.q[..n]);
+                let (d, v, kappa) = (&sys.d[..n], &v[..n], sys.kappa);
                 let mut pq = 0.0;
                 for i in 0..n {
-                    let (pi, di) = (cg.p[i], sys.d[i]);
-                    pq +=
-                        v[i] * (pi * cg.pt[i] * inv_tau + di * pi * pi + sys.kappa * pi * cg.w[i]);
-                    cg.q[i] = cg.pt[i] * inv_tau + di * pi + sys.kappa * cg.w[i];
+                    let (pi, di) = (p[i], d[i]);
+                    pq += v[i] * (pi * pt[i] * inv_tau + di * pi * pi + kappa * pi * w[i]);
+                    q[i] = pt[i] * inv_tau + di * pi + kappa * w[i];
                 }
                 project(v, sys.total_volume, &mut cg.q);
                 Ok(pq)
@@ -396,11 +409,9 @@ impl Steps for HmOneSteps<'_, '_, '_> {
 
     fn advance(&mut self, alpha: f64) {
         let cg = &mut *self.cg;
-        for i in 0..cg.p.len() {
-            self.delta[i] += alpha * cg.p[i];
-            self.delta_t[i] += alpha * cg.pt[i];
-            cg.r[i] -= alpha * cg.q[i];
-        }
+        axpy(alpha, &cg.p, self.delta);
+        axpy(alpha, &cg.pt, self.delta_t);
+        axpy(-alpha, &cg.q, &mut cg.r);
     }
 
     fn measure(&mut self, _it: usize) -> Result<Next, SolveError> {
@@ -428,13 +439,9 @@ impl Steps for HmOneSteps<'_, '_, '_> {
 
     fn turn(&mut self, beta: f64) {
         let cg = &mut *self.cg;
-        for i in 0..cg.p.len() {
-            cg.p[i] = cg.z[i] + beta * cg.p[i];
-        }
+        turn(beta, &cg.z, &mut cg.p);
         if let Form::Carried = self.form {
-            for i in 0..cg.pt.len() {
-                cg.pt[i] = cg.zt[i] + beta * cg.pt[i];
-            }
+            turn(beta, &cg.zt, &mut cg.pt);
         }
     }
 }
