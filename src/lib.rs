@@ -29,6 +29,7 @@ pub mod model;
 pub mod neighbors;
 pub mod numbers;
 pub mod operators;
+pub mod particle_set;
 mod plot;
 pub mod run;
 pub mod scene;

@@ -12,6 +12,7 @@ use crate::kernel::{Kernel, QuinticSpline};
 use crate::model::{FloryHugginsTernary, FreeEnergy};
 use crate::neighbors::{self, NeighborList};
 use crate::operators::{self, Laplacian, Stencil};
+use crate::particle_set::{self, Locator};
 use rand::{Rng, SeedableRng};
 use std::path::Path;
 
@@ -74,14 +75,30 @@ pub fn kernel(cfg: &SceneConfig) -> QuinticSpline {
 }
 
 impl Particles {
-    /// The lattice, volumes (the Shepard pass only where a free surface exists) and the
-    /// Laplacian. A 3D lattice periodic in x and y (a box or a film) gets its operator as layer
+    /// The particles, volumes and the Laplacian. Any set other than the box's lattice (see
+    /// [`particle_set`]) goes through the neighbour lists and the assembled matrix. On the
+    /// lattice: volumes (the Shepard pass only where a free surface exists) and the Laplacian. A 3D lattice periodic in x and y (a box or a film) gets its operator as layer
     /// stencils straight from the kernel, with no neighbour lists and no matrix: at 128³ those
     /// would take 11 GB. Every other lattice goes through the neighbour lists and the assembled
     /// matrix (2D keeps that path so its results stay bitwise what they were).
-    pub fn build(config: SceneConfig) -> Particles {
+    pub fn build(config: SceneConfig) -> Result<Particles> {
         let lattice = config.domain.lattice();
         let kernel = kernel(&config);
+        let stencil = Stencil::lattice(&kernel, lattice.spacing, lattice.dim());
+        if !config.lattice_scene() {
+            let set = particle_set::place(&config.domain, &lattice)?;
+            let neighbors = neighbors::search(&lattice, &set.positions, kernel.support_radius());
+            let matrix = operators::assemble_laplacian(&neighbors, &kernel, &set.volume, None);
+            return Ok(Particles {
+                config,
+                lattice,
+                positions: set.positions,
+                kernel: Box::new(kernel),
+                volume: set.volume,
+                laplacian: Laplacian::new(matrix, None),
+                stencil,
+            });
+        }
         let positions = lattice.positions();
         let layered = lattice
             .has_layer_stencils()
@@ -91,8 +108,7 @@ impl Particles {
             Some((layers, volume)) => (Laplacian::from_layers(layers), volume),
             None => Self::assembled(&lattice, &kernel, &positions),
         };
-        let stencil = Stencil::lattice(&kernel, lattice.spacing, lattice.dim());
-        Particles {
+        Ok(Particles {
             config,
             lattice,
             positions,
@@ -100,7 +116,7 @@ impl Particles {
             volume,
             laplacian,
             stencil,
-        }
+        })
     }
 
     /// The neighbour-list path: volumes, then the matrix of Eq. 11 (with the row-stencil fast
@@ -133,11 +149,26 @@ impl Particles {
     }
 
     pub fn len(&self) -> usize {
-        self.lattice.len()
+        self.positions.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.lattice.is_empty()
+        self.positions.is_empty()
+    }
+
+    /// Whether the particles are the box's lattice with Brookshaw's operator (see
+    /// [`SceneConfig::lattice_scene`]).
+    pub fn on_lattice(&self) -> bool {
+        self.config.lattice_scene()
+    }
+
+    /// The particles, for matching a file's rows to them.
+    pub fn sites(&self) -> Sites<'_> {
+        if self.on_lattice() {
+            Sites::Lattice(&self.lattice)
+        } else {
+            Sites::points(&self.lattice, &self.positions)
+        }
     }
 }
 
@@ -153,7 +184,7 @@ impl Scene {
             (model.free_energy.boxed(), model.kappa, model.mobility);
         crate::memory::check(&config)?;
         Ok(Scene {
-            particles: Particles::build(config),
+            particles: Particles::build(config)?,
             free_energy,
             kappa,
             mobility: mobility_law.reference(),
@@ -185,7 +216,7 @@ impl Scene {
                 )
             }
             InitialConfig::File(f) => {
-                read_field_csv(&f.path, &self.lattice, self.free_energy.is_logarithmic())?
+                read_field_csv(&f.path, &self.sites(), self.free_energy.is_logarithmic())?
             }
             InitialConfig::TernaryUniformNoise(_) | InitialConfig::TernaryLayers(_) => {
                 return Err(bad_input!(
@@ -238,7 +269,7 @@ impl TernaryScene {
         );
         crate::memory::check(&config)?;
         Ok(TernaryScene {
-            particles: Particles::build(config),
+            particles: Particles::build(config)?,
             free_energy,
             kappa,
             mobility,
@@ -261,7 +292,7 @@ impl TernaryScene {
                     l.layers[band(i)].phi[f]
                 })
             }
-            InitialConfig::File(f) => read_ternary_csv(&f.path, &self.lattice)?.concat(),
+            InitialConfig::File(f) => read_ternary_csv(&f.path, &self.sites())?.concat(),
             InitialConfig::UniformNoise(_) | InitialConfig::Layers(_) => {
                 return Err(bad_input!(
                     "key `initial.c0`: a binary start given to a ternary scene; give `initial.phi = [φ_P, φ_N]`"
@@ -271,9 +302,85 @@ impl TernaryScene {
     }
 }
 
+/// The particles a file's rows are matched to: lattice sites by their index arithmetic, any
+/// other set through a cell list.
+pub enum Sites<'a> {
+    Lattice(&'a Lattice),
+    Points {
+        lattice: &'a Lattice,
+        positions: &'a [[f64; 3]],
+        locator: Locator,
+    },
+}
+
+impl<'a> Sites<'a> {
+    /// The particles at `positions` in the box `lattice`.
+    pub fn points(lattice: &'a Lattice, positions: &'a [[f64; 3]]) -> Sites<'a> {
+        Sites::Points {
+            lattice,
+            positions,
+            locator: Locator::new(lattice, positions),
+        }
+    }
+
+    fn lattice(&self) -> &Lattice {
+        match self {
+            Sites::Lattice(l) | Sites::Points { lattice: l, .. } => l,
+        }
+    }
+
+    fn len(&self) -> usize {
+        match self {
+            Sites::Lattice(l) => l.len(),
+            Sites::Points { positions, .. } => positions.len(),
+        }
+    }
+
+    fn position(&self, i: usize) -> [f64; 3] {
+        match self {
+            Sites::Lattice(l) => l.position(i),
+            Sites::Points { positions, .. } => positions[i],
+        }
+    }
+
+    /// The particle at `x` (within 1e-6 spacing), or why there is none.
+    fn index_of(&self, x: &[f64]) -> std::result::Result<usize, String> {
+        let l = self.lattice();
+        match self {
+            Sites::Lattice(_) => {
+                let (mut flat, mut stride) = (0usize, 1usize);
+                for (a, xa) in x.iter().enumerate() {
+                    let s = xa / l.spacing - 0.5;
+                    let idx = s.round();
+                    if (s - idx).abs() > 1e-6 || idx < 0.0 || idx >= l.counts[a] as f64 {
+                        return Err(format!(
+                            "matches no particle (particles sit at (i + 0.5)·{} within the box)",
+                            l.spacing
+                        ));
+                    }
+                    flat += idx as usize * stride;
+                    stride *= l.counts[a];
+                }
+                Ok(flat)
+            }
+            Sites::Points {
+                positions, locator, ..
+            } => {
+                let mut p = [0.0; 3];
+                p[..x.len()].copy_from_slice(x);
+                locator
+                    .within(l, positions, &p, 1e-6 * l.spacing, |_| true)
+                    .ok_or_else(|| {
+                        "matches no particle of the scene's set (within 1e-6 spacing)".to_string()
+                    })
+            }
+        }
+    }
+}
+
 /// A field from a CSV with header `x,y,c` (3D: `x,y,z,c`), one row per particle in any order,
-/// matched to the lattice by position within 1e-6 spacing.
-pub fn read_field_csv(path: &Path, lattice: &Lattice, log: bool) -> Result<Vec<f64>> {
+/// matched to the particles by position within 1e-6 spacing.
+pub fn read_field_csv(path: &Path, sites: &Sites, log: bool) -> Result<Vec<f64>> {
     let check = |v: &[f64]| {
         (log && !(v[0] > 0.0 && v[0] < 1.0)).then(|| {
             format!(
@@ -282,13 +389,13 @@ pub fn read_field_csv(path: &Path, lattice: &Lattice, log: bool) -> Result<Vec<f
             )
         })
     };
-    let mut fields = read_fields_csv(path, lattice, &["c"], &check)?;
+    let mut fields = read_fields_csv(path, sites, &["c"], &check)?;
     Ok(fields.remove(0))
 }
 
 /// The ternary fields (φ_P, φ_N) from a CSV with header `x,y,phi_p,phi_n` (3D: `x,y,z,…`), each
-/// row strictly inside the simplex, matched to the lattice as [`read_field_csv`] does.
-pub fn read_ternary_csv(path: &Path, lattice: &Lattice) -> Result<[Vec<f64>; 2]> {
+/// row strictly inside the simplex, matched to the particles as [`read_field_csv`] does.
+pub fn read_ternary_csv(path: &Path, sites: &Sites) -> Result<[Vec<f64>; 2]> {
     let check = |v: &[f64]| {
         let s = 1.0 - v[0] - v[1];
         (!(v[0] > 0.0 && v[1] > 0.0 && s > 0.0)).then(|| {
@@ -298,24 +405,24 @@ pub fn read_ternary_csv(path: &Path, lattice: &Lattice) -> Result<[Vec<f64>; 2]>
             )
         })
     };
-    let mut fields = read_fields_csv(path, lattice, &["phi_p", "phi_n"], &check)?;
+    let mut fields = read_fields_csv(path, sites, &["phi_p", "phi_n"], &check)?;
     let n = fields.remove(1);
     Ok([fields.remove(0), n])
 }
 
 /// Fields from a CSV with header `x,y,` (3D: `x,y,z,`) and `columns`, one row per particle in any
-/// order, matched to the lattice by position within 1e-6 spacing. `check` refuses a row's values
+/// order, matched to the particles by position within 1e-6 spacing. `check` refuses a row's values
 /// with a reason.
 fn read_fields_csv(
     path: &Path,
-    lattice: &Lattice,
+    sites: &Sites,
     columns: &[&str],
     check: &dyn Fn(&[f64]) -> Option<String>,
 ) -> Result<Vec<Vec<f64>>> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| bad_input!("key `initial.path`: cannot read {}: {e}", path.display()))?;
     let name = path.display();
-    let dim = lattice.dim();
+    let dim = sites.lattice().dim();
     let axes = &["x", "y", "z"][..dim];
     let expected = format!("{},{}", axes.join(","), columns.join(","));
     let width = dim + columns.len();
@@ -339,8 +446,8 @@ fn read_fields_csv(
             header.join(",")
         ));
     }
-    let mut fields = vec![vec![f64::NAN; lattice.len()]; columns.len()];
-    let mut seen = vec![0usize; lattice.len()];
+    let mut fields = vec![vec![f64::NAN; sites.len()]; columns.len()];
+    let mut seen = vec![0usize; sites.len()];
     for (k, line) in lines {
         let no = k + 1;
         if line.trim().is_empty() {
@@ -367,21 +474,9 @@ fn read_fields_csv(
         if let Some(why) = check(&v[dim..]) {
             return Err(bad_input!("{name}, line {no}: {why}"));
         }
-        let mut flat = 0usize;
-        let mut stride = 1usize;
-        for a in 0..dim {
-            let s = v[a] / lattice.spacing - 0.5;
-            let idx = s.round();
-            if (s - idx).abs() > 1e-6 || idx < 0.0 || idx >= lattice.counts[a] as f64 {
-                return Err(bad_input!(
-                    "{name}, line {no}: position {} matches no particle (particles sit at (i + 0.5)·{} within the box)",
-                    at(&v),
-                    lattice.spacing
-                ));
-            }
-            flat += idx as usize * stride;
-            stride *= lattice.counts[a];
-        }
+        let flat = sites
+            .index_of(&v[..dim])
+            .map_err(|why| bad_input!("{name}, line {no}: position {} {why}", at(&v)))?;
         if seen[flat] > 0 {
             return Err(bad_input!(
                 "{name}, line {no}: particle at {} already given on line {}",
@@ -397,10 +492,10 @@ fn read_fields_csv(
     let missing = seen.iter().filter(|&&s| s == 0).count();
     if missing > 0 {
         let first = seen.iter().position(|&s| s == 0).expect("some missing");
-        let p = lattice.position(first);
+        let p = sites.position(first);
         return Err(bad_input!(
             "{name}: {missing} of {} particles missing (truncated file?), the first at {}",
-            lattice.len(),
+            sites.len(),
             at(&p)
         ));
     }

@@ -9,7 +9,7 @@ use proptest::prelude::*;
 use sphch::config::{self, VALIDATION_SCENE};
 use sphch::geometry::{Boundary, Lattice};
 use sphch::run::output_schedule;
-use sphch::scene::read_field_csv;
+use sphch::scene::{read_field_csv, Sites};
 
 /// Values a mutation may put in place of another: edge cases of every TOML type.
 const VALUES: &[&str] = &[
@@ -194,7 +194,7 @@ proptest! {
         for (name, bytes) in [("a.csv", text.into_bytes()), ("b.csv", raw)] {
             let path = dir.path().join(name);
             std::fs::write(&path, &bytes).unwrap();
-            if let Ok(field) = read_field_csv(&path, &lattice, log) {
+            if let Ok(field) = read_field_csv(&path, &Sites::Lattice(&lattice), log) {
                 prop_assert_eq!(field.len(), 16);
                 prop_assert!(field.iter().all(|c| c.is_finite()));
                 if log {
@@ -218,7 +218,7 @@ proptest! {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("f.csv");
         std::fs::write(&path, text).unwrap();
-        prop_assert_eq!(read_field_csv(&path, &lattice, true).unwrap(), values);
+        prop_assert_eq!(read_field_csv(&path, &Sites::Lattice(&lattice), true).unwrap(), values);
     }
 }
 

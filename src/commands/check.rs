@@ -57,6 +57,9 @@ pub fn report(scene: &Scene) -> Result<String> {
         l.spacing,
         cfg.domain.boundary
     );
+    if !cfg.lattice_scene() {
+        let _ = writeln!(s, "{}", particle_line(cfg));
+    }
     let shape = if l.dim() == 3 { "sphere" } else { "disc" };
     let _ = writeln!(s, "kernel: quintic spline, support {} (h = {}) spacings, neighbours per particle {nmin}..{nmax} (mean {}; the support's {shape} holds about {})", sig(support), sig(support / 3.0), sig(nmean), sig(cfg.kernel.neighbours_estimate(l.dim())));
     let _ = writeln!(
@@ -241,6 +244,20 @@ fn matrix(m: [[f64; 2]; 2]) -> String {
     )
 }
 
+/// What a scene off the paper's lattice uses: its particles, its operator and its solvers.
+fn particle_line(cfg: &SceneConfig) -> String {
+    let operator = match cfg.kernel.laplacian {
+        crate::config::LaplacianKind::Brookshaw => "Brookshaw's Laplacian",
+        crate::config::LaplacianKind::Corrected => {
+            "the corrected (renormalised, conservative) Laplacian"
+        }
+    };
+    format!(
+        "particles: {}; {operator}; the implicit schemes solve with sparse Cholesky or CG (the FFT and Fourier-banded solvers need the box's lattice and Brookshaw's operator)",
+        cfg.domain.describe()
+    )
+}
+
 /// The report of `sphch check` on a ternary scene: the model, the phase diagram, and at each
 /// initial composition the spinodal test (eigenvalues of the Hessian) and the tie-line.
 pub fn ternary_report(cfg: &SceneConfig) -> Result<String> {
@@ -258,6 +275,9 @@ pub fn ternary_report(cfg: &SceneConfig) -> Result<String> {
         d.spacing,
         d.boundary
     );
+    if !cfg.lattice_scene() {
+        let _ = writeln!(s, "{}", particle_line(cfg));
+    }
     let support = cfg.kernel.support_in_spacings();
     let _ = writeln!(
         s,

@@ -54,7 +54,10 @@ pub fn initial_compositions(cfg: &SceneConfig) -> Result<Vec<(String, [f64; 2])>
             Ok(out)
         }
         InitialConfig::File(f) => {
-            let [p, n] = crate::scene::read_ternary_csv(&f.path, &cfg.domain.lattice())?;
+            let [p, n] = crate::scene::read_ternary_csv(
+                &f.path,
+                &crate::scene::Sites::Lattice(&cfg.domain.lattice()),
+            )?;
             let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
             Ok(vec![("file mean".to_string(), [mean(&p), mean(&n)])])
         }

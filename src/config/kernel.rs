@@ -19,11 +19,30 @@ pub enum KernelWidth {
     SmoothingLength(f64),
 }
 
+/// `kernel.laplacian`: the SPH Laplacian of both levels of the biharmonic.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum LaplacianKind {
+    /// Brookshaw's (the paper's Eq. 11): exact on a lattice, inconsistent on disordered particles.
+    #[default]
+    Brookshaw,
+    /// The conservative part of a renormalised Laplacian ([`crate::operators`]): for disordered
+    /// particles.
+    Corrected,
+}
+
+impl LaplacianKind {
+    fn is_brookshaw(&self) -> bool {
+        *self == LaplacianKind::Brookshaw
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(try_from = "KernelKeys", into = "KernelKeys")]
 pub struct KernelConfig {
     pub kind: KernelKind,
     pub width: KernelWidth,
+    pub laplacian: LaplacianKind,
 }
 
 /// The keys as they stand in the file: exactly one of the two widths.
@@ -34,6 +53,8 @@ struct KernelKeys {
     support_radius: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     smoothing_length: Option<f64>,
+    #[serde(default, skip_serializing_if = "LaplacianKind::is_brookshaw")]
+    laplacian: LaplacianKind,
 }
 
 impl TryFrom<KernelKeys> for KernelConfig {
@@ -56,6 +77,7 @@ impl TryFrom<KernelKeys> for KernelConfig {
         Ok(KernelConfig {
             kind: k.kind,
             width,
+            laplacian: k.laplacian,
         })
     }
 }
@@ -70,6 +92,7 @@ impl From<KernelConfig> for KernelKeys {
             kind: k.kind,
             support_radius,
             smoothing_length,
+            laplacian: k.laplacian,
         }
     }
 }

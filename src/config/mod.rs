@@ -15,12 +15,12 @@ mod sections;
 mod solver;
 mod time;
 
-pub use domain::Domain;
+pub use domain::{Arrangement, Domain, Shape};
 pub use initial::{
     InitialConfig, InitialFile, Layer, Layers, TernaryLayer, TernaryLayers, TernaryUniformNoise,
     UniformNoise,
 };
-pub use kernel::{KernelConfig, KernelKind, KernelWidth};
+pub use kernel::{KernelConfig, KernelKind, KernelWidth, LaplacianKind};
 pub use model::{
     BinaryModel, FreeEnergyConfig, Mobility, ModelConfig, TernaryMobility, TernaryModel,
     ThermalNoiseConfig, TERNARY_TAG,
@@ -64,7 +64,7 @@ pub struct Loaded {
 }
 
 /// Read a scene from `path` (or the embedded validation scene when `None`) and apply overrides.
-/// A relative `initial.path` is relative to the scene file if it is in the file, and to the
+/// A relative `initial.path` or `domain.path` is relative to the scene file if it is in the file, and to the
 /// working directory if it comes from `--set`; it is recorded as an absolute path.
 pub fn load(path: Option<&Path>, overrides: &[String]) -> Result<Loaded> {
     match path {
@@ -97,7 +97,7 @@ pub fn parse_in(
 ) -> Result<Loaded> {
     let mut doc: Table = toml::from_str(text).map_err(|e| bad_input!("{origin}: {e}"))?;
     if let Some(base) = base {
-        rebase_initial_path(&mut doc, base);
+        rebase_paths(&mut doc, base);
     }
     let overridden = overrides
         .iter()
@@ -115,6 +115,10 @@ pub fn parse_in(
     if let InitialConfig::File(f) = &mut scene.initial {
         f.path = std::path::absolute(&f.path)
             .map_err(|e| bad_input!("{origin}: key `initial.path` = {}: {e}", f.path.display()))?;
+    }
+    if let Some(p) = &mut scene.domain.path {
+        *p = std::path::absolute(&*p)
+            .map_err(|e| bad_input!("{origin}: key `domain.path` = {}: {e}", p.display()))?;
     }
     Ok(Loaded { scene, notes })
 }
@@ -184,14 +188,16 @@ pub fn accepted_keys() -> Vec<(String, String)> {
 }
 
 /// A relative `initial.path` written in a scene file is relative to that file.
-fn rebase_initial_path(doc: &mut Table, base: &Path) {
-    let path = doc
-        .get_mut("initial")
-        .and_then(Value::as_table_mut)
-        .and_then(|t| t.get_mut("path"));
-    if let Some(Value::String(p)) = path {
-        if Path::new(p.as_str()).is_relative() {
-            *p = base.join(p.as_str()).display().to_string();
+fn rebase_paths(doc: &mut Table, base: &Path) {
+    for section in ["initial", "domain"] {
+        let path = doc
+            .get_mut(section)
+            .and_then(Value::as_table_mut)
+            .and_then(|t| t.get_mut("path"));
+        if let Some(Value::String(p)) = path {
+            if Path::new(p.as_str()).is_relative() {
+                *p = base.join(p.as_str()).display().to_string();
+            }
         }
     }
 }
@@ -300,6 +306,12 @@ impl SceneConfig {
 
     pub(crate) fn dim(&self) -> usize {
         self.domain.dim()
+    }
+
+    /// Whether the particles are the box's lattice and the operator Brookshaw's: the paper's
+    /// scenes, for which the transform solvers and grid snapshots serve.
+    pub fn lattice_scene(&self) -> bool {
+        self.domain.is_lattice() && self.kernel.laplacian == LaplacianKind::Brookshaw
     }
 
     /// Every check that can be made without building the scene.

@@ -132,7 +132,7 @@ pub enum Multiplier {
 }
 
 /// The solver `solver.kind` asks for, or an error if it does not fit the scene's domain. `auto`
-/// picks: FFT on a fully periodic lattice (2D or 3D), Fourier-banded on a 2D lattice with one
+/// picks: sparse Cholesky on any particle set but the box's lattice; on that, FFT on a fully periodic lattice (2D or 3D), Fourier-banded on a 2D lattice with one
 /// periodic axis or a 3D film (periodic x and y, free z), sparse Cholesky otherwise.
 pub(crate) fn for_scene<'a>(
     scene: &'a Particles,
@@ -151,6 +151,20 @@ pub(crate) fn for_scene<'a>(
             sparse::Direct::new(scene.laplacian.matrix()).map_err(bad)?,
         ))
     };
+    if !scene.on_lattice() {
+        return Ok(match kind {
+            SolverKind::Fft | SolverKind::FourierBanded => {
+                return Err(bad(SolveError::Unfit(
+                    "\"fft\" and \"fourier_banded\" need the particles on the box's lattice (`domain.arrangement = \"lattice\"`, `domain.shape = \"box\"`); give \"direct\" or \"cg\"".into(),
+                )))
+            }
+            SolverKind::Cg(cg) => Box::new(
+                sparse::Cg::new(scene.laplacian.matrix(), cg.tol, solver.max_iterations)
+                    .map_err(bad)?,
+            ),
+            SolverKind::Direct | SolverKind::Auto => direct()?,
+        });
+    }
     Ok(match (kind, strip) {
         (SolverKind::FourierBanded | SolverKind::Auto, None) if film.is_some() => {
             let counts = film.expect("matched");
@@ -212,14 +226,16 @@ pub(crate) fn factorises(domain: &crate::config::Domain, kind: &SolverKind) -> b
     match kind {
         SolverKind::Direct => true,
         SolverKind::Fft | SolverKind::FourierBanded | SolverKind::Cg(_) => false,
-        SolverKind::Auto => !fully_periodic && !banded_domain(domain),
+        SolverKind::Auto => !domain.is_lattice() || (!fully_periodic && !banded_domain(domain)),
     }
 }
 
 /// Whether [`for_scene`] would build the Fourier-banded solver (for the memory estimate: its
 /// cached mode factors are the largest thing it holds).
 pub(crate) fn fourier_banded(domain: &crate::config::Domain, kind: &SolverKind) -> bool {
-    matches!(kind, SolverKind::FourierBanded | SolverKind::Auto) && banded_domain(domain)
+    matches!(kind, SolverKind::FourierBanded | SolverKind::Auto)
+        && domain.is_lattice()
+        && banded_domain(domain)
 }
 
 /// When an exact (transform-based) solver checks its residual through the operator: on the first
