@@ -43,6 +43,15 @@ pub fn mass(scene: &Scene, c: &[f64]) -> f64 {
 /// 2D was measured.
 pub(crate) fn interface_length(scene: &Scene, c: &[f64], level: f64) -> f64 {
     let l = &scene.lattice;
+    // Particles off the lattice: the iso-line of their image on the box's grid.
+    let image;
+    let c = if scene.on_lattice() {
+        c
+    } else {
+        let grid = crate::io::ImageGrid::lattice(&l.counts, l.spacing);
+        image = scene.image(&[c], &grid);
+        &image.fields[0]
+    };
     match l.dim() {
         2 => contour_length(
             c,

@@ -15,7 +15,7 @@ use crate::integrate::{
 };
 use crate::interrupt;
 use crate::io::{
-    truncate_csv_rows, write_atomic, write_vti, CsvWriter, ImageGrid, PvdCollection, RunDir,
+    truncate_csv_rows, write_atomic, write_particles_vtp, write_vti, CsvWriter, ImageGrid, PvdCollection, RunDir,
 };
 use crate::scene::{Particles, Scene, TernaryScene};
 use crate::stability;
@@ -661,14 +661,7 @@ fn advance(
             k.rows += 1;
         }
         if snapshot {
-            // Every scene is a lattice: its snapshot is the lattice's grid, which ParaView's
-            // Contour, Slice and Clip filters work on (they find nothing on vertex cells).
-            let file = format!("{}_{:06}.vti", cfg.name, pvd.entries().len());
-            let data = scene.snapshot(c);
-            let fields: Vec<(&str, &[f64])> = data.iter().map(|(k, v)| (*k, &v[..])).collect();
-            let lattice = &scene.particles().lattice;
-            let grid = ImageGrid::lattice(&lattice.counts, lattice.spacing);
-            write_vti(&dir.join(&file), &grid, &fields)?;
+            let file = write_snapshot(scene, c, dir, pvd.entries().len())?;
             pvd.add(t, &file)?;
         }
         if t >= next_ck - eps || i + 1 == schedule.len() {
@@ -679,6 +672,46 @@ fn advance(
         }
     }
     Ok(summary)
+}
+
+/// Snapshot `k`, returning the file the `.pvd` lists. A lattice scene's snapshot is the
+/// lattice's grid, which ParaView's Contour, Slice and Clip filters work on (they find nothing
+/// on vertex cells). Any other scene's is its particles (`.vtp`: the fields, volume, velocity and
+/// id), with the fields interpolated onto the box's grid beside it (the `.vti` of the same name,
+/// which the analyses read).
+fn write_snapshot(scene: &dyn Model, c: &[f64], dir: &Path, k: usize) -> Result<String> {
+    let p = scene.particles();
+    let name = &p.config.name;
+    let data = scene.snapshot(c);
+    let fields: Vec<(&str, &[f64])> = data.iter().map(|(k, v)| (*k, &v[..])).collect();
+    let grid = ImageGrid::lattice(&p.lattice.counts, p.lattice.spacing);
+    if p.on_lattice() {
+        let file = format!("{name}_{k:06}.vti");
+        write_vti(&dir.join(&file), &grid, &fields)?;
+        return Ok(file);
+    }
+    let values: Vec<&[f64]> = fields.iter().map(|f| f.1).collect();
+    let image = p.image(&values, &grid);
+    let mut gridded: Vec<(&str, &[f64])> = fields
+        .iter()
+        .zip(&image.fields)
+        .map(|((name, _), v)| (*name, &v[..]))
+        .collect();
+    gridded.push(("inside", &image.inside));
+    write_vti(&dir.join(format!("{name}_{k:06}.vti")), &grid, &gridded)?;
+    let mut scalars = fields;
+    scalars.push(("volume", &p.volume));
+    let velocity = vec![[0.0; 3]; p.len()];
+    let ids: Vec<u64> = (0..p.len() as u64).collect();
+    let file = format!("{name}_{k:06}.vtp");
+    write_particles_vtp(
+        &dir.join(&file),
+        &p.positions,
+        &scalars,
+        &[("velocity", &velocity)],
+        &ids,
+    )?;
+    Ok(file)
 }
 
 #[cfg(test)]

@@ -2,6 +2,7 @@
 //! lists, particle volumes (the Shepard pass only where a free surface exists), the Laplacian, the
 //! free energy and the initial field.
 
+use crate::analysis::interpolate::{shepard_image, ShepardImage};
 use crate::bad_input;
 use crate::config::{
     InitialConfig, Mobility, ModelConfig, SceneConfig, TernaryMobility, ThermalNoiseConfig,
@@ -160,6 +161,22 @@ impl Particles {
     /// [`SceneConfig::lattice_scene`]).
     pub fn on_lattice(&self) -> bool {
         self.config.lattice_scene()
+    }
+
+    /// `fields` (one value a particle each) interpolated onto `grid`, a grid over the box.
+    pub fn image(&self, fields: &[&[f64]], grid: &crate::io::ImageGrid) -> ShepardImage {
+        let l = &self.lattice;
+        let lengths: Vec<f64> = (0..l.dim()).map(|a| l.box_length(a)).collect();
+        let periodic: Vec<bool> = (0..l.dim()).map(|a| l.is_periodic(a)).collect();
+        shepard_image(
+            &self.positions,
+            &self.volume,
+            fields,
+            grid,
+            &lengths,
+            &periodic,
+            &*self.kernel,
+        )
     }
 
     /// The particles, for matching a file's rows to them.
