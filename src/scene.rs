@@ -179,6 +179,13 @@ impl Particles {
         )
     }
 
+    /// Particle i's distance from the box's centre in the plane of the first two axes.
+    pub(crate) fn radius_of(&self, i: usize) -> f64 {
+        let c = self.config.domain.centre();
+        let x = self.positions[i];
+        ((x[0] - c[0]).powi(2) + (x[1] - c[1]).powi(2)).sqrt()
+    }
+
     /// The particles, for matching a file's rows to them.
     pub fn sites(&self) -> Sites<'_> {
         if self.on_lattice() {
@@ -235,7 +242,17 @@ impl Scene {
             InitialConfig::File(f) => {
                 read_field_csv(&f.path, &self.sites(), self.free_energy.is_logarithmic())?
             }
-            InitialConfig::TernaryUniformNoise(_) | InitialConfig::TernaryLayers(_) => {
+            InitialConfig::Rings(g) => {
+                let ring = |i: usize| &g.rings[g.index_at(self.radius_of(i))];
+                noisy(
+                    &|i| ring(i).amplitude.unwrap_or(g.amplitude),
+                    g.seed,
+                    &|i| ring(i).c0,
+                )
+            }
+            InitialConfig::TernaryUniformNoise(_)
+            | InitialConfig::TernaryLayers(_)
+            | InitialConfig::TernaryRings(_) => {
                 return Err(bad_input!(
                     "key `initial.phi`: a ternary start given to a binary scene; give `initial.c0`"
                 ))
@@ -309,8 +326,18 @@ impl TernaryScene {
                     l.layers[band(i)].phi[f]
                 })
             }
+            InitialConfig::TernaryRings(g) => {
+                let ring = |i: usize| g.index_at(self.radius_of(i));
+                noisy_field(
+                    n,
+                    2,
+                    &|i| g.rings[ring(i)].amplitude.unwrap_or(g.amplitude),
+                    g.seed,
+                    &|i, f| g.rings[ring(i)].phi[f],
+                )
+            }
             InitialConfig::File(f) => read_ternary_csv(&f.path, &self.sites())?.concat(),
-            InitialConfig::UniformNoise(_) | InitialConfig::Layers(_) => {
+            InitialConfig::UniformNoise(_) | InitialConfig::Layers(_) | InitialConfig::Rings(_) => {
                 return Err(bad_input!(
                     "key `initial.c0`: a binary start given to a ternary scene; give `initial.phi = [φ_P, φ_N]`"
                 ))

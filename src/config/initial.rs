@@ -26,6 +26,76 @@ pub enum InitialConfig {
     /// Ternary: horizontal bands, each `phi = [φ_P, φ_N]` plus noise as for `uniform_noise`.
     #[serde(rename = "layers")]
     TernaryLayers(TernaryLayers),
+    /// Concentric regions about the box's centre, from the inside out, each uniform plus noise:
+    /// the layers of a hollow fibre's cross-section.
+    Rings(Rings),
+    /// Ternary: concentric regions, each `phi = [φ_P, φ_N]` plus noise.
+    #[serde(rename = "rings")]
+    TernaryRings(TernaryRings),
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+pub struct Rings {
+    pub amplitude: f64,
+    #[serde(default)]
+    pub seed: u64,
+    pub rings: Vec<Ring>,
+}
+
+/// One region of `initial.rings`: from the previous region's `r_max` (or the centre) out to its
+/// own (length units, from the box's centre; absent on the last region, which reaches the edge).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Ring {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub r_max: Option<f64>,
+    pub c0: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub amplitude: Option<f64>,
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+pub struct TernaryRings {
+    pub amplitude: f64,
+    #[serde(default)]
+    pub seed: u64,
+    pub rings: Vec<TernaryRing>,
+}
+
+/// One region of a ternary `initial.rings`, as [`Ring`] with `phi = [φ_P, φ_N]` for `c0`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TernaryRing {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub r_max: Option<f64>,
+    #[serde(deserialize_with = "pair")]
+    pub phi: [f64; 2],
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub amplitude: Option<f64>,
+}
+
+/// The index of the region at radius `r` of regions with outer radii `tops` (the last `None`).
+pub(crate) fn ring_index(tops: impl Iterator<Item = Option<f64>>, r: f64) -> usize {
+    let mut last = 0;
+    for (k, top) in tops.enumerate() {
+        last = k;
+        if top.is_none_or(|t| r < t) {
+            return k;
+        }
+    }
+    last
+}
+
+impl Rings {
+    pub(crate) fn index_at(&self, r: f64) -> usize {
+        ring_index(self.rings.iter().map(|g| g.r_max), r)
+    }
+}
+
+impl TernaryRings {
+    pub(crate) fn index_at(&self, r: f64) -> usize {
+        ring_index(self.rings.iter().map(|g| g.r_max), r)
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
@@ -144,7 +214,7 @@ pub struct InitialFile {
     pub path: PathBuf,
 }
 
-const TAGS: [&str; 3] = ["uniform_noise", "layers", "file"];
+const TAGS: [&str; 4] = ["uniform_noise", "layers", "file", "rings"];
 
 impl InitialConfig {
     /// `ternary`: the model has two fields, so compositions are `phi = [φ_P, φ_N]`.
@@ -159,12 +229,14 @@ impl InitialConfig {
                 Variant::new(TAGS[0], fields_of::<TernaryUniformNoise>()),
                 Variant::new(TAGS[1], fields_of::<TernaryLayers>()),
                 Variant::new(TAGS[2], fields_of::<InitialFile>()),
+                Variant::new(TAGS[3], fields_of::<TernaryRings>()),
             ]
         } else {
             [
                 Variant::new(TAGS[0], fields_of::<UniformNoise>()),
                 Variant::new(TAGS[1], fields_of::<Layers>()),
                 Variant::new(TAGS[2], fields_of::<InitialFile>()),
+                Variant::new(TAGS[3], fields_of::<Rings>()),
             ]
         };
         let layout = Layout {
@@ -182,6 +254,8 @@ impl InitialConfig {
             (1, false) => InitialConfig::Layers(de(t, "initial", &context, src)?),
             (0, true) => InitialConfig::TernaryUniformNoise(de(t, "initial", &context, src)?),
             (1, true) => InitialConfig::TernaryLayers(de(t, "initial", &context, src)?),
+            (3, false) => InitialConfig::Rings(de(t, "initial", &context, src)?),
+            (3, true) => InitialConfig::TernaryRings(de(t, "initial", &context, src)?),
             _ => InitialConfig::File(de(t, "initial", &context, src)?),
         })
     }
@@ -192,6 +266,7 @@ impl InitialConfig {
         match self {
             InitialConfig::TernaryUniformNoise(u) => Some(vec![u.phi]),
             InitialConfig::TernaryLayers(l) => Some(l.layers.iter().map(|b| b.phi).collect()),
+            InitialConfig::TernaryRings(g) => Some(g.rings.iter().map(|b| b.phi).collect()),
             _ => None,
         }
     }
@@ -200,6 +275,29 @@ impl InitialConfig {
     /// its last axis (y in 2D, z in 3D), of `dim` dimensions, along which layers run.
     pub(crate) fn validate(&self, unit_interval: bool, dim: usize, height: f64) -> Result<()> {
         match self {
+            InitialConfig::Rings(g) => {
+                let amp = non_negative(g.amplitude, "initial.amplitude")?;
+                let tops: Vec<Option<f64>> = g.rings.iter().map(|r| r.r_max).collect();
+                check_rings(&tops, |k| {
+                    let key = format!("initial.rings[{k}]");
+                    let c0 = finite(g.rings[k].c0, &format!("{key}.c0"))?;
+                    let amp = ring_amplitude(g.rings[k].amplitude, amp, k)?;
+                    if unit_interval && !(c0 - amp > 0.0 && c0 + amp < 1.0) {
+                        return Err(bad_input!(
+                            "key `{key}.c0` = {c0}: c0 ± its amplitude {amp} must lie in (0, 1) for a logarithmic free energy"
+                        ));
+                    }
+                    Ok(())
+                })
+            }
+            InitialConfig::TernaryRings(g) => {
+                let amp = non_negative(g.amplitude, "initial.amplitude")?;
+                let tops: Vec<Option<f64>> = g.rings.iter().map(|r| r.r_max).collect();
+                check_rings(&tops, |k| {
+                    let amp = ring_amplitude(g.rings[k].amplitude, amp, k)?;
+                    inside_simplex(g.rings[k].phi, amp, &format!("initial.rings[{k}].phi"))
+                })
+            }
             InitialConfig::UniformNoise(u) => {
                 let c0 = finite(u.c0, "initial.c0")?;
                 let amp = non_negative(u.amplitude, "initial.amplitude")?;
@@ -238,6 +336,53 @@ impl InitialConfig {
             }
         }
     }
+}
+
+/// Region k's noise amplitude: its own, checked, or the scene's `initial.amplitude`.
+fn ring_amplitude(own: Option<f64>, scene: f64, k: usize) -> Result<f64> {
+    match own {
+        Some(a) => non_negative(a, &format!("initial.rings[{k}].amplitude")),
+        None => Ok(scene),
+    }
+}
+
+/// Regions from the centre out in increasing `r_max`, absent on the last one; `each(k)` checks
+/// region k's composition first.
+fn check_rings(tops: &[Option<f64>], each: impl Fn(usize) -> Result<()>) -> Result<()> {
+    if tops.is_empty() {
+        return Err(bad_input!(
+            "key `initial.rings` is empty: give regions from the centre out, e.g. [{{ r_max = 20.0, c0 = 0.1 }}, {{ c0 = 0.4 }}]"
+        ));
+    }
+    let last = tops.len() - 1;
+    let mut inside = 0.0;
+    for (k, t) in tops.iter().enumerate() {
+        let key = format!("initial.rings[{k}].r_max");
+        each(k)?;
+        match (*t, k == last) {
+            (Some(r), false) => {
+                let r = finite(r, &key)?;
+                if r <= inside {
+                    return Err(bad_input!(
+                        "key `{key}` = {r}: must exceed the region inside it ({inside})"
+                    ));
+                }
+                inside = r;
+            }
+            (None, true) => {}
+            (Some(r), true) => {
+                return Err(bad_input!(
+                    "key `{key}` = {r}: the last region reaches the edge; leave its r_max out"
+                ))
+            }
+            (None, false) => {
+                return Err(bad_input!(
+                    "key `{key}` is missing: every region but the last needs one"
+                ))
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Band k's noise amplitude: its own, checked, or the scene's `initial.amplitude`.

@@ -182,6 +182,15 @@ pub fn accepted_keys() -> Vec<(String, String)> {
             "initial.kind = \"layers\"".to_string(),
         ));
     }
+    for k in sections::fields_of::<initial::Ring>()
+        .iter()
+        .chain(sections::fields_of::<initial::TernaryRing>())
+    {
+        keys.push((
+            format!("initial.rings[k].{k}"),
+            "initial.kind = \"rings\"".to_string(),
+        ));
+    }
     keys.sort();
     keys.dedup();
     keys
