@@ -2,11 +2,12 @@
 //!
 //! * [`atomic`]: whole-file writes through a temporary sibling, fsync and rename;
 //! * [`vti`]: VTK XML ImageData snapshots, the lattice as a uniform grid (write, and read back
-//!   with vtkio); [`read_snapshot`] reads either format by its extension;
+//!   with vtkio); [`read_snapshot`] reads any snapshot format by its extension;
 //! * [`vtu`]: VTK XML UnstructuredGrid snapshots, one vertex per particle, which runs wrote before
 //!   the `.vti` (still read; ParaView's Contour finds nothing on them);
 //! * [`vtk`]: what the two share; `xml`: the element walk of the XML files checked by hand;
-//! * [`vtp`]: VTK XML PolyData triangle meshes (the isosurfaces of `sphch figures`);
+//! * [`vtp`]: VTK XML PolyData triangle meshes (the isosurfaces of `sphch figures`), and particle
+//!   snapshots of vertex cells for scenes whose particles are not a lattice;
 //! * [`pvd`]: the ParaView collection listing the snapshots (written by hand, parsed with quick-xml);
 //! * [`csv`]: the append-only time series writer, and a reader that names file and line;
 //! * [`rundir`]: the one reader of a run directory, used by `analyze`, `figures`, `compare` and
@@ -35,7 +36,7 @@ pub use pvd::PvdCollection;
 pub use rundir::{Lattice2d, RunDir, Snapshot};
 pub use vti::{read_snapshot, read_vti, write_vti, ImageGrid};
 pub use vtk::PointData;
-pub use vtp::write_vtp;
+pub use vtp::{read_particles_vtp, write_particles_vtp, write_vtp, Particles, VectorData};
 pub use vtu::{read_vtu, write_vtu};
 
 use std::path::{Path, PathBuf};

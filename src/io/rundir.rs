@@ -5,11 +5,11 @@
 //!
 //! A `.vti` snapshot is a grid: it must be the scene's lattice (counts, and origin and spacing to
 //! the f32 precision the file holds), and its point order is the particles' order. A `.vtu`
-//! snapshot's point data are placed on the scene's lattice by each point's position, never by
-//! the order of the points in the file: a point must lie within [`POSITION_TOLERANCE`] spacings of
-//! a lattice site, and every site must get exactly one point. Anything missing, malformed,
-//! truncated or foreign is bad input (exit code 2) and the error names the file, and the line for
-//! a text file.
+//! snapshot's point data (and a particle `.vtp`'s scalars) are placed on the scene's lattice by
+//! each point's position, never by the order of the points in the file: a point must lie within
+//! [`POSITION_TOLERANCE`] spacings of a lattice site, and every site must get exactly one point.
+//! Anything missing, malformed, truncated or foreign is bad input (exit code 2) and the error
+//! names the file, and the line for a text file.
 
 use std::cell::OnceCell;
 use std::path::{Path, PathBuf};
@@ -18,6 +18,7 @@ use super::csv::{read_csv, read_csv_rows, CsvTable};
 use super::pvd::PvdCollection;
 use super::vti::{not_a_snapshot, read_vti, ImageGrid};
 use super::vtk::PointData;
+use super::vtp::read_particles_vtp;
 use super::vtu::read_vtu;
 use super::{malformed, read_text, OutputError};
 use crate::bad_input;
@@ -286,8 +287,9 @@ pub(crate) fn read_study_csv(path: &Path) -> Result<CsvTable> {
 }
 
 /// The point arrays of the snapshot file `path`, on the lattice of `counts` × `spacing`, by its
-/// extension: a `.vti` must be that lattice's grid, a `.vtu` is placed by position
-/// ([`place_on_lattice`]). A value that is not finite is refused, naming the file and the site.
+/// extension: a `.vti` must be that lattice's grid, a `.vtu` (and the scalars of a particle
+/// `.vtp`) is placed by position ([`place_on_lattice`]). A value that is not finite is refused,
+/// naming the file and the site.
 fn read_on_lattice(
     path: &Path,
     counts: &[usize],
@@ -317,12 +319,17 @@ fn read_on_lattice(
             let (points, arrays) = read_vtu(path)?;
             place_on_lattice(path, &points, arrays, counts, spacing)
         }
+        Some("vtp") => {
+            let (points, scalars, _, _) = read_particles_vtp(path)?;
+            place_on_lattice(path, &points, scalars, counts, spacing)
+        }
         _ => Err(not_a_snapshot(path)),
     }
 }
 
-/// Place a `.vtu` snapshot's point arrays on the lattice of `counts` × `spacing` (particle
-/// `(i0, i1, ..)` at `((i0 + ½)·spacing, ..)`, axis 0 fastest) by each point's position. Refused,
+/// Place a `.vtu` (or particle `.vtp`) snapshot's point arrays on the lattice of `counts` ×
+/// `spacing` (particle `(i0, i1, ..)` at `((i0 + ½)·spacing, ..)`, axis 0 fastest) by each
+/// point's position. Refused,
 /// naming `path`: a point count other than the lattice's, an array of another length, a point
 /// off the lattice (by more than [`POSITION_TOLERANCE`] spacings, outside the box, or with a
 /// coordinate along an axis the lattice lacks), two points on one site, a site without a point,
@@ -462,8 +469,27 @@ mod tests {
         crate::io::write_vtu(&path, &points, &[("c", &pc), ("mu", &pmu)]).unwrap();
         let (p, arrays) = read_vtu(&path).unwrap();
         let placed = place_on_lattice(&path, &p, arrays, &[nx, ny], h).unwrap();
-        assert_eq!(placed[0], ("c".to_string(), c));
-        assert_eq!(placed[1], ("mu".to_string(), mu));
+        assert_eq!(placed[0], ("c".to_string(), c.clone()));
+        assert_eq!(placed[1], ("mu".to_string(), mu.clone()));
+
+        // A particle .vtp of the same points: its scalars are placed, its vectors left out.
+        let path = dir.path().join("s.vtp");
+        let ids: Vec<u64> = order.iter().map(|&k| k as u64).collect();
+        let v: Vec<[f64; 3]> = order.iter().map(|&k| [k as f64, 0.0, 0.0]).collect();
+        crate::io::write_particles_vtp(
+            &path,
+            &points,
+            &[("c", &pc), ("mu", &pmu)],
+            &[("velocity", &v)],
+            &ids,
+        )
+        .unwrap();
+        let placed = read_on_lattice(&path, &[nx, ny], h).unwrap();
+        assert_eq!(placed, vec![("c".to_string(), c), ("mu".to_string(), mu)]);
+        let err = read_on_lattice(&path, &[nx, ny + 1], h)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("s.vtp") && err.contains("35 points"), "{err}");
     }
 
     /// A .vti is read back bitwise in the particles' order; a grid other than the scene's, a value

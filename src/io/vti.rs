@@ -198,9 +198,10 @@ pub fn read_vti(path: &Path) -> Result<(ImageGrid, PointData), OutputError> {
     Ok((grid, arrays))
 }
 
-/// A snapshot of either format, by its extension: the points' positions and the point arrays
+/// A snapshot of any format, by its extension: the points' positions and the point arrays
 /// (`.vti` through [`read_vti`], `.vtu`, written by older versions, through
-/// [`super::read_vtu`]).
+/// [`super::read_vtu`], and a particle `.vtp` through [`super::read_particles_vtp`], of which
+/// the scalar arrays are the point arrays: its vectors and ids are left out).
 pub fn read_snapshot(path: &Path) -> Result<(Vec<[f64; 3]>, PointData), OutputError> {
     match path.extension().and_then(|e| e.to_str()) {
         Some("vti") => {
@@ -208,6 +209,10 @@ pub fn read_snapshot(path: &Path) -> Result<(Vec<[f64; 3]>, PointData), OutputEr
             Ok((grid.positions(), arrays))
         }
         Some("vtu") => super::read_vtu(path),
+        Some("vtp") => {
+            let (points, scalars, _, _) = super::read_particles_vtp(path)?;
+            Ok((points, scalars))
+        }
         _ => Err(not_a_snapshot(path)),
     }
 }
@@ -417,6 +422,25 @@ mod tests {
             arrays,
             vec![("c".to_string(), vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0])]
         );
+    }
+
+    #[test]
+    fn a_particle_vtp_is_a_snapshot_of_its_scalars() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.vtp");
+        let points = [[0.1, 0.2, 0.0], [0.35, -0.05, 0.0], [0.9, 0.4, 0.0]];
+        let v = [[1.0, 0.0, 0.0]; 3];
+        crate::io::write_particles_vtp(
+            &path,
+            &points,
+            &[("c", &[0.25, -0.5, 1.0])],
+            &[("velocity", &v)],
+            &[2, 0, 1],
+        )
+        .unwrap();
+        let (p, arrays) = read_snapshot(&path).unwrap();
+        assert_eq!(p, points);
+        assert_eq!(arrays, vec![("c".to_string(), vec![0.25, -0.5, 1.0])]);
     }
 
     #[test]

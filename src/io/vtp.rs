@@ -1,6 +1,11 @@
 //! VTK XML PolyData (.vtp) surfaces: a triangle mesh (Float64 points, one polygon cell per
 //! triangle), written with vtkio atomically. `sphch figures` writes a 3D run's isosurfaces this
 //! way, so ParaView draws the interface as a surface without a Contour filter of its own.
+//! Particles that are not a lattice are PolyData too, of vertex cells: [`particles`].
+
+pub mod particles;
+
+pub use particles::{read_particles_vtp, write_particles_vtp, Particles, VectorData};
 
 use std::path::Path;
 
