@@ -8,12 +8,9 @@ use nalgebra_sparse::CsrMatrix;
 use rayon::prelude::*;
 use std::sync::OnceLock;
 
-// No scene assembles the corrected operators yet; their wiring into the schemes comes separately.
-#[cfg_attr(not(test), allow(dead_code))]
 mod corrected;
 mod layers;
-#[allow(unused_imports)]
-pub(crate) use corrected::{conservative_laplacian, consistent_laplacian};
+pub(crate) use corrected::corrected_laplacian;
 pub(crate) use layers::LayerStencils;
 
 /// Summation density (Eq. 8), `ρ_i = Σ_j m_j W_ij` with the self term; falls off near a free surface.

@@ -15,7 +15,8 @@ use crate::integrate::{
 };
 use crate::interrupt;
 use crate::io::{
-    truncate_csv_rows, write_atomic, write_particles_vtp, write_vti, CsvWriter, ImageGrid, PvdCollection, RunDir,
+    truncate_csv_rows, write_atomic, write_particles_vtp, write_vti, CsvWriter, ImageGrid,
+    PvdCollection, RunDir,
 };
 use crate::scene::{Particles, Scene, TernaryScene};
 use crate::stability;

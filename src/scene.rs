@@ -5,7 +5,8 @@
 use crate::analysis::interpolate::{shepard_image, ShepardImage};
 use crate::bad_input;
 use crate::config::{
-    InitialConfig, Mobility, ModelConfig, SceneConfig, TernaryMobility, ThermalNoiseConfig,
+    InitialConfig, LaplacianKind, Mobility, ModelConfig, SceneConfig, TernaryMobility,
+    ThermalNoiseConfig,
 };
 use crate::error::Result;
 use crate::geometry::Lattice;
@@ -29,6 +30,9 @@ pub struct Particles {
     pub laplacian: Laplacian,
     /// Interior lattice stencil: its symbol gives growth rates and stability limits.
     pub stencil: Stencil,
+    /// With the corrected operator, the particles that kept Brookshaw's row (near a free
+    /// surface); 0 otherwise.
+    pub brookshaw_rows: usize,
 }
 
 /// A binary scene: the particles and the model of one field c.
@@ -89,7 +93,15 @@ impl Particles {
         if !config.lattice_scene() {
             let set = particle_set::place(&config.domain, &lattice)?;
             let neighbors = neighbors::search(&lattice, &set.positions, kernel.support_radius());
-            let matrix = operators::assemble_laplacian(&neighbors, &kernel, &set.volume, None);
+            let (matrix, brookshaw_rows) = match config.kernel.laplacian {
+                LaplacianKind::Brookshaw => (
+                    operators::assemble_laplacian(&neighbors, &kernel, &set.volume, None),
+                    0,
+                ),
+                LaplacianKind::Corrected => {
+                    operators::corrected_laplacian(&neighbors, &kernel, &set.volume, lattice.dim())
+                }
+            };
             return Ok(Particles {
                 config,
                 lattice,
@@ -98,6 +110,7 @@ impl Particles {
                 volume: set.volume,
                 laplacian: Laplacian::new(matrix, None),
                 stencil,
+                brookshaw_rows,
             });
         }
         let positions = lattice.positions();
@@ -117,6 +130,7 @@ impl Particles {
             volume,
             laplacian,
             stencil,
+            brookshaw_rows: 0,
         })
     }
 

@@ -66,7 +66,11 @@ fn a_mode_on_perturbed_particles_grows_at_the_continuum_rate() {
         errors.push(worst);
     }
     assert!(errors[0] > 0.03, "Brookshaw's rate is off by {}", errors[0]);
-    assert!(errors[1] < 0.03, "the corrected rate is off by {}", errors[1]);
+    assert!(
+        errors[1] < 0.03,
+        "the corrected rate is off by {}",
+        errors[1]
+    );
 }
 
 /// Mass Σ m_i c_i is kept to 1e-12 on disordered particles and in a disc, by every scheme.
@@ -89,10 +93,17 @@ fn every_scheme_keeps_mass_on_disordered_particles() {
     ];
     let schemes: [&[&str]; 5] = [
         &["time.scheme=\"explicit\"", "time.dt=0.005", "time.t_end=10"],
-        &["time.scheme=\"semi_implicit\"", "time.order=1", "time.t_end=30"],
+        &[
+            "time.scheme=\"semi_implicit\"",
+            "time.order=1",
+            "time.t_end=30",
+        ],
         &["time.t_end=30"],
         &["time.scheme=\"convex_splitting\"", "time.t_end=30"],
-        &["time.t_end=30", "model.mobility={kind=\"degenerate\",m0=1.0}"],
+        &[
+            "time.t_end=30",
+            "model.mobility={kind=\"degenerate\",m0=1.0}",
+        ],
     ];
     for (k, set) in sets.iter().enumerate() {
         for (j, scheme) in schemes.iter().enumerate() {
@@ -103,7 +114,11 @@ fn every_scheme_keeps_mass_on_disordered_particles() {
                 cmd.arg("--set").arg(key);
             }
             let o = cmd.output().unwrap();
-            assert!(o.status.success(), "{set:?} {scheme:?}: {}", String::from_utf8_lossy(&o.stderr));
+            assert!(
+                o.status.success(),
+                "{set:?} {scheme:?}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
             let ts = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
             let mass: Vec<f64> = ts
                 .lines()
@@ -173,19 +188,31 @@ fn bad_particle_input_exits_2_naming_the_line() {
             cmd.arg("--set").arg(key);
         }
         let o = cmd.output().unwrap();
-        assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
         assert!(!out.exists(), "nothing is written");
         String::from_utf8_lossy(&o.stderr).to_string()
     };
     assert!(run("x,y\n0.5,nan\n", &[]).contains("p.csv, line 2: `nan` is not a finite number"));
     assert!(run("x,y\n0.5,0.5\n1.5,0.5\n0.5,0.5\n", &[]).contains("line 4"));
-    assert!(run("x,y\n0.5,0.5\n9,0.5\n", &[]).contains("line 3: the point (9, 0.5) lies outside the box"));
+    assert!(run("x,y\n0.5,0.5\n9,0.5\n", &[])
+        .contains("line 3: the point (9, 0.5) lies outside the box"));
     assert!(run("x\n0.5\n", &[]).contains("line 1: header is `x`"));
     let mut grid = String::from("x,y\n");
     for i in 0..16 {
-        grid.push_str(&format!("{},{}\n", 0.5 + (i % 4) as f64, 0.5 + (i / 4) as f64));
+        grid.push_str(&format!(
+            "{},{}\n",
+            0.5 + (i % 4) as f64,
+            0.5 + (i / 4) as f64
+        ));
     }
-    assert!(run(&grid, &["solver.kind=\"fft\""]).contains("need the particles on the box's lattice"));
+    assert!(
+        run(&grid, &["solver.kind=\"fft\""]).contains("need the particles on the box's lattice")
+    );
     assert!(run(&grid, &["domain.amplitude=0.1"]).contains("key `domain.amplitude` belongs to"));
 }
 
@@ -214,7 +241,8 @@ fn a_bessel_mode_on_a_disc_grows_at_the_continuum_rate() {
     ]))
     .unwrap();
     let alpha = 3.831_705_970_207_512 / radius;
-    let shape = |x: &[f64; 3]| bessel_j0(alpha * ((x[0] - 22.0).powi(2) + (x[1] - 22.0).powi(2)).sqrt());
+    let shape =
+        |x: &[f64; 3]| bessel_j0(alpha * ((x[0] - 22.0).powi(2) + (x[1] - 22.0).powi(2)).sqrt());
     let sigma = continuum(&s, alpha);
     let rel = measured_rate(&s, &shape, 5.0) / sigma - 1.0;
     assert!(rel.abs() < 0.03, "rate off the continuum by {rel}");

@@ -60,6 +60,9 @@ pub fn report(scene: &Scene) -> Result<String> {
     if !cfg.lattice_scene() {
         let _ = writeln!(s, "{}", particle_line(cfg));
     }
+    if cfg.kernel.laplacian == crate::config::LaplacianKind::Corrected {
+        let _ = writeln!(s, "corrected operator: {} of {} particles keep Brookshaw's row (a renormalised weight < 0: near a free surface, or where the disorder is strongest)", scene.brookshaw_rows, scene.len());
+    }
     let shape = if l.dim() == 3 { "sphere" } else { "disc" };
     let _ = writeln!(s, "kernel: quintic spline, support {} (h = {}) spacings, neighbours per particle {nmin}..{nmax} (mean {}; the support's {shape} holds about {})", sig(support), sig(support / 3.0), sig(nmean), sig(cfg.kernel.neighbours_estimate(l.dim())));
     let _ = writeln!(

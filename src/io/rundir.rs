@@ -219,7 +219,12 @@ impl RunDir {
                 entries.len()
             )
         })?;
-        let path = self.dir.join(file);
+        let mut path = self.dir.join(file);
+        // A run off the lattice lists its particles; the analyses read their image on the box's
+        // grid, written beside them.
+        if !self.config.lattice_scene() && path.extension().is_some_and(|e| e == "vtp") {
+            path.set_extension("vti");
+        }
         let fields = read_on_lattice(&path, self.counts(), self.spacing())?;
         Ok(Snapshot {
             t: *t,

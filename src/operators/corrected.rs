@@ -105,6 +105,7 @@ enum Normalisation {
     /// `Σ_j ψ_ij β_ij x_ji x_jiᵀ = I` alone: exact only where the odd moments vanish (a
     /// lattice), so its error stalls on disorder; it has no growing modes at a free surface.
     /// Used by the tests only, to show why the third-moment term is needed.
+    #[cfg_attr(not(test), allow(dead_code))]
     SecondMomentOnly,
 }
 
@@ -349,6 +350,46 @@ pub(crate) fn conservative_laplacian(consistent: &CsrMatrix<f64>, mass: &[f64]) 
         })
         .collect();
     from_rows(n, rows)
+}
+
+/// The operator `kernel.laplacian = "corrected"` puts in both levels of the biharmonic: the
+/// conservative part ([`conservative_laplacian`]) of the consistent operator, where each particle
+/// whose consistent row has a negative weight (at and near a free surface, where exactness
+/// leaves no boundary condition) takes Brookshaw's row instead, which carries the natural no-flux
+/// condition. Every off-diagonal entry of `M L` is then ≥ 0, so with zero row sums `M L` is
+/// symmetric negative semi-definite: conservative, energy-stable and fit for CG. Returns the
+/// operator and the number of particles that took Brookshaw's row.
+pub(crate) fn corrected_laplacian(
+    nl: &NeighborList,
+    kernel: &dyn Kernel,
+    volume: &[f64],
+    dim: usize,
+) -> (CsrMatrix<f64>, usize) {
+    let consistent = consistent_laplacian(nl, kernel, volume, dim);
+    let brookshaw = super::assemble_laplacian(nl, kernel, volume, None);
+    let n = consistent.nrows();
+    let mut fallback = 0;
+    let rows: Vec<(Vec<usize>, Vec<f64>)> = (0..n)
+        .map(|i| {
+            let row = consistent.row(i);
+            let negative = row
+                .col_indices()
+                .iter()
+                .zip(row.values())
+                .any(|(&j, &v)| j != i && v < 0.0);
+            let row = if negative {
+                fallback += 1;
+                brookshaw.row(i)
+            } else {
+                row
+            };
+            (row.col_indices().to_vec(), row.values().to_vec())
+        })
+        .collect();
+    (
+        conservative_laplacian(&from_rows(n, rows), volume),
+        fallback,
+    )
 }
 
 /// A CSR matrix from rows whose columns are sorted.
