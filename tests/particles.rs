@@ -61,6 +61,7 @@ fn a_mode_on_perturbed_particles_grows_at_the_continuum_rate() {
             let s = perturbed(&[&key, seed]);
             let sigma = continuum(&s, k);
             let rel = measured_rate(&s, &shape, 5.0) / sigma - 1.0;
+            eprintln!("{laplacian} {seed}: rate / continuum − 1 = {rel:.4}");
             worst = worst.max(rel.abs());
         }
         errors.push(worst);
@@ -245,5 +246,6 @@ fn a_bessel_mode_on_a_disc_grows_at_the_continuum_rate() {
         |x: &[f64; 3]| bessel_j0(alpha * ((x[0] - 22.0).powi(2) + (x[1] - 22.0).powi(2)).sqrt());
     let sigma = continuum(&s, alpha);
     let rel = measured_rate(&s, &shape, 5.0) / sigma - 1.0;
+    eprintln!("disc, corrected: rate / continuum − 1 = {rel:.4}");
     assert!(rel.abs() < 0.03, "rate off the continuum by {rel}");
 }
