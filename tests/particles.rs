@@ -48,7 +48,8 @@ fn perturbed(extra: &[&str]) -> Scene {
 }
 
 /// A mode of wavelength 25 spacings on 20 %-perturbed periodic particles: Brookshaw's operator
-/// is off the continuum by more than 3 %; the corrected one is within.
+/// is off the continuum by more than 3 % on one of two seeds; the corrected one is within 1.5 %
+/// on both.
 #[test]
 fn a_mode_on_perturbed_particles_grows_at_the_continuum_rate() {
     let k = 2.0 * PI / 25.0;
@@ -66,12 +67,14 @@ fn a_mode_on_perturbed_particles_grows_at_the_continuum_rate() {
         }
         errors.push(worst);
     }
+    // Measured: Brookshaw −2.8 % and −3.5 %, corrected −0.8 % and −1.1 % (seeds 1, 2).
     assert!(errors[0] > 0.03, "Brookshaw's rate is off by {}", errors[0]);
     assert!(
-        errors[1] < 0.03,
+        errors[1] < 0.015,
         "the corrected rate is off by {}",
         errors[1]
     );
+    assert!(errors[0] > 2.5 * errors[1], "{errors:?}");
 }
 
 /// Mass Σ m_i c_i is kept to 1e-12 on disordered particles and in a disc, by every scheme.
