@@ -252,3 +252,47 @@ fn a_bessel_mode_on_a_disc_grows_at_the_continuum_rate() {
     eprintln!("disc, corrected: rate / continuum − 1 = {rel:.4}");
     assert!(rel.abs() < 0.03, "rate off the continuum by {rel}");
 }
+
+/// The keys of a set or a shape, misplaced or out of range, are refused naming the key.
+#[test]
+fn misplaced_or_out_of_range_particle_keys_are_refused() {
+    let err = |keys: &[&str]| {
+        let o: Vec<String> = keys.iter().map(|s| s.to_string()).collect();
+        sphch::config::parse(sphch::config::VALIDATION_SCENE, "v", &o)
+            .unwrap_err()
+            .to_string()
+    };
+    let free = "domain.boundary=[\"free_surface\",\"free_surface\"]";
+    assert!(
+        err(&["domain.arrangement=\"perturbed\""]).contains("key `domain.amplitude` is required")
+    );
+    assert!(
+        err(&["domain.arrangement=\"perturbed\"", "domain.amplitude=0.5"]).contains("[0, 0.5)")
+    );
+    assert!(err(&["domain.seed=3"]).contains("key `domain.seed` belongs to"));
+    assert!(err(&["domain.arrangement=\"file\""]).contains("key `domain.path` is required"));
+    assert!(err(&["domain.shape=\"disc\"", "domain.radius=20.0"]).contains("key `domain.boundary`"));
+    assert!(err(&["domain.shape=\"disc\"", free]).contains("key `domain.radius` is required"));
+    assert!(err(&["domain.shape=\"disc\"", free, "domain.radius=60.0"]).contains("does not fit"));
+    assert!(
+        err(&["domain.shape=\"disc\"", free, "domain.radius=1.5"]).contains("at least 2 spacings")
+    );
+    assert!(err(&[
+        "domain.shape=\"annulus\"",
+        free,
+        "domain.inner_radius=10.0",
+        "domain.outer_radius=11.0"
+    ])
+    .contains("annulus must be at least 2 spacings wide"));
+    assert!(err(&["domain.radius=5.0"]).contains("belongs to `domain.shape = \"disc\"`"));
+    assert!(err(&[
+        "initial.kind=\"rings\"",
+        "initial.rings=[{r_max=10.0,c0=0.3},{r_max=5.0,c0=0.4},{c0=0.4}]"
+    ])
+    .contains("initial.rings[1].r_max"));
+    assert!(err(&[
+        "initial.kind=\"rings\"",
+        "initial.rings=[{r_max=10.0,c0=0.3}]"
+    ])
+    .contains("the last region reaches the edge"));
+}

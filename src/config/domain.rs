@@ -207,13 +207,13 @@ impl Domain {
 
     /// The particle set in words, for `sphch check`.
     pub(crate) fn describe(&self) -> String {
-        let base = match self.radii() {
-            None => "the box's lattice".to_string(),
-            Some((r0, r1)) if r0 == 0.0 => format!(
+        let base = match (self.shape, self.radii()) {
+            (_, None) => "the box's lattice".to_string(),
+            (Shape::Disc, Some((_, r1))) => format!(
                 "rings filling a disc of radius {} spacings",
                 r1 / self.spacing
             ),
-            Some((r0, r1)) => format!(
+            (_, Some((r0, r1))) => format!(
                 "rings filling an annulus of radii {} and {} spacings",
                 r0 / self.spacing,
                 r1 / self.spacing
@@ -287,11 +287,17 @@ impl Domain {
         }
         let h = self.spacing;
         if r1 - r0 < 2.0 * h {
-            return Err(bad_input!(
-                "keys `domain.inner_radius` = {}, `domain.outer_radius` = {}: the ring must be at least 2 spacings wide",
-                r0 / h,
-                r1 / h
-            ));
+            return Err(match self.shape {
+                Shape::Disc => bad_input!(
+                    "key `domain.radius` = {}: must be at least 2 spacings",
+                    r1 / h
+                ),
+                _ => bad_input!(
+                    "keys `domain.inner_radius` = {}, `domain.outer_radius` = {}: the annulus must be at least 2 spacings wide",
+                    r0 / h,
+                    r1 / h
+                ),
+            });
         }
         let fits = (0..2).all(|a| 2.0 * r1 <= self.box_length(a));
         if !fits {
