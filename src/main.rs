@@ -217,6 +217,12 @@ fn main() -> ExitCode {
                     println!("{}", p.display());
                 }
             }
+            commands::analyze::Outcome::Fibre(f) => {
+                print!("{}", commands::hollow_fibre::summary(&f));
+                for p in f.files {
+                    println!("{}", p.display());
+                }
+            }
         }),
         Command::Bench { quick, three_d } => {
             commands::bench::run(quick, three_d).map(|r| print!("{r}"))

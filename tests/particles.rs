@@ -296,3 +296,61 @@ fn misplaced_or_out_of_range_particle_keys_are_refused() {
     ])
     .contains("the last region reaches the edge"));
 }
+
+/// A ring of the rich phase at off-equilibrium compositions in an annulus, with noise, relaxes
+/// to a radially symmetric state: at t = 200 the spread of c around each circle is small beside
+/// the contrast between the ring and the rest, and the ring's composition has moved towards the
+/// binodal.
+#[test]
+fn an_off_equilibrium_ring_in_an_annulus_relaxes_radially() {
+    let s = Scene::build(config(&[
+        "domain.particles=[52,52]",
+        "domain.boundary=[\"free_surface\",\"free_surface\"]",
+        "domain.shape=\"annulus\"",
+        "domain.inner_radius=8.0",
+        "domain.outer_radius=25.0",
+        "kernel.laplacian=\"corrected\"",
+        "initial.kind=\"rings\"",
+        "initial.rings=[{r_max=14.0,c0=0.2},{r_max=19.0,c0=0.75},{c0=0.2}]",
+        "initial.amplitude=0.02",
+    ]))
+    .unwrap();
+    let mut c = s.initial_field().unwrap();
+    let m0 = sphch::diagnostics::mass(&s, &c);
+    let mut st = sphch::run::stepper(&s, &c).unwrap();
+    while st.time() < 200.0 {
+        st.step(&mut c, 200.0).unwrap();
+    }
+    let m1 = sphch::diagnostics::mass(&s, &c);
+    assert!(((m1 - m0) / m0).abs() < 1e-12, "mass {m0} -> {m1}");
+    // Mean and spread of c on each ring of particles (they sit on circles of radius k + 8.5).
+    let radius = |x: &[f64; 3]| ((x[0] - 26.0).powi(2) + (x[1] - 26.0).powi(2)).sqrt();
+    let mut rings = vec![(0.0, 0.0, 0usize); 17];
+    for (x, &ci) in s.positions.iter().zip(&c) {
+        let k = (radius(x) - 8.0).floor() as usize;
+        rings[k].0 += ci;
+        rings[k].1 += ci * ci;
+        rings[k].2 += 1;
+    }
+    let stats: Vec<(f64, f64)> = rings
+        .iter()
+        .map(|&(s1, s2, n)| {
+            let mean = s1 / n as f64;
+            (mean, (s2 / n as f64 - mean * mean).max(0.0).sqrt())
+        })
+        .collect();
+    let means: Vec<f64> = stats.iter().map(|m| m.0).collect();
+    let contrast = means.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+        - means.iter().cloned().fold(f64::INFINITY, f64::min);
+    let spread = stats.iter().map(|m| m.1).fold(0.0, f64::max);
+    assert!(contrast > 0.8, "ring contrast {contrast}: {means:?}");
+    assert!(
+        spread < 0.02 * contrast,
+        "spread {spread} around a circle against contrast {contrast}"
+    );
+    let ring = means[8];
+    assert!(
+        ring > 0.9,
+        "the ring's composition {ring} moved towards the binodal 0.99"
+    );
+}

@@ -65,11 +65,15 @@ pub struct Analysis {
 pub enum Outcome {
     Coarsening(Analysis),
     Membrane(MembraneAnalysis),
+    Fibre(crate::commands::hollow_fibre::FibreAnalysis),
 }
 
 /// `sphch analyze DIR`: the membrane of a ternary run, the coarsening of a binary one.
 pub fn analyze_run(dir: &Path) -> Result<Outcome> {
-    if RunDir::open(dir)?.config().model.is_ternary() {
+    let run = RunDir::open(dir)?;
+    if crate::commands::hollow_fibre::is_fibre(&run) {
+        crate::commands::hollow_fibre::analyze_fibre(dir).map(Outcome::Fibre)
+    } else if run.config().model.is_ternary() {
         analyze_membrane(dir).map(Outcome::Membrane)
     } else {
         analyze(dir).map(Outcome::Coarsening)

@@ -78,7 +78,7 @@ fn film_and_bath(run: &RunDir) -> Result<([f64; 2], [f64; 2])> {
 }
 
 /// The polymer-rich threshold and where it came from (see the module's doc).
-fn rich_threshold(cfg: &SceneConfig, film: [f64; 2]) -> Result<(f64, String)> {
+pub(crate) fn rich_threshold(cfg: &SceneConfig, film: [f64; 2]) -> Result<(f64, String)> {
     let model = crate::commands::phase_diagram::ternary_model(cfg, "`sphch analyze`")?;
     let fe = &model.free_energy;
     let mid = |tl: crate::model::TieLine| 0.5 * (tl.alpha.p + tl.beta.p);

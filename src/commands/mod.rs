@@ -7,5 +7,6 @@ pub mod bench;
 pub mod check;
 pub mod compare;
 pub mod figures;
+pub mod hollow_fibre;
 pub mod membrane;
 pub mod phase_diagram;

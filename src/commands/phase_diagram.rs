@@ -53,11 +53,38 @@ pub fn initial_compositions(cfg: &SceneConfig) -> Result<Vec<(String, [f64; 2])>
             out.push(("mean".to_string(), mean));
             Ok(out)
         }
+        InitialConfig::TernaryRings(g) => {
+            // The mean over the particles, each weighted by its volume.
+            let lattice = cfg.domain.lattice();
+            let set = crate::particle_set::place(&cfg.domain, &lattice)?;
+            let c = cfg.domain.centre();
+            let (mut mean, mut total) = ([0.0; 2], 0.0);
+            for (x, v) in set.positions.iter().zip(&set.volume) {
+                let r = ((x[0] - c[0]).powi(2) + (x[1] - c[1]).powi(2)).sqrt();
+                let phi = g.rings[g.index_at(r)].phi;
+                mean[0] += v * phi[0];
+                mean[1] += v * phi[1];
+                total += v;
+            }
+            let mut out: Vec<(String, [f64; 2])> = g
+                .rings
+                .iter()
+                .enumerate()
+                .map(|(k, b)| (format!("region {k}"), b.phi))
+                .collect();
+            out.push(("mean".to_string(), [mean[0] / total, mean[1] / total]));
+            Ok(out)
+        }
         InitialConfig::File(f) => {
-            let [p, n] = crate::scene::read_ternary_csv(
-                &f.path,
-                &crate::scene::Sites::Lattice(&cfg.domain.lattice()),
-            )?;
+            let lattice = cfg.domain.lattice();
+            let set;
+            let sites = if cfg.domain.is_lattice() {
+                crate::scene::Sites::Lattice(&lattice)
+            } else {
+                set = crate::particle_set::place(&cfg.domain, &lattice)?;
+                crate::scene::Sites::points(&lattice, &set.positions)
+            };
+            let [p, n] = crate::scene::read_ternary_csv(&f.path, &sites)?;
             let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
             Ok(vec![("file mean".to_string(), [mean(&p), mean(&n)])])
         }
