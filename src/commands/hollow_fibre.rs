@@ -8,14 +8,15 @@
 //!   outermost;
 //! * a **skin** is the first run of rings, scanning inwards from the bath face or outwards from
 //!   the bore face, whose polymer-rich fraction is ≥ 0.9, beginning within 3 rings of the face
-//!   (the rules of a flat film's skin, [`crate::analysis::membrane::skin`]);
+//!   (the rules of a flat film's skin, [`crate::analysis::membrane::skin`]); a bore skin that
+//!   reaches to within 3 rings of the bath face is both faces' skin (a dense wall);
 //! * the **wall porosity** is the polymer-lean fraction of the wall's nodes between the skins.
 //!
 //! Polymer-rich is φ_P above the midpoint of the tie-line a flat film's analysis uses. Writes
 //! `fibre.csv` (`t,bore_face_r,bath_face_r,bore_skin,bath_skin,wall_porosity,phi_p_rich`) and
 //! `radial.csv` (`t,r,phi_p,porosity`, long format), only once every snapshot is measured.
 
-use crate::analysis::membrane::skin;
+use crate::analysis::membrane::{skin, SURFACE_EDGE_ROWS};
 use crate::bad_input;
 use crate::commands::membrane::rich_threshold;
 use crate::config::InitialConfig;
@@ -106,11 +107,17 @@ pub fn measure(
         };
     };
     let porosity: Vec<f64> = profile[first..=last].iter().map(|p| p.2).collect();
-    let outward = skin(&porosity).map_or(0, |(start, rows)| start + rows);
-    let inward_profile: Vec<f64> = porosity.iter().rev().copied().collect();
-    let inward = skin(&inward_profile).map_or(0, |(start, rows)| start + rows);
-    let bore_rows = skin(&porosity).map_or(0, |s| s.1);
-    let bath_rows = skin(&inward_profile).map_or(0, |s| s.1);
+    let (bore_lead, bore_rows) = skin(&porosity).unwrap_or((0, 0));
+    let outward = bore_lead + bore_rows;
+    // A bore skin that reaches to within the bath face's lead-in is the bath face's skin too:
+    // the wall is one dense run. Otherwise the bath face's skin lies in the rings it leaves.
+    let (bath_rows, inward) = if bore_rows > 0 && porosity.len() - outward < SURFACE_EDGE_ROWS {
+        (bore_rows, porosity.len() - bore_lead)
+    } else {
+        let inward_profile: Vec<f64> = porosity[outward..].iter().rev().copied().collect();
+        let (lead, rows) = skin(&inward_profile).unwrap_or((0, 0));
+        (rows, lead + rows)
+    };
     // Between the skins (each counted from its face, its lead-in rings included).
     let (lo, hi) = (first + outward, (last + 1).saturating_sub(inward));
     let between = if lo < hi { &profile[lo..hi] } else { &[][..] };
@@ -209,10 +216,15 @@ pub fn summary(a: &FibreAnalysis) -> String {
         a.rich_above, a.threshold_from, a.surface_level
     );
     if let Some((t, f)) = a.snapshots.last() {
+        let porosity = if f.wall_porosity.is_finite() {
+            format!("wall porosity {:.3} between the skins", f.wall_porosity)
+        } else {
+            "no rings between the skins: a dense wall".to_string()
+        };
         let _ = writeln!(
             s,
-            "t = {t}: wall from r = {:.1} to {:.1}, bore skin {}, bath skin {}, wall porosity {:.3}",
-            f.bore_face, f.bath_face, f.bore_skin, f.bath_skin, f.wall_porosity
+            "t = {t}: wall from r = {:.1} to {:.1}, bore skin {}, bath skin {}, {porosity}",
+            f.bore_face, f.bath_face, f.bore_skin, f.bath_skin
         );
     }
     s
@@ -223,7 +235,7 @@ mod tests {
     use super::*;
 
     /// A wall from r = 10 to 30 with a dense skin 2 rings thick on the bore face, 4 on the bath
-    /// face, and a sublayer lean at every other node between them.
+    /// face, and a sublayer lean at every other node between them; then the same wall all dense.
     #[test]
     fn skins_and_wall_porosity_of_a_drawn_fibre() {
         let n = 80;
@@ -249,5 +261,12 @@ mod tests {
         assert_eq!((f.bore_face, f.bath_face), (10.5, 29.5));
         assert_eq!((f.bore_skin, f.bath_skin), (2.0, 4.0));
         assert!((f.wall_porosity - 0.5).abs() < 0.02, "{}", f.wall_porosity);
+        let dense: Vec<f64> = phi
+            .iter()
+            .map(|&p| if p > 0.01 { 0.4 } else { p })
+            .collect();
+        let f = measure(&dense, &inside, [n, n], 1.0, [40.0, 40.0], 0.2, 0.1);
+        assert_eq!((f.bore_skin, f.bath_skin), (20.0, 20.0));
+        assert!(f.wall_porosity.is_nan());
     }
 }
