@@ -99,6 +99,11 @@ pub(crate) fn assemble_laplacian(
             (cols, vals)
         })
         .collect();
+    csr_from_rows(n, rows)
+}
+
+/// An n × n CSR matrix from rows `(columns, values)` whose columns are sorted.
+fn csr_from_rows(n: usize, rows: Vec<(Vec<usize>, Vec<f64>)>) -> CsrMatrix<f64> {
     let mut offsets = Vec::with_capacity(n + 1);
     offsets.push(0);
     let nnz: usize = rows.iter().map(|r| r.0.len()).sum();

@@ -30,7 +30,7 @@
 // The small dense tensors read more plainly as index loops than as zipped iterators.
 #![allow(clippy::needless_range_loop)]
 
-use super::norm;
+use super::{csr_from_rows, norm};
 use crate::kernel::Kernel;
 use crate::neighbors::NeighborList;
 use nalgebra_sparse::CsrMatrix;
@@ -178,7 +178,7 @@ fn assemble(
             (cols, vals)
         })
         .collect();
-    from_rows(n, rows)
+    csr_from_rows(n, rows)
 }
 
 /// What a row needs besides the pair quantities: the normalisation tensor's independent
@@ -349,7 +349,7 @@ pub(crate) fn conservative_laplacian(consistent: &CsrMatrix<f64>, mass: &[f64]) 
             (cols, vals)
         })
         .collect();
-    from_rows(n, rows)
+    csr_from_rows(n, rows)
 }
 
 /// The operator `kernel.laplacian = "corrected"` puts in both levels of the biharmonic: the
@@ -387,24 +387,9 @@ pub(crate) fn corrected_laplacian(
         })
         .collect();
     (
-        conservative_laplacian(&from_rows(n, rows), volume),
+        conservative_laplacian(&csr_from_rows(n, rows), volume),
         fallback,
     )
-}
-
-/// A CSR matrix from rows whose columns are sorted.
-fn from_rows(n: usize, rows: Vec<(Vec<usize>, Vec<f64>)>) -> CsrMatrix<f64> {
-    let mut offsets = Vec::with_capacity(n + 1);
-    offsets.push(0);
-    let nnz: usize = rows.iter().map(|r| r.0.len()).sum();
-    let mut cols = Vec::with_capacity(nnz);
-    let mut vals = Vec::with_capacity(nnz);
-    for (c, v) in rows {
-        cols.extend(c);
-        vals.extend(v);
-        offsets.push(cols.len());
-    }
-    CsrMatrix::try_from_csr_data(n, n, offsets, cols, vals).expect("rows are sorted and in range")
 }
 
 #[cfg(test)]
